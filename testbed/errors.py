@@ -1,0 +1,21 @@
+"""The one exception type raised at the edges for bad input."""
+
+from __future__ import annotations
+
+
+class InputError(ValueError):
+    """Bad user input: a scenario file, an aircraft, a flag.
+
+    The message is one line naming the file, the key and what was expected; the CLI prints it
+    and exits with code 2.
+    """
+
+    def __init__(self, message: str, *, file: str | None = None, key: str | None = None):
+        self.file = file
+        self.key = key
+        where = ""
+        if file is not None:
+            where = f"{file}: "
+        if key is not None:
+            where += f"{key}: "
+        super().__init__(f"{where}{message}")

@@ -1,0 +1,200 @@
+"""The data that flows from the predictor to the detector and from the detector to the planner.
+
+These dataclasses are the contract between `predict/`, `plan/` and `loop.py`: extend them with
+new fields (with defaults), do not rename or remove fields. Times are absolute simulation
+seconds, positions ENU metres, along-path distances metres from the path's first waypoint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from testbed.profile import SpeedProfile
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One vehicle's predicted trajectory over the horizon: the detector's input.
+
+    Attributes:
+        vehicle: the UAV id.
+        t: (T,) sample times (s), increasing.
+        pos: (T, 3) predicted mean ENU position (m).
+        s: (T,) predicted along-path distance (m), non-decreasing.
+        spread_m: (T,) predicted spread radius about the mean (m) at each time; a scalar
+            spread (paper mode) is the same value repeated.
+        v_min, v_max: the vehicle's airspeed limits (m/s).
+        cooperative: False for a mobile obstacle whose speed cannot be changed.
+    """
+
+    vehicle: str
+    t: np.ndarray
+    pos: np.ndarray
+    s: np.ndarray
+    spread_m: np.ndarray
+    v_min: float
+    v_max: float
+    cooperative: bool = True
+
+
+@dataclass(frozen=True)
+class CellSequence:
+    """A trajectory as the sequence of grid cells it crosses (K cells, in order).
+
+    Attributes:
+        vehicle: the UAV id.
+        cells: (K, 3) int grid indices (i_east, j_north, k_up).
+        t_in, t_out: (K,) predicted entry and exit times (s).
+        s_in, s_out: (K,) along-path distance at entry and exit (m).
+        length_m: (K,) path length inside the cell (m).
+        stay_min, stay_max: (K,) stay times at v_max and at v_min (s).
+    """
+
+    vehicle: str
+    cells: np.ndarray
+    t_in: np.ndarray
+    t_out: np.ndarray
+    s_in: np.ndarray
+    s_out: np.ndarray
+    length_m: np.ndarray
+    stay_min: np.ndarray
+    stay_max: np.ndarray
+
+
+@dataclass(frozen=True)
+class ZoneVisit:
+    """One vehicle's passage through a conflict zone.
+
+    Attributes:
+        vehicle: the UAV id.
+        k_first, k_last: first and last index (inclusive) into that vehicle's CellSequence.
+        t_in, t_out: predicted entry and exit times of the zone (s).
+        s_in, s_out: along-path distance at zone entry and exit (m).
+    """
+
+    vehicle: str
+    k_first: int
+    k_last: int
+    t_in: float
+    t_out: float
+    s_in: float
+    s_out: float
+
+
+@dataclass(frozen=True)
+class ConflictZone:
+    """A set of consecutive cells of two or more vehicles that are in conflict.
+
+    Attributes:
+        zone_id: index of the zone in its Detection.
+        visits: one ZoneVisit per vehicle, sorted by vehicle id.
+        cells: (C, 3) int grid indices of every cell of the zone (all vehicles).
+        arrival_mean_s, arrival_std_s: mean and standard deviation of the vehicles' predicted
+            arrival (entry) times: mu_i and sigma_i of the draft's eq. 10.
+        sigma_req_cells: the required separation used for this zone (cells).
+        collision: True when two vehicles' occupancy times of the zone overlap.
+    """
+
+    zone_id: int
+    visits: tuple[ZoneVisit, ...]
+    cells: np.ndarray
+    arrival_mean_s: float
+    arrival_std_s: float
+    sigma_req_cells: float
+    collision: bool
+
+    @property
+    def vehicles(self) -> tuple[str, ...]:
+        return tuple(v.vehicle for v in self.visits)
+
+    def visit(self, vehicle: str) -> ZoneVisit:
+        for v in self.visits:
+            if v.vehicle == vehicle:
+                return v
+        raise KeyError(vehicle)
+
+
+@dataclass(frozen=True)
+class Collision:
+    """Two vehicles predicted inside the same conflict zone at the same time."""
+
+    zone_id: int
+    a: str
+    b: str
+    t_start: float
+    t_end: float
+
+
+@dataclass(frozen=True)
+class Detection:
+    """The detector's answer for one planning period.
+
+    Attributes:
+        sequences: cell sequence per vehicle id.
+        zones: every conflict zone (with or without collision).
+        collisions: the pairs that collide, per zone.
+        roles: per vehicle id one of "direct", "indirect", "noncooperative", "free".
+    """
+
+    sequences: dict[str, CellSequence]
+    zones: tuple[ConflictZone, ...]
+    collisions: tuple[Collision, ...]
+    roles: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def has_collision(self) -> bool:
+        return len(self.collisions) > 0
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """What the planner knows of one vehicle now.
+
+    Attributes:
+        vehicle: the UAV id.
+        s_m: current along-path distance (m).
+        v_mps: current airspeed (m/s).
+        v_min, v_max: airspeed limits (m/s); a_max: acceleration limit (m/s^2).
+        v_ref: nominal (planned) airspeed (m/s): the QP's reference profile.
+        path_m: total path length (m).
+        cooperative: False for a mobile obstacle.
+        wind_along_mps: the mean wind's component along the path (m/s), so that the
+            ground speed is airspeed + wind_along_mps.
+    """
+
+    vehicle: str
+    s_m: float
+    v_mps: float
+    v_min: float
+    v_max: float
+    a_max: float
+    v_ref: float
+    path_m: float
+    cooperative: bool = True
+    wind_along_mps: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The planner's answer.
+
+    Attributes:
+        status: "clear" (no collision to resolve), "ok" (resolved and verified),
+            "infeasible" (no speed profile found within the limits and the budget).
+        profiles: speed profile per cooperative vehicle id (on "infeasible": the fallback).
+        orders: arrival order per zone id (vehicle ids, first to last).
+        cost: the QP's cost J = sum (t - t_ref)^2 (s^2), NaN when not solved.
+        message: one human line; on "infeasible" it names the zone and the vehicles.
+        nodes: search-tree nodes explored.
+        resolver: the resolver's name.
+    """
+
+    status: str
+    profiles: dict[str, SpeedProfile]
+    orders: dict[int, tuple[str, ...]] = field(default_factory=dict)
+    cost: float = float("nan")
+    message: str = ""
+    nodes: int = 0
+    resolver: str = "paper"

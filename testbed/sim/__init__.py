@@ -1,0 +1,1 @@
+"""The truth: JSBSim airframes under their autopilots, wind, turbulence and sensors."""
