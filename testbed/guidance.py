@@ -31,38 +31,45 @@ DEFAULT_K_PATH = 0.02
 
 @dataclass(frozen=True)
 class PathGeometry:
-    """Precomputed legs of one waypoint path.
+    """Precomputed legs of one waypoint path, or of a stack of several vehicles' paths.
 
-    Attributes (L = number of legs = waypoints - 1):
-        waypoints: (L+1, 3) ENU metres.
-        start: (L, 3) leg start points.
+    Attributes (L = number of legs):
+        start: (L, 3) leg start points, ENU metres.
+        end: (L, 3) leg end points.
         unit_h: (L, 2) horizontal unit direction (east, north) of each leg.
         length_h: (L,) horizontal length of each leg (m); along-path distance is horizontal.
         course: (L,) course of each leg (rad, clockwise from north).
-        s0: (L,) along-path distance at the start of each leg (m).
-        total_m: total horizontal path length (m).
+        s0: (L,) along-path distance at the start of each leg, from its path's start (m).
+        last_leg: (L,) int index of the last leg of the path each leg belongs to. A stack of
+            several paths (`stack_paths`) is evaluated in one `guide` call with global leg indices.
+        total_m: (L,) total horizontal length of the path each leg belongs to (m).
     """
 
-    waypoints: np.ndarray
     start: np.ndarray
+    end: np.ndarray
     unit_h: np.ndarray
     length_h: np.ndarray
     course: np.ndarray
     s0: np.ndarray
-    total_m: float
+    last_leg: np.ndarray
+    total_m: np.ndarray
 
     @property
     def n_legs(self) -> int:
         return int(self.length_h.shape[0])
 
+    @property
+    def length_m(self) -> float:
+        """Total horizontal length (m) of a single path (the first one of a stack)."""
+        return float(self.total_m[0])
+
     def point_at(self, s: np.ndarray) -> np.ndarray:
-        """ENU points (..., 3) on the path at along-path distances s (...,) (m), clipped to it."""
-        s = np.clip(np.asarray(s, dtype=float), 0.0, self.total_m)
-        leg = np.clip(np.searchsorted(self.s0, s, side="right") - 1, 0, self.n_legs - 1)
+        """ENU points (..., 3) at along-path distances s (...,) (m) on a single path, clipped to it."""
+        n = int(self.last_leg[0]) + 1
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length_m)
+        leg = np.clip(np.searchsorted(self.s0[:n], s, side="right") - 1, 0, n - 1)
         frac = (s - self.s0[leg]) / self.length_h[leg]
-        a = self.waypoints[leg]
-        b = self.waypoints[leg + 1]
-        return a + (b - a) * frac[..., None]
+        return self.start[leg] + (self.end[leg] - self.start[leg]) * frac[..., None]
 
 
 def path_geometry(waypoints: np.ndarray) -> PathGeometry:
@@ -77,7 +84,24 @@ def path_geometry(waypoints: np.ndarray) -> PathGeometry:
     unit = d[:, :2] / length[:, None]
     course = np.arctan2(unit[:, 0], unit[:, 1])
     s0 = np.concatenate([[0.0], np.cumsum(length)[:-1]])
-    return PathGeometry(wp, wp[:-1].copy(), unit, length, course, s0, float(length.sum()))
+    n = length.shape[0]
+    return PathGeometry(wp[:-1].copy(), wp[1:].copy(), unit, length, course, s0,
+                        np.full(n, n - 1, dtype=np.int64), np.full(n, float(length.sum())))
+
+
+def stack_paths(paths: list[PathGeometry]) -> tuple[PathGeometry, np.ndarray]:
+    """Concatenate several single paths so that one `guide` call serves several vehicles.
+
+    Returns:
+        The stacked geometry and (P,) the global index of each path's first leg: a vehicle on
+        path p starts at leg `first[p]`.
+    """
+    first = np.cumsum([0] + [g.n_legs for g in paths[:-1]]).astype(np.int64)
+    cat = lambda name: np.concatenate([getattr(g, name) for g in paths])  # noqa: E731
+    geom = PathGeometry(cat("start"), cat("end"), cat("unit_h"), cat("length_h"), cat("course"),
+                        cat("s0"), np.concatenate([g.last_leg + f for g, f in zip(paths, first)]),
+                        cat("total_m"))
+    return geom, first
 
 
 @dataclass(frozen=True)
@@ -149,14 +173,13 @@ def guide(
     """
     pos = np.asarray(pos, dtype=float)
     leg = np.asarray(leg, dtype=np.int64).copy()
-    last = geom.n_legs - 1
     # Leg switching: advance while the vehicle is past the end plane of its leg. A vehicle
     # can cross at most a few short legs between two calls, so a short loop suffices.
     for _ in range(geom.n_legs):
         rel = pos[:, :2] - geom.start[leg, :2]
         along = np.einsum("ij,ij->i", rel, geom.unit_h[leg])
         passed = along >= geom.length_h[leg]
-        advance = passed & (leg < last)
+        advance = passed & (leg < geom.last_leg[leg])
         if not advance.any():
             break
         leg = leg + advance
@@ -165,7 +188,7 @@ def guide(
     along = rel[:, 0] * u[:, 0] + rel[:, 1] * u[:, 1]
     # right-hand normal of (sin c, cos c) in (east, north) is (cos c, -sin c) = (u_n, -u_e)
     cross = rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0]
-    arrived = (leg == last) & (along >= geom.length_h[leg])
+    arrived = (leg == geom.last_leg[leg]) & (along >= geom.length_h[leg])
     chi_leg = geom.course[leg]
     course = wrap_pi(chi_leg - chi_inf * (2.0 / np.pi) * np.arctan(k_path * cross))
     if wind_en is None:
@@ -173,8 +196,8 @@ def guide(
     else:
         heading = crab_heading(course, np.asarray(airspeed, dtype=float), wind_en)
     frac = np.clip(along / geom.length_h[leg], 0.0, 1.0)
-    z0 = geom.waypoints[leg, 2]
-    z1 = geom.waypoints[leg + 1, 2]
+    z0 = geom.start[leg, 2]
+    z1 = geom.end[leg, 2]
     altitude = z0 + frac * (z1 - z0)
     s = geom.s0[leg] + np.clip(along, 0.0, geom.length_h[leg])
     return GuidanceCommand(heading, course, altitude, leg, s, cross, arrived)
