@@ -73,6 +73,82 @@ def check(scenarios: List[Path] = typer.Argument(..., help="Scenario files (or l
     _guarded(body)
 
 
+def _load(scenario: str, seed: Optional[int]):
+    from testbed.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    if seed is not None and seed < 0:
+        raise InputError(f"expected a seed >= 0, got {seed}", key="--seed")
+    return sc, (sc.seed if seed is None else seed)
+
+
+def _progress_bar(label: str, total_s: float):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    progress = Progress(TextColumn(label), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+                        TimeRemainingColumn(), console=err_console, transient=True,
+                        disable=not err_console.is_terminal)
+    task = progress.add_task(label, total=total_s)
+    return progress, (lambda t: progress.update(task, completed=t))
+
+
+def _print_summary(metrics: dict) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"{metrics['scenario']} seed {metrics['seed']} ({metrics['status']})")
+    for col in ("pair", "min separation (m)", "at (s)"):
+        table.add_column(col)
+    for p in metrics["pairs"]:
+        table.add_row(f"{p['a']}-{p['b']}", "-" if p["min_separation_m"] is None else f"{p['min_separation_m']:.1f}",
+                      "-" if p["at_s"] is None else f"{p['at_s']:.1f}")
+    console.print(table)
+    arrivals = ", ".join(f"{u['id']} {u['arrival_s']:.1f} s" if u["arrival_s"] is not None else f"{u['id']} not arrived"
+                         for u in metrics["uavs"])
+    console.print(f"arrivals: {arrivals}", highlight=False)
+    console.print(f"threshold {metrics['minimum_separation_m']:g} m, min separation "
+                  f"{metrics['min_separation_m']} m, losses of separation: {metrics['los_events']}; "
+                  f"simulated {metrics['sim_time_s']:g} s in {metrics['wall_time_s']:.1f} s", highlight=False)
+    if metrics.get("rrd"):
+        console.print(f"recording: {metrics['rrd']}  (testbed show {metrics['rrd']})", highlight=False)
+
+
+@app.command()
+def fly(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="Scenario file or library name."),
+        seed: Optional[int] = typer.Option(None, "--seed", help="Run seed (default: the scenario's)."),
+        out: Path = typer.Option(Path("runs"), "--out", help="Output folder."),
+        no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write a Rerun recording.")) -> None:
+    """Truth only: the JSBSim aircraft under their autopilots, no prediction or planning."""
+    from testbed.fly import fly as fly_run
+
+    def body() -> int:
+        sc, s = _load(scenario, seed)
+        progress, update = _progress_bar(f"flying {sc.name}", sc.duration_s)
+        with progress:
+            metrics = fly_run(sc, s, out, rrd=not no_rrd, progress=update)
+        _print_summary(metrics)
+        console.print(f"metrics: {out / f'{sc.name}-s{s}.json'}", highlight=False)
+        return EXIT_LOS if metrics["los_events"] > 0 else EXIT_OK
+
+    _guarded(body)
+
+
+@app.command()
+def show(file: Path = typer.Argument(..., help="A .rrd recording.")) -> None:
+    """Open a saved run in the Rerun viewer."""
+    import shutil
+    import subprocess
+
+    def body() -> int:
+        if not file.is_file():
+            raise InputError("no such recording", file=str(file))
+        exe = shutil.which("rerun")
+        if exe is None:
+            raise InputError("the Rerun viewer (`rerun`, shipped with rerun-sdk) is not on PATH", file=str(file))
+        return subprocess.call([exe, str(file)])
+
+    _guarded(body)
+
+
 def main() -> None:
     """Console-script entry point."""
     app()

@@ -1,0 +1,169 @@
+"""The truth fleet: one JSBSim FDM per UAV in one process, under the shared waypoint guidance.
+
+Python evaluates the guidance law (`testbed.guidance.guide`, vectorised over all flying UAVs)
+at `guidance_hz`, writes the autopilot set-points, then steps each FDM for a block of JSBSim
+steps; the inner loops run inside JSBSim (the aircraft's systems XML).
+
+A UAV appears at its first waypoint at its `start_s`, heading for the second waypoint at its
+initial speed; when it crosses the end plane of its last leg it has arrived and leaves the
+simulation (it is no longer stepped nor checked for separation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from testbed.guidance import GuidanceCommand, guide, path_geometry, stack_paths
+from testbed.profile import SpeedProfile
+from testbed.scenario import Scenario
+from testbed.sim.fdm import FdmState, UavFdm
+
+DEFAULT_DT_S = 1.0 / 100.0
+DEFAULT_GUIDANCE_HZ = 10.0
+
+
+def seed_streams(seed: int) -> dict[str, np.random.SeedSequence]:
+    """Independent seed streams of a run, derived from its one seed.
+
+    The names are fixed so that adding a component never changes another's stream.
+    """
+    names = ("turbulence", "sensors", "predictor", "planner")
+    root = np.random.SeedSequence(int(seed))
+    return dict(zip(names, root.spawn(len(names))))
+
+
+@dataclass
+class TruthTrack:
+    """The recorded truth of one UAV at the guidance rate (arrays built by `arrays`)."""
+
+    uav_id: str
+    t: list[float] = field(default_factory=list)
+    pos: list[np.ndarray] = field(default_factory=list)
+    vel: list[np.ndarray] = field(default_factory=list)
+    airspeed: list[float] = field(default_factory=list)
+    airspeed_cmd: list[float] = field(default_factory=list)
+    heading: list[float] = field(default_factory=list)
+    bank: list[float] = field(default_factory=list)
+    cross_track: list[float] = field(default_factory=list)
+    s: list[float] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The track as arrays: t (T,), pos (T, 3), vel (T, 3) and (T,) scalars."""
+        out = {k: np.asarray(getattr(self, k), dtype=float) for k in
+               ("t", "airspeed", "airspeed_cmd", "heading", "bank", "cross_track", "s")}
+        out["pos"] = np.asarray(self.pos, dtype=float).reshape(-1, 3)
+        out["vel"] = np.asarray(self.vel, dtype=float).reshape(-1, 3)
+        return out
+
+
+class Fleet:
+    """All UAVs of a scenario flown by JSBSim.
+
+    Args:
+        scenario: the validated scenario.
+        seed: the run's seed (turbulence seeds are derived from it, one per UAV).
+        dt_s: JSBSim integration step (s).
+        guidance_hz: rate of the guidance law and of the recorded truth (Hz); 1/dt_s must be a
+            whole multiple of it.
+    """
+
+    def __init__(self, scenario: Scenario, seed: int, dt_s: float = DEFAULT_DT_S,
+                 guidance_hz: float = DEFAULT_GUIDANCE_HZ):
+        steps = round(1.0 / (dt_s * guidance_hz))
+        if steps < 1 or abs(steps * dt_s * guidance_hz - 1.0) > 1e-9:
+            raise ValueError("1/dt_s must be a whole multiple of guidance_hz")
+        self.scenario = scenario
+        self.dt_s = dt_s
+        self.block_steps = steps
+        self.period_s = steps * dt_s
+        self.ids = [u.id for u in scenario.uavs]
+        self._uavs = {u.id: u for u in scenario.uavs}
+        self.geoms = {u.id: path_geometry(u.waypoints_array) for u in scenario.uavs}
+        self._stack, first = stack_paths([self.geoms[i] for i in self.ids])
+        self._leg = {i: int(f) for i, f in zip(self.ids, first)}
+        self.profiles: dict[str, SpeedProfile] = {
+            u.id: SpeedProfile.constant(u.nominal_speed_mps) for u in scenario.uavs}
+        turb = seed_streams(seed)["turbulence"].spawn(len(self.ids))
+        self._turb_seed = {i: int(ss.generate_state(1)[0] % 2**31) for i, ss in zip(self.ids, turb)}
+        origin = (scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.ground_m)
+        self._origin = origin
+        self.fdms: dict[str, UavFdm] = {}
+        self.state: dict[str, FdmState] = {}
+        self.command: dict[str, GuidanceCommand] = {}
+        self.arrival_s: dict[str, float | None] = {i: None for i in self.ids}
+        self.tracks = {i: TruthTrack(i) for i in self.ids}
+        self.t_s = 0.0
+        self._wind = np.asarray(scenario.environment.wind_mps, dtype=float)
+        self._spawn_due()
+
+    # --- queries ---------------------------------------------------------------------------
+
+    @property
+    def active(self) -> list[str]:
+        """Ids of the UAVs flying now, in scenario order."""
+        return [i for i in self.ids if i in self.fdms and self.arrival_s[i] is None]
+
+    @property
+    def finished(self) -> bool:
+        """True when every UAV has arrived."""
+        return all(a is not None for a in self.arrival_s.values())
+
+    def set_profile(self, uav_id: str, profile: SpeedProfile) -> None:
+        """Make UAV `uav_id` follow a new airspeed profile over its along-path distance."""
+        self.profiles[uav_id] = profile
+
+    # --- stepping --------------------------------------------------------------------------
+
+    def _spawn_due(self) -> None:
+        for uid in self.ids:
+            u = self._uavs[uid]
+            if uid in self.fdms or u.start_s > self.t_s + 1e-9:
+                continue
+            geom = self.geoms[uid]
+            fdm = UavFdm(u.aircraft, self._origin, dt_s=self.dt_s)
+            fdm.initialise(geom.start[0], float(geom.course[0]), u.initial_speed_mps,
+                           wind_enu_mps=tuple(self._wind), turbulence=self.scenario.environment.turbulence,
+                           seed=self._turb_seed[uid])
+            self.fdms[uid] = fdm
+            self.state[uid] = fdm.state()
+
+    def step(self) -> None:
+        """Advance the fleet by one guidance period: guidance, set-points, a block of steps."""
+        active = self.active
+        if active:
+            pos = np.array([self.state[i].pos_enu_m for i in active])
+            airspeed = np.array([self.state[i].airspeed_mps for i in active])
+            leg = np.array([self._leg[i] for i in active])
+            cmd = guide(self._stack, pos, leg, airspeed, self._wind[:2])
+            for k, uid in enumerate(active):
+                self._leg[uid] = int(cmd.leg[k])
+                st = self.state[uid]
+                self._record(uid, st, cmd, k)
+                if cmd.arrived[k]:
+                    self.arrival_s[uid] = self.t_s
+                    continue
+                v_cmd = float(self.profiles[uid].speed_at(cmd.s[k]))
+                self.fdms[uid].set_commands(float(cmd.heading[k]), float(cmd.altitude[k]), v_cmd)
+                self.fdms[uid].run(self.block_steps)
+                self.state[uid] = self.fdms[uid].state()
+        self.t_s = round(self.t_s + self.period_s, 9)
+        self._spawn_due()
+
+    def _record(self, uid: str, st: FdmState, cmd: GuidanceCommand, k: int) -> None:
+        tr = self.tracks[uid]
+        tr.t.append(self.t_s)
+        tr.pos.append(st.pos_enu_m)
+        tr.vel.append(st.vel_enu_mps)
+        tr.airspeed.append(st.airspeed_mps)
+        tr.airspeed_cmd.append(float(self.profiles[uid].speed_at(cmd.s[k])))
+        tr.heading.append(st.heading_rad)
+        tr.bank.append(st.bank_rad)
+        tr.cross_track.append(float(cmd.cross_track[k]))
+        tr.s.append(float(cmd.s[k]))
+
+    def run_until(self, t_end_s: float) -> None:
+        """Step until the simulation time reaches t_end_s (s) or every UAV has arrived."""
+        while self.t_s < t_end_s - 1e-9 and not self.finished:
+            self.step()
