@@ -1,0 +1,192 @@
+"""The velocity planner: Detection + vehicle states -> a verified speed profile per cooperative UAV.
+
+`plan` is the one entry point of the closed loop; the resolver (resolvers.py) decides how the
+profiles are found: "paper" (the default: search tree of section 4, then the QP of section 5),
+"fcfs" or "none". Whatever the resolver, an answer with status "ok" has passed `verify`: every
+returned profile re-timed with the exact kinematics (kinematics.profile_times) meets every
+ordering constraint of eq. 14 with the requested margin, its speed limits, its acceleration limit,
+and starts at the vehicle's current speed.
+
+Statuses:
+- "clear": the detection has no collision; the profiles are the ones given in `current` (the
+  plan being flown), or the nominal constant v_ref for vehicles without one;
+- "ok": the collisions are resolved and the profiles verified;
+- "infeasible": no combination of arrival orders could be flown within the limits and the budget.
+  The message names the zone and the vehicles of the (last) failure. Fallback profiles: the
+  best-effort first-come-first-served schedule: every cooperative vehicle of the problem keeps
+  its nominal speed, and each one that must yield slows down as much as its limits allow ahead
+  of the zone it cannot clear (within speed and acceleration limits, verified). This leaves the
+  most room the limits allow to the conflict that cannot be resolved; the loop flags the run;
+- "unresolved": only from the "none" resolver: a collision exists and it, by design, does nothing.
+
+Decisions (docs/planner.md): the margin of eq. 14 is a time margin (default 1 s) between one
+vehicle's exit of a zone and the next one's entry; the QP is kept only when it is solved, its cost
+is not above the tree's and it passes verification, otherwise the tree's schedule (fastest
+profiles of the chosen orders) is returned if it passes, and "infeasible" if nothing passes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from testbed.plan.kinematics import check_limits, model_to_profile, profile_times
+from testbed.plan.qp import QPSolver, solve_qp
+from testbed.plan.tree import Problem, build_problem, estimated_arrivals, first_orders, schedule, schedule_cost, search
+from testbed.plan.types import Detection, PlanResult, VehicleState
+from testbed.profile import SpeedProfile
+
+DEFAULT_MARGIN_S = 1.0
+DEFAULT_MAX_NODES = 2000
+DEFAULT_MAX_TIME_S = 1.0
+
+
+def nominal_profiles(states: dict[str, VehicleState], current: dict[str, SpeedProfile] | None = None) -> dict[str, SpeedProfile]:
+    """The profile being flown per cooperative vehicle: current[vid] if given, else constant v_ref."""
+    current = current or {}
+    return {
+        vid: current.get(vid, SpeedProfile.constant(st.v_ref))
+        for vid, st in sorted(states.items())
+        if st.cooperative
+    }
+
+
+def profiles_from_model(problem: Problem, p: dict[str, np.ndarray], states, current=None) -> dict[str, SpeedProfile]:
+    """Flown profiles of model slowness p; vehicles outside the problem keep their nominal profile."""
+    out = nominal_profiles(states, current)
+    for vid, m in problem.vehicles.items():
+        out[vid] = model_to_profile(m.s, p[vid], m.wind)
+    return out
+
+
+def verify(
+    problem: Problem,
+    profiles: dict[str, SpeedProfile],
+    orders: dict[int, tuple[str, ...]],
+    states: dict[str, VehicleState],
+    check_orders: bool = True,
+) -> list[str]:
+    """Check profiles with the exact kinematics; one line per violation, empty when all hold.
+
+    Checks, for every planned vehicle, its speed and acceleration limits over its planned span and
+    its start at the current speed; with check_orders, for every zone and consecutive pair (m, l)
+    of its order, exit time of m + problem.margin_s <= entry time of l (exact times; predicted
+    fixed times for non-cooperative vehicles).
+    """
+    out: list[str] = []
+    exact: dict[str, np.ndarray] = {}
+    for vid, m in problem.vehicles.items():
+        st = states[vid]
+        prof = profiles[vid]
+        for msg in check_limits(prof, float(m.s[0]), float(m.s[-1]), st.v_min, st.v_max, st.a_max, m.wind, v_now=m.v_now):
+            out.append(f"{vid}: {msg}")
+        exact[vid] = profile_times(prof, float(m.s[0]), m.s, m.wind)
+    if not check_orders:
+        return out
+    zones = {z.zone_id: z for z in problem.zones}
+    for zid in sorted(orders):
+        z = zones[zid]
+        o = orders[zid]
+        for a, b in zip(o[:-1], o[1:]):
+            pa, pb = z.passage(a), z.passage(b)
+            t_out = float(exact[a][pa.k_out]) if pa.cooperative else pa.t_out
+            t_in = float(exact[b][pb.k_in]) if pb.cooperative else pb.t_in
+            if t_out + problem.margin_s > t_in + 1e-9:
+                out.append(
+                    f"zone {zid}: {a} leaves at t+{t_out:.3f} s, {b} enters at t+{t_in:.3f} s "
+                    f"(margin {problem.margin_s} s)"
+                )
+    return out
+
+
+def fallback(problem: Problem, states, current=None) -> tuple[dict[str, SpeedProfile], dict[int, tuple[str, ...]]]:
+    """The documented fallback of an infeasible answer (module docstring): best-effort FCFS at v_ref."""
+    orders = first_orders(problem, estimated_arrivals(problem, "nominal"))
+    sc = schedule(problem, orders, base="nominal", best_effort=True)
+    return profiles_from_model(problem, sc.p, states, current), orders
+
+
+def infeasible_result(problem, states, current, message, nodes, resolver) -> PlanResult:
+    profiles, orders = fallback(problem, states, current)
+    bad = verify(problem, profiles, orders, states, check_orders=False)
+    if bad:  # the fallback is built within the limits; this would be a bug
+        raise AssertionError(f"fallback profile violates its limits: {bad[0]}")
+    return PlanResult("infeasible", profiles, orders, float("nan"), message, nodes, resolver)
+
+
+def resolve_paper(
+    detection: Detection,
+    states: dict[str, VehicleState],
+    t_now: float,
+    margin_s: float = DEFAULT_MARGIN_S,
+    max_nodes: int = DEFAULT_MAX_NODES,
+    max_time_s: float = DEFAULT_MAX_TIME_S,
+    current: dict[str, SpeedProfile] | None = None,
+    qp_solver: QPSolver | None = None,
+    **problem_kw,
+) -> PlanResult:
+    """The draft's method: tree over arrival orders (step A), then the stay-time QP (step B)."""
+    if not detection.has_collision:
+        return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "no collision", 0, "paper")
+    problem = build_problem(detection, states, t_now, margin_s, **problem_kw)
+    if not problem.zones:
+        return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "every collision is behind the vehicles", 0, "paper")
+    tree = search(problem, max_nodes=max_nodes, max_time_s=max_time_s, base="max")
+    if not tree.feasible:
+        return infeasible_result(problem, states, current, tree.message, tree.nodes, "paper")
+    tree_cost = schedule_cost(problem, tree.p)
+    qres = solve_qp(problem, tree.orders, tree.p, qp_solver)
+    candidates = []
+    if qres.solved and qres.cost <= tree_cost * (1.0 + 1e-9) + 1e-12:
+        candidates.append(("qp", qres.p, qres.cost))
+    note = "" if qres.solved else f"QP not solved ({qres.status}); "
+    if qres.solved and qres.cost > tree_cost * (1.0 + 1e-9) + 1e-12:
+        note = f"QP cost {qres.cost:.4g} above the tree's {tree_cost:.4g}; "
+    candidates.append(("tree", tree.p, tree_cost))
+    failures = []
+    for name, p, cost in candidates:
+        profiles = profiles_from_model(problem, p, states, current)
+        bad = verify(problem, profiles, tree.orders, states)
+        if not bad:
+            msg = f"{note}resolved by the {name} profile after {tree.nodes} tree node(s), J = {cost:.4g} s^2"
+            return PlanResult("ok", profiles, dict(tree.orders), float(cost), msg, tree.nodes, "paper")
+        failures.append(f"{name}: {bad[0]}")
+    return infeasible_result(
+        problem, states, current, "verification failed: " + "; ".join(failures), tree.nodes, "paper"
+    )
+
+
+def plan(
+    detection: Detection,
+    states: dict[str, VehicleState],
+    t_now: float,
+    margin_s: float = DEFAULT_MARGIN_S,
+    resolver: str = "paper",
+    max_nodes: int = DEFAULT_MAX_NODES,
+    max_time_s: float = DEFAULT_MAX_TIME_S,
+    current: dict[str, SpeedProfile] | None = None,
+    **kw,
+) -> PlanResult:
+    """Plan the speed profiles of the cooperative vehicles for one planning period.
+
+    Args:
+        detection: the detector's answer (zones, collisions, cell sequences).
+        states: VehicleState per vehicle id (every vehicle of a zone must have one).
+        t_now: current absolute time (s): the time of every state.
+        margin_s: time margin of eq. 14 (s): the next vehicle enters a zone at least this long
+            after the previous one has left it.
+        resolver: "paper" (default), "fcfs" or "none" (resolvers.RESOLVERS).
+        max_nodes, max_time_s: search budget (tree nodes, wall seconds).
+        current: the profiles being flown (returned unchanged on "clear"); default: constant v_ref.
+        kw: passed to tree.build_problem (segments_per_interval, cost_unit_m) and, for "paper",
+            qp_solver (a QPSolver with its own cache).
+
+    Returns:
+        PlanResult (statuses in the module docstring).
+
+    Raises:
+        InputError: unknown resolver, or a vehicle of a zone without a state.
+    """
+    from testbed.plan.resolvers import get_resolver
+
+    fn = get_resolver(resolver)
+    return fn(detection, states, t_now, margin_s=margin_s, max_nodes=max_nodes, max_time_s=max_time_s, current=current, **kw)

@@ -1,0 +1,248 @@
+"""Step B of the resolution (method.md section 5): the stay-time QP on OSQP.
+
+With the arrival orders fixed by the tree, minimise J = sum_i sum_k w_ik (t_ik - t_ik_ref)^2
+(eq. 11; w = cost_unit / d makes a cell-length segment count once, see tree.build_problem).
+
+Variables per cooperative vehicle: the ground slowness p_j = 1 / g_j at its K+1 knots and the
+stay time t_k of each of its K segments. Constraints:
+
+- stay time (eq. 12): t_k = d_k (p_k + p_{k+1}) / 2. The draft linearises t = d / v between a
+  chord and a tangent over [v_min, v_max]; in slowness the relation is linear, so the chord and the
+  tangent coincide and the stay time has no linearisation error (the planning model of
+  kinematics.py). This is where the implementation departs from the draft, on purpose: with the
+  draft's bounds the QP may claim a later arrival than the flown speeds give (up to ~25% of a
+  segment's time over [15, 40] m/s), which is exactly the failure the draft warns about.
+- speed limits: 1 / (v_max + w) <= p <= 1 / (v_min + w), p_0 = current slowness; and p >= the
+  tree's schedule (the QP only slows down further than step A: step A is the fastest profile
+  of the chosen orders, and this trust region is what makes the acceleration rows below exact
+  bounds);
+- acceleration (eq. 13): the model's exact limit |p_a - p_b| <= a_max d min(p_a, p_b)^3 is
+  replaced by its tangent at P = min of the tree's slowness on the segment:
+  |p_a - p_b| <= a_max d (P^3 + 3 P^2 (p_j - P)) for j = a and j = b. x^3 lies above its
+  tangent and p >= P in the trust region, so these rows imply the exact limit, and the tree's
+  schedule satisfies them;
+- ordering (eq. 14): for every zone and consecutive pair (m, l) of its order,
+  sum_{k < exit knot of m} t_mk + margin <= sum_{k < entry knot of l} t_lk, with fixed predicted
+  times in place of a non-cooperative vehicle's sum.
+
+The sparse problem is built once per problem shape (knot counts, order rows) and kept in a cache;
+a later problem of the same shape only updates the vectors and the matrix values and is
+warm-started (primal: the tree's schedule, which is feasible; dual: the previous solve).
+OSQP runs with eps_abs = eps_rel = 1e-6 and polishing; any status other than "solved" is
+reported as not solved and its x is never used.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from testbed.plan.kinematics import model_segment_times
+from testbed.plan.tree import Problem, schedule_cost
+
+EPS = 1e-6
+MAX_ITER = 20000
+_CACHE_SIZE = 16
+
+
+@dataclass(frozen=True)
+class QPResult:
+    """Step B's answer: solved is True only on OSQP's 'solved' status.
+
+    Attributes:
+        p: slowness per knot per vehicle (the tree's when not solved). cost: J of p (s^2).
+        status: OSQP's status text. iters: ADMM iterations. solve_ms: wall time of setup+solve.
+        warm: True when a cached solver of the same shape was reused.
+    """
+
+    solved: bool
+    status: str
+    p: dict[str, np.ndarray]
+    cost: float
+    iters: int
+    solve_ms: float
+    warm: bool
+
+
+class _Layout:
+    def __init__(self, problem: Problem):
+        self.ids = sorted(problem.vehicles)
+        self.p_off: dict[str, int] = {}
+        self.t_off: dict[str, int] = {}
+        n = 0
+        for vid in self.ids:
+            K = problem.vehicles[vid].K
+            self.p_off[vid] = n
+            n += K + 1
+            self.t_off[vid] = n
+            n += K
+        self.n = n
+
+
+def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]):
+    """(a, b, passage_a, passage_b) for every consecutive pair of every ordered zone."""
+    zones = {z.zone_id: z for z in problem.zones}
+    rows = []
+    for zid in sorted(orders):
+        z = zones[zid]
+        o = orders[zid]
+        for a, b in zip(o[:-1], o[1:]):
+            pa, pb = z.passage(a), z.passage(b)
+            if pa.cooperative or pb.cooperative:
+                rows.append((a, b, pa, pb))
+    return rows
+
+
+def _build(problem: Problem, orders, p_tree):
+    lay = _Layout(problem)
+    rr, cc, vv, lo, hi = [], [], [], [], []
+    r = 0
+    Pdiag = np.zeros(lay.n)
+    q = np.zeros(lay.n)
+    for vid in lay.ids:
+        m = problem.vehicles[vid]
+        po, to = lay.p_off[vid], lay.t_off[vid]
+        K = m.K
+        d = np.diff(m.s)
+        # stay times: t_k - d/2 p_k - d/2 p_{k+1} = 0
+        for k in range(K):
+            rr += [r, r, r]
+            cc += [to + k, po + k, po + k + 1]
+            vv += [1.0, -0.5 * d[k], -0.5 * d[k]]
+            lo.append(0.0)
+            hi.append(0.0)
+            r += 1
+        # slowness bounds (trust region: not faster than the tree)
+        ph = p_tree[vid]
+        for j in range(K + 1):
+            rr.append(r)
+            cc.append(po + j)
+            vv.append(1.0)
+            if j == 0:
+                lo.append(m.p0)
+                hi.append(m.p0)
+            else:
+                lo.append(max(m.p_lo, float(ph[j])))
+                hi.append(m.p_hi)
+            r += 1
+        # acceleration: sigma (p_a - p_b) - 3 c P^2 p_j <= -2 c P^3, j in {a, b}
+        for k in range(K):
+            P = min(float(ph[k]), float(ph[k + 1]))
+            c = float(m.c[k])
+            for sgn in (1.0, -1.0):
+                for j in (k, k + 1):
+                    ca = sgn - (3.0 * c * P * P if j == k else 0.0)
+                    cb = -sgn - (3.0 * c * P * P if j == k + 1 else 0.0)
+                    rr += [r, r]
+                    cc += [po + k, po + k + 1]
+                    vv += [ca, cb]
+                    lo.append(-np.inf)
+                    hi.append(-2.0 * c * P**3)
+                    r += 1
+        Pdiag[to : to + K] = 2.0 * m.weight
+        q[to : to + K] = -2.0 * m.weight * m.t_ref
+    margin = problem.plan_margin_s
+    shape_rows = []
+    for a, b, pa, pb in _order_rows(problem, orders):
+        # sum_a t (exit of a) - sum_b t (entry of b) <= -margin  (with fixed times moved right)
+        bound = -margin
+        n_terms = 0
+        if pa.cooperative:
+            for k in range(pa.k_out):
+                rr.append(r)
+                cc.append(lay.t_off[a] + k)
+                vv.append(1.0)
+                n_terms += 1
+        else:
+            bound -= pa.t_out
+        if pb.cooperative:
+            for k in range(pb.k_in):
+                rr.append(r)
+                cc.append(lay.t_off[b] + k)
+                vv.append(-1.0)
+                n_terms += 1
+        else:
+            bound += pb.t_in
+        shape_rows.append((a, b, pa.k_out, pb.k_in))
+        if n_terms == 0:
+            # a cooperative vehicle whose zone knot is knot 0: constraint on constants only
+            rr.append(r)
+            cc.append(0)
+            vv.append(0.0)
+        lo.append(-np.inf)
+        hi.append(bound)
+        r += 1
+    A = sp.csc_matrix((vv, (rr, cc)), shape=(r, lay.n))
+    A.sum_duplicates()
+    A.sort_indices()
+    Pm = sp.csc_matrix(sp.diags(np.maximum(Pdiag, 0.0)))
+    # keep structurally the full diagonal so that Px has a fixed length
+    Pm = sp.csc_matrix((np.maximum(Pdiag, 0.0), (np.arange(lay.n), np.arange(lay.n))), shape=(lay.n, lay.n))
+    key = (tuple((vid, problem.vehicles[vid].K) for vid in lay.ids), tuple(shape_rows))
+    x0 = np.zeros(lay.n)
+    for vid in lay.ids:
+        m = problem.vehicles[vid]
+        x0[lay.p_off[vid] : lay.p_off[vid] + m.K + 1] = p_tree[vid]
+        x0[lay.t_off[vid] : lay.t_off[vid] + m.K] = model_segment_times(m.s, p_tree[vid])
+    return lay, key, Pm, q, A, np.asarray(lo), np.asarray(hi), x0
+
+
+class QPSolver:
+    """The stay-time QP with a cache of OSQP solvers keyed by problem shape (see module docstring)."""
+
+    def __init__(self, cache_size: int = _CACHE_SIZE):
+        self._cache: dict = {}
+        self._cache_size = cache_size
+
+    def solve(self, problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray]) -> QPResult:
+        """Minimise J under the orders, starting from the tree's schedule p_tree (slowness per knot)."""
+        t0 = time.perf_counter()
+        lay, key, Pm, q, A, lo, hi, x0 = _build(problem, orders, p_tree)
+        entry = self._cache.get(key)
+        warm = False
+        if entry is not None and np.array_equal(entry["indices"], A.indices) and np.array_equal(entry["indptr"], A.indptr):
+            solver = entry["solver"]
+            solver.update(q=q, l=lo, u=hi, Px=Pm.data, Ax=A.data)
+            solver.warm_start(x=x0, y=entry["y"])
+            warm = True
+        else:
+            solver = osqp.OSQP()
+            solver.setup(
+                Pm, q, A, lo, hi,
+                eps_abs=EPS, eps_rel=EPS, polish=True, verbose=False, max_iter=MAX_ITER,
+            )
+            solver.warm_start(x=x0)
+            if len(self._cache) >= self._cache_size:
+                self._cache.pop(next(iter(self._cache)))
+            entry = {"solver": solver, "indices": A.indices.copy(), "indptr": A.indptr.copy(), "y": None}
+            self._cache[key] = entry
+        res = solver.solve(raise_error=False)
+        status = str(res.info.status)
+        solved = int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
+        ms = (time.perf_counter() - t0) * 1e3
+        if not solved:
+            return QPResult(False, status, dict(p_tree), schedule_cost(problem, p_tree), int(res.info.iter), ms, warm)
+        entry["y"] = np.array(res.y, copy=True)
+        x = np.asarray(res.x)
+        p = {}
+        for vid in lay.ids:
+            m = problem.vehicles[vid]
+            pv = x[lay.p_off[vid] : lay.p_off[vid] + m.K + 1].copy()
+            # remove the solver's 1e-6 round-off on the bounds; acceleration and ordering keep
+            # their own safety (ACCEL_SAFETY, TIME_PAD_S) and are verified exactly afterwards
+            pv = np.clip(pv, np.maximum(m.p_lo, p_tree[vid]), m.p_hi)
+            pv[0] = m.p0
+            p[vid] = pv
+        return QPResult(True, status, p, schedule_cost(problem, p), int(res.info.iter), ms, warm)
+
+
+_DEFAULT = QPSolver()
+
+
+def solve_qp(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray], solver: QPSolver | None = None) -> QPResult:
+    """Solve the stay-time QP with the module's shared solver cache (or `solver`)."""
+    return (solver or _DEFAULT).solve(problem, orders, p_tree)
