@@ -213,7 +213,7 @@ class QPSolver:
             solver = osqp.OSQP()
             solver.setup(
                 Pm, q, A, lo, hi,
-                eps_abs=EPS, eps_rel=EPS, polish=True, verbose=False, max_iter=MAX_ITER,
+                eps_abs=EPS, eps_rel=EPS, polishing=True, verbose=False, max_iter=MAX_ITER,
             )
             solver.warm_start(x=x0)
             if len(self._cache) >= self._cache_size:
@@ -221,6 +221,7 @@ class QPSolver:
             entry = {"solver": solver, "indices": A.indices.copy(), "indptr": A.indptr.copy(), "y": None}
             self._cache[key] = entry
         res = solver.solve(raise_error=False)
+        self.last_info = res.info
         status = str(res.info.status)
         solved = int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
         ms = (time.perf_counter() - t0) * 1e3

@@ -415,17 +415,6 @@ def schedule(
 # --- the search over combinations --------------------------------------------------------------------
 
 
-def _nth_permutation(items: tuple[str, ...], n: int) -> tuple[str, ...]:
-    """The n-th permutation of items in lexicographic order of positions (n = 0: items itself)."""
-    pool = list(items)
-    out = []
-    for i in range(len(pool), 0, -1):
-        f = math.factorial(i - 1)
-        k, n = divmod(n, f)
-        out.append(pool.pop(k))
-    return tuple(out)
-
-
 def estimated_arrivals(problem: Problem, base: str = "max") -> dict[int, dict[str, float]]:
     """Arrival (entry) time per zone and vehicle, relative to t_now: cooperative vehicles with no
     yielding under the base speed, non-cooperative ones as predicted."""
@@ -468,8 +457,102 @@ class TreeResult:
     message: str
 
 
+@dataclass(frozen=True)
+class _Bounds:
+    """Per vehicle and zone: earliest entry, latest possible entry, earliest exit, least occupancy (s)."""
+
+    e_min: float
+    e_max: float
+    x_min: float
+    occ_min: float
+
+
+def zone_bounds(problem: Problem, base: str = "max") -> dict[int, dict[str, _Bounds]]:
+    """Bounds used by the relaxation that prunes the tree (`_relaxed_ok`).
+
+    Cooperative vehicles: earliest entry and exit and the least occupancy come from the fastest
+    profile of the base speed (pointwise fastest, so its occupancy is the least), the latest entry
+    from braking at once to v_min. Non-cooperative vehicles: their fixed predicted times.
+    """
+    fast, slow = {}, {}
+    for vid, m in problem.vehicles.items():
+        r = reach(m)
+        fast[vid] = _VehicleSchedule(m, r, base_floor(m, base)).T
+        slow[vid] = _VehicleSchedule(m, r, np.full(m.K + 1, m.p_hi)).T
+    out = {}
+    for z in problem.zones:
+        b = {}
+        for p in z.passages:
+            if p.cooperative:
+                T, S = fast[p.vehicle], slow[p.vehicle]
+                b[p.vehicle] = _Bounds(float(T[p.k_in]), float(S[p.k_in]), float(T[p.k_out]), float(T[p.k_out] - T[p.k_in]))
+            else:
+                b[p.vehicle] = _Bounds(p.t_in, p.t_in, p.t_out, p.t_out - p.t_in)
+        out[z.zone_id] = b
+    return out
+
+
+def _relaxed_ok(prefix: list[str], bounds: dict[str, _Bounds], margin: float, coop: dict[str, bool]) -> bool:
+    """Necessary condition for an order prefix of one zone, ignoring the other zones.
+
+    The k-th vehicle cannot enter before the (k-1)-th has left plus the margin, nor leave before
+    its entry plus its least occupancy: these lower bounds must stay below each vehicle's latest
+    possible entry (fixed entry for a non-cooperative one). Adding vehicles or zones only delays,
+    so a prefix that fails here fails in every completion and every combination.
+    """
+    exit_prev = -np.inf
+    for v in prefix:
+        b = bounds[v]
+        entry = max(b.e_min, exit_prev + margin)
+        if entry > b.e_max + 1e-9:
+            return False
+        exit_prev = b.x_min if not coop[v] else max(b.x_min, entry + b.occ_min)
+    return True
+
+
+class _ZoneOrders:
+    """The orders of one zone that pass the relaxation, in lexicographic order of the first order
+    (so the later vehicles are reordered first), generated lazily by a depth-first search that
+    prunes failing prefixes."""
+
+    def __init__(self, z: ZoneProblem, first: tuple[str, ...], bounds: dict[str, _Bounds], margin: float):
+        self.items: list[tuple[str, ...]] = []
+        self.done = False
+        coop = {p.vehicle: p.cooperative for p in z.passages}
+        self._gen = self._dfs(list(first), [], bounds, margin, coop, z)
+        self.pruned = 0
+
+    def _dfs(self, rest, prefix, bounds, margin, coop, z):
+        if not rest:
+            yield tuple(prefix)
+            return
+        for i, v in enumerate(rest):
+            cand = prefix + [v]
+            if not _relaxed_ok(cand, bounds, margin, coop) or not _order_allowed_prefix(z, cand):
+                self.pruned += 1
+                continue
+            yield from self._dfs(rest[:i] + rest[i + 1 :], cand, bounds, margin, coop, z)
+
+    def get(self, i: int) -> tuple[str, ...] | None:
+        while len(self.items) <= i and not self.done:
+            try:
+                self.items.append(next(self._gen))
+            except StopIteration:
+                self.done = True
+        return self.items[i] if i < len(self.items) else None
+
+
+def _order_allowed_prefix(z: ZoneProblem, order: list[str]) -> bool:
+    return _order_allowed(z, tuple(order))
+
+
 def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, base: str = "max") -> TreeResult:
     """Explore combinations of arrival orders (see module docstring) until one is feasible.
+
+    Each zone's orders are enumerated by a depth-first search over order prefixes, pruned by a
+    one-zone relaxation (`_relaxed_ok`, a necessary condition, so no feasible order is lost);
+    combinations of zones are visited like an odometer whose fastest digit is the zone with the
+    highest T = mu - sigma. Each combination that survives is one node: a full schedule.
 
     Args:
         problem: from build_problem.
@@ -483,28 +566,31 @@ def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, bas
     if not problem.zones:
         sc = schedule(problem, {}, base)
         return TreeResult(True, {}, sc.p, 1, None, False, "no zones")
+    bounds = zone_bounds(problem, base)
     # zones with the highest T = mu - sigma are permuted first: they are the fastest digits
     digits = sorted(problem.zones, key=lambda z: (-z.priority, z.zone_id))
-    sizes = [math.factorial(len(z.passages)) for z in digits]
+    lists = [_ZoneOrders(z, first[z.zone_id], bounds[z.zone_id], problem.plan_margin_s) for z in digits]
+    for z, lst in zip(digits, lists):
+        if lst.get(0) is None:
+            f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages), "no order of this zone fits the speed limits (relaxation)")
+            return _infeasible(problem, first, base, 0, f, False)
     index = [0] * len(digits)
     nodes = 0
     last_fail: Failure | None = None
-    zmap = {z.zone_id: z for z in problem.zones}
     while True:
-        orders = {z.zone_id: _nth_permutation(first[z.zone_id], i) for z, i in zip(digits, index)}
-        if all(_order_allowed(zmap[zid], o) for zid, o in orders.items()):
-            if nodes >= max_nodes or time.perf_counter() - t0 > max_time_s:
-                return _infeasible(problem, first, base, nodes, last_fail, True)
-            nodes += 1
-            sc = schedule(problem, orders, base)
-            if sc.failure is None:
-                return TreeResult(True, orders, sc.p, nodes, None, False, f"feasible after {nodes} node(s)")
-            last_fail = sc.failure
+        if nodes >= max_nodes or time.perf_counter() - t0 > max_time_s:
+            return _infeasible(problem, first, base, nodes, last_fail, True)
+        orders = {z.zone_id: lst.get(i) for z, lst, i in zip(digits, lists, index)}
+        nodes += 1
+        sc = schedule(problem, orders, base)
+        if sc.failure is None:
+            return TreeResult(True, orders, sc.p, nodes, None, False, f"feasible after {nodes} node(s)")
+        last_fail = sc.failure
         # odometer increment
         k = 0
         while k < len(digits):
             index[k] += 1
-            if index[k] < sizes[k]:
+            if lists[k].get(index[k]) is not None:
                 break
             index[k] = 0
             k += 1

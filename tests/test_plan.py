@@ -1,0 +1,410 @@
+"""Tests of the velocity planner (kinematics, tree, QP, planner, resolvers) on hand-built and detected encounters."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from testbed.errors import InputError
+from testbed.plan.detect import detect
+from testbed.plan.kinematics import (
+    accel_step,
+    check_limits,
+    decel_reach,
+    model_arrival_times,
+    model_to_profile,
+    peak_acceleration,
+    profile_times,
+)
+from testbed.plan.planner import plan
+from testbed.plan.qp import QPSolver
+from testbed.plan.resolvers import RESOLVERS, get_resolver
+from testbed.plan.tree import build_problem, schedule_cost, search
+from testbed.plan.types import Collision, ConflictZone, Detection, Trajectory, VehicleState, ZoneVisit
+from testbed.profile import SpeedProfile
+
+# --- builders shared with test_plan_property.py -------------------------------------------------
+
+
+def hand_zone(zid, visits, collision=True):
+    """A ConflictZone from (vehicle, s_in, s_out, t_in, t_out) tuples."""
+    zv = tuple(ZoneVisit(v, 0, 0, float(ti), float(to), float(si), float(so)) for v, si, so, ti, to in sorted(visits))
+    t = np.array([v.t_in for v in zv])
+    return ConflictZone(zid, zv, np.zeros((0, 3), int), float(t.mean()), float(t.std()), 3.0, collision)
+
+
+def hand_detection(zones):
+    coll = []
+    for z in zones:
+        if z.collision:
+            vs = z.visits
+            for i in range(len(vs)):
+                for j in range(i + 1, len(vs)):
+                    a, b = vs[i], vs[j]
+                    if a.t_in < b.t_out and b.t_in < a.t_out:
+                        coll.append(Collision(z.zone_id, a.vehicle, b.vehicle, max(a.t_in, b.t_in), min(a.t_out, b.t_out)))
+    return Detection({}, tuple(zones), tuple(coll))
+
+
+def straight_encounter(specs, t_now=0.0, horizon_s=40.0, cell_m=10.0, safety_cells=2, spread_m=10.0,
+                       wind=(0.0, 0.0), margin_s=1.0, altitude_m=100.0):
+    """Constant-speed predictions of straight paths through the real detector.
+
+    specs: dicts with id, start (x, y), goal (x, y), and optional s (current along-path
+    distance), v (current airspeed), v_min, v_max, v_ref, a_max, coop.
+    Returns (detection, states).
+    """
+    trajs, states = [], {}
+    for sp in specs:
+        a = np.array(sp["start"], float)
+        b = np.array(sp["goal"], float)
+        L = float(np.linalg.norm(b - a))
+        u = (b - a) / L
+        w_along = float(np.dot(u, wind))
+        v = sp.get("v", 15.0)
+        s0 = sp.get("s", 0.0)
+        g = v + w_along
+        t = t_now + np.arange(0.0, horizon_s + 1e-9, 1.0)
+        s = np.minimum(s0 + g * (t - t_now), L)
+        xy = a[None, :] + s[:, None] * u[None, :]
+        pos = np.column_stack((xy, np.full(t.size, altitude_m)))
+        coop = sp.get("coop", True)
+        trajs.append(Trajectory(sp["id"], t, pos, s, np.full(t.size, spread_m), sp.get("v_min", 15.0), sp.get("v_max", 40.0), coop))
+        states[sp["id"]] = VehicleState(
+            sp["id"], s0, v, sp.get("v_min", 15.0), sp.get("v_max", 40.0), sp.get("a_max", 2.0),
+            sp.get("v_ref", v), L, coop, w_along,
+        )
+    return detect(trajs, cell_m, safety_cells, mode="paper", time_margin_s=margin_s), states
+
+
+def exact_order_violations(detection, states, res, margin_s):
+    """Independent check of a PlanResult with the exact kinematics: list of violated pairs/limits."""
+    bad = []
+    zones = {z.zone_id: z for z in detection.zones}
+    def times(vid, s_pts):
+        st = states[vid]
+        return profile_times(res.profiles[vid], st.s_m, np.maximum(s_pts, st.s_m), st.wind_along_mps)
+    for zid, order in res.orders.items():
+        z = zones[zid]
+        for a, b in zip(order[:-1], order[1:]):
+            va, vb = z.visit(a), z.visit(b)
+            ta = times(a, [va.s_out])[0] + t_now_of(res) if states[a].cooperative else va.t_out
+            tb = times(b, [vb.s_in])[0] + t_now_of(res) if states[b].cooperative else vb.t_in
+            if ta + margin_s > tb + 1e-9:
+                bad.append((zid, a, b, ta, tb))
+    for vid, st in states.items():
+        if not st.cooperative:
+            continue
+        prof = res.profiles[vid]
+        end = float(max(prof.s_m[-1], st.s_m + 1.0))
+        if not (np.all(prof.v_mps >= st.v_min - 1e-9) and np.all(prof.v_mps <= st.v_max + 1e-9)):
+            bad.append((vid, "speed"))
+        if peak_acceleration(prof, st.s_m, end, st.wind_along_mps) > st.a_max * (1 + 1e-9):
+            bad.append((vid, "accel"))
+    return bad
+
+
+_T_NOW = {}
+
+
+def t_now_of(res):
+    return _T_NOW.get(id(res), 0.0)
+
+
+def plan_at(detection, states, t_now, **kw):
+    res = plan(detection, states, t_now, **kw)
+    _T_NOW[id(res)] = t_now
+    return res
+
+
+def table1(t_now=3.0, horizon_s=50.0, v_min=15.0):
+    """The draft's Table I scenario, predicted at t_now at the initial speed 15 m/s, wind (1, 1)."""
+    wind = (1.0, 1.0)
+    specs = [
+        dict(id="UAV1", start=(-500, 0), goal=(500, 0), v_max=40.0),
+        dict(id="UAV2", start=(0, -500), goal=(0, 500), v_max=20.0),
+        dict(id="UAV3", start=(-500, 300), goal=(500, 300), v_max=40.0),
+    ]
+    for sp in specs:
+        sp["s"] = 16.0 * t_now  # 15 m/s airspeed + 1 m/s wind along each path
+        sp["v"] = 15.0
+        sp["v_ref"] = 15.0
+        sp["v_min"] = v_min
+    return straight_encounter(specs, t_now=t_now, horizon_s=horizon_s, spread_m=15.0, wind=wind)
+
+
+def ring(n, radius_m=800.0, v=25.0, v_min=15.0, v_max=40.0, horizon_s=40.0, cell_m=10.0, spread_m=5.0, safety_cells=2):
+    """n UAVs on a circle flying through its centre to the opposite side (the ring_N scenarios).
+
+    Their start points cover half the circle (180/n degrees apart), so no two fly one line in
+    opposite directions; all reach the centre together at radius / v.
+    """
+    specs = []
+    for i in range(n):
+        ang = -math.pi / 2 - math.pi * i / n
+        a = (radius_m * math.cos(ang), radius_m * math.sin(ang))
+        specs.append(dict(id=f"R{i}", start=a, goal=(-a[0], -a[1]), v=v, v_ref=v, v_min=v_min, v_max=v_max))
+    return straight_encounter(specs, horizon_s=horizon_s, cell_m=cell_m, spread_m=spread_m, safety_cells=safety_cells)
+
+
+def two_crossing(v=20.0, v_min=15.0, v_max=30.0):
+    """Two UAVs whose straight paths cross at right angles at the same time (hand-built zone)."""
+    z = hand_zone(0, [("A", 450, 550, 22.5, 27.5), ("B", 450, 550, 22.5, 27.5)])
+    det = hand_detection([z])
+    st = {vid: VehicleState(vid, 0.0, v, v_min, v_max, 2.0, v, 1000.0) for vid in "AB"}
+    return det, st
+
+
+# --- kinematics ------------------------------------------------------------------------------------
+
+
+def test_profile_times_constant_speed_with_wind():
+    prof = SpeedProfile.constant(20.0)
+    t = profile_times(prof, 100.0, np.array([100.0, 200.0, 1100.0]), wind_along_mps=-2.0)
+    np.testing.assert_allclose(t, [0.0, 100.0 / 18.0, 1000.0 / 18.0], rtol=1e-12)
+
+
+def test_profile_times_ramp_matches_numerical_integration():
+    prof = SpeedProfile(np.array([0.0, 300.0, 500.0]), np.array([15.0, 35.0, 20.0]))
+    s = np.linspace(0.0, 700.0, 700001)
+    g = prof.speed_at(s) + 1.5
+    num = np.concatenate(([0.0], np.cumsum(np.diff(s) * 0.5 * (1 / g[:-1] + 1 / g[1:]))))
+    q = np.array([150.0, 300.0, 420.0, 700.0])
+    np.testing.assert_allclose(profile_times(prof, 0.0, q, 1.5), np.interp(q, s, num), rtol=1e-8)
+
+
+def test_peak_acceleration_is_at_the_fast_end():
+    prof = SpeedProfile(np.array([0.0, 100.0]), np.array([20.0, 30.0]))
+    # a = g dv/ds: largest at 30 m/s (+1 wind): 31 * 10 / 100
+    assert peak_acceleration(prof, 0.0, 100.0, 1.0) == pytest.approx(3.1)
+    assert check_limits(prof, 0.0, 100.0, 15.0, 40.0, 3.2, 1.0) == []
+    assert any("acceleration" in m for m in check_limits(prof, 0.0, 100.0, 15.0, 40.0, 3.0, 1.0))
+    assert any("speed" in m for m in check_limits(prof, 0.0, 100.0, 15.0, 25.0, 5.0, 1.0))
+    assert any("starts" in m for m in check_limits(prof, 0.0, 100.0, 15.0, 40.0, 5.0, 1.0, v_now=25.0))
+
+
+def test_accel_step_and_decel_reach_meet_the_model_limit():
+    for p in (1 / 40.0, 1 / 25.0, 1 / 15.0):
+        for c in (0.5, 20.0, 400.0):
+            x = accel_step(p, c)
+            assert x <= p
+            assert p - x == pytest.approx(c * x**3, rel=1e-10)
+            y = decel_reach(p, c)
+            assert y - p == pytest.approx(c * p**3, rel=1e-12)
+
+
+def test_model_profile_is_never_slower_and_never_accelerates_more():
+    s = np.array([0.0, 50.0, 120.0, 300.0])
+    g = np.array([16.0, 21.0, 28.0, 17.0])
+    p = 1.0 / g
+    prof = model_to_profile(s, p, 1.0)
+    t_model = model_arrival_times(s, p)
+    t_exact = profile_times(prof, 0.0, s, 1.0)
+    assert np.all(t_exact <= t_model + 1e-12)
+    np.testing.assert_allclose(t_exact, t_model, rtol=2e-3)
+    # model peak acceleration per segment |p'| / min(p)^3
+    a_model = np.max(np.abs(np.diff(p)) / np.diff(s) / np.minimum(p[:-1], p[1:]) ** 3)
+    assert peak_acceleration(prof, 0.0, 300.0, 1.0) <= a_model * (1 + 1e-12)
+
+
+# --- planner on hand-built detections -----------------------------------------------------------
+
+
+def test_two_uav_crossing_resolved_and_verified():
+    det, st = two_crossing()
+    res = plan_at(det, st, 0.0)
+    assert res.status == "ok", res.message
+    assert set(res.profiles) == {"A", "B"}
+    assert res.orders[0] in (("A", "B"), ("B", "A"))
+    assert exact_order_violations(det, st, res, 1.0) == []
+    assert res.cost > 0.0
+    # without the plan they would be in the zone together
+    t_a = profile_times(SpeedProfile.constant(20.0), 0.0, np.array([450.0, 550.0]))
+    assert t_a[0] < t_a[1]  # (sanity of the builder: the nominal occupancies overlap)
+
+
+def test_no_collision_is_clear_and_keeps_current_profiles():
+    z = hand_zone(0, [("A", 450, 550, 22.5, 27.5), ("B", 450, 550, 40.0, 45.0)], collision=False)
+    det = hand_detection([z])
+    st = {vid: VehicleState(vid, 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0) for vid in "AB"}
+    cur = {"A": SpeedProfile(np.array([0.0, 10.0]), np.array([20.0, 21.0]))}
+    for name in RESOLVERS:
+        res = plan(det, st, 0.0, resolver=name, current=cur)
+        assert res.status == "clear"
+        assert res.profiles["A"] is cur["A"]
+        assert res.profiles["B"].is_constant and res.profiles["B"].v_mps[0] == 20.0
+
+
+def test_earliest_arrival_order_infeasible_tree_permutes():
+    # A reaches zone 0 first, but B must clear zone 1 at full speed before the intruder N
+    # arrives there; if B yields to A in zone 0 it is too late for zone 1, and waiting for N
+    # to pass zone 1 is beyond B's slowest speed.
+    z0 = hand_zone(0, [("A", 380, 480, 17.0, 22.0), ("B", 400, 500, 20.0, 25.0)])
+    z1 = hand_zone(1, [("B", 600, 650, 30.0, 32.5), ("N", 400, 450, 25.5, 300.0)])
+    det = hand_detection([z0, z1])
+    st = {
+        "A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
+        "B": VehicleState("B", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
+        "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
+    }
+    prob = build_problem(det, st, 0.0, 1.0)
+    tr = search(prob)
+    assert tr.feasible
+    assert tr.nodes > 1
+    assert tr.orders[0] == ("B", "A")
+    assert tr.orders[1] == ("B", "N")
+    res = plan_at(det, st, 0.0)
+    assert res.status == "ok", res.message
+    assert res.orders[0] == ("B", "A")
+    assert set(res.profiles) == {"A", "B"}
+    assert exact_order_violations(det, st, res, 1.0) == []
+
+
+def test_noncooperative_intruder_only_cooperative_changes():
+    z = hand_zone(0, [("A", 450, 550, 22.5, 27.5), ("N", 450, 550, 22.0, 27.0)])
+    det = hand_detection([z])
+    st = {
+        "A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
+        "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
+    }
+    res = plan_at(det, st, 0.0)
+    assert res.status == "ok", res.message
+    assert set(res.profiles) == {"A"}
+    assert exact_order_violations(det, st, res, 1.0) == []
+    # whichever order was chosen, N's predicted times were used unchanged
+    t = profile_times(res.profiles["A"], 0.0, np.array([450.0, 550.0]))
+    assert t[1] + 1.0 <= 22.0 or t[0] >= 27.0 + 1.0
+
+
+def test_intruder_that_no_speed_avoids_is_infeasible():
+    # N occupies the zone from 5 s to 120 s: A can neither clear it before nor wait for it
+    z = hand_zone(0, [("A", 450, 550, 22.5, 27.5), ("N", 100, 900, 5.0, 120.0)])
+    det = hand_detection([z])
+    st = {
+        "A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
+        "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
+    }
+    res = plan(det, st, 0.0)
+    assert res.status == "infeasible"
+    assert "zone 0" in res.message and "A" in res.message and "N" in res.message
+    # the fallback stays within the limits
+    assert check_limits(res.profiles["A"], 0.0, 1000.0, 15.0, 30.0, 2.0) == []
+
+
+def test_unknown_resolver_and_missing_state_raise_input_error():
+    det, st = two_crossing()
+    with pytest.raises(InputError):
+        get_resolver("nope")
+    with pytest.raises(InputError):
+        plan(det, st, 0.0, resolver="nope")
+    with pytest.raises(InputError):
+        plan(det, {"A": st["A"]}, 0.0)
+
+
+def test_none_resolver_reports_unresolved():
+    det, st = two_crossing()
+    res = plan(det, st, 0.0, resolver="none")
+    assert res.status == "unresolved"
+    assert all(p.is_constant and p.v_mps[0] == 20.0 for p in res.profiles.values())
+
+
+def test_fcfs_later_vehicle_yields_and_paper_costs_no_more():
+    det, st = two_crossing()
+    f = plan_at(det, st, 0.0, resolver="fcfs")
+    assert f.status == "ok", f.message
+    assert f.orders[0] == ("A", "B")  # tie on the predicted time: by id
+    assert f.profiles["A"].is_constant  # the first comer keeps its speed
+    assert exact_order_violations(det, st, f, 1.0) == []
+    p = plan_at(det, st, 0.0, resolver="paper")
+    assert p.cost <= f.cost + 1e-9
+
+
+def test_qp_cost_not_above_tree_and_warm_start_reuses_the_solver():
+    det, st = two_crossing()
+    solver = QPSolver()
+    prob = build_problem(det, st, 0.0, 1.0)
+    tr = search(prob)
+    r1 = solver.solve(prob, tr.orders, tr.p)
+    r2 = solver.solve(prob, tr.orders, tr.p)
+    assert r1.solved and r2.solved and not r1.warm and r2.warm
+    assert r1.cost <= schedule_cost(prob, tr.p) + 1e-9
+    assert r2.cost == pytest.approx(r1.cost, rel=1e-5)  # OSQP eps 1e-6
+    # a replan one second later, same zones ahead: same shape, warm start
+    st2 = {v: VehicleState(v, 20.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0) for v in "AB"}
+    prob2 = build_problem(det, st2, 1.0, 1.0)
+    tr2 = search(prob2)
+    r3 = solver.solve(prob2, tr2.orders, tr2.p)
+    assert r3.solved and r3.warm
+
+
+def test_budget_exhaustion_is_infeasible_with_message():
+    det, st = two_crossing()
+    res = plan(det, st, 0.0, max_nodes=0)
+    assert res.status == "infeasible"
+    assert "budget" in res.message
+
+
+# --- planner through the real detector ------------------------------------------------------------
+
+
+def test_table1_uav1_passes_first_and_paper_beats_fcfs():
+    det, st = table1()
+    coll = {(c.a, c.b) for c in det.collisions}
+    assert ("UAV1", "UAV2") in coll
+    res = plan_at(det, st, 3.0)
+    assert res.status == "ok", res.message
+    zid = next(c.zone_id for c in det.collisions if (c.a, c.b) == ("UAV1", "UAV2"))
+    order = res.orders[zid]
+    assert order.index("UAV1") < order.index("UAV2")
+    assert exact_order_violations(det, st, res, 1.0) == []
+    # the UAV2-UAV3 zone (no collision): UAV3 passes first, as in the draft
+    z23 = next(z for z in det.zones if set(z.vehicles) == {"UAV2", "UAV3"})
+    assert not z23.collision
+    assert res.orders[z23.zone_id] == ("UAV3", "UAV2")
+    # UAV2 flies at v_min = nominal: fcfs (only slowing the later one) cannot resolve it
+    f = plan(det, st, 3.0, resolver="fcfs")
+    assert f.status == "infeasible"
+    # with v_min = 10 m/s fcfs can, and the paper's answer costs no more
+    det2, st2 = table1(v_min=10.0)
+    f2 = plan_at(det2, st2, 3.0, resolver="fcfs")
+    p2 = plan_at(det2, st2, 3.0, resolver="paper")
+    assert f2.status == "ok" and p2.status == "ok", (f2.message, p2.message)
+    assert exact_order_violations(det2, st2, f2, 1.0) == []
+    assert exact_order_violations(det2, st2, p2, 1.0) == []
+    assert p2.cost <= f2.cost + 1e-9
+
+
+def test_ring_4_resolved():
+    det, st = ring(4)
+    assert det.has_collision
+    res = plan_at(det, st, 0.0)
+    assert res.status == "ok", res.message
+    assert exact_order_violations(det, st, res, 1.0) == []
+    for z in det.zones:
+        assert z.zone_id in res.orders
+
+
+def test_head_on_is_infeasible():
+    specs = [dict(id="A", start=(-500, 0), goal=(500, 0), v=20.0), dict(id="B", start=(500, 0), goal=(-500, 0), v=20.0)]
+    det, st = straight_encounter(specs)
+    assert det.has_collision
+    res = plan(det, st, 0.0)
+    assert res.status == "infeasible"
+    assert "A" in res.message and "B" in res.message and "zone" in res.message
+    for vid in "AB":
+        assert check_limits(res.profiles[vid], 0.0, 1000.0, 15.0, 40.0, 2.0) == []
+
+
+def test_detected_intruder_only_cooperative_changes():
+    specs = [
+        dict(id="A", start=(-500, 0), goal=(500, 0), v=20.0, v_ref=20.0, v_max=30.0),
+        dict(id="N", start=(0, -500), goal=(0, 500), v=20.0, v_min=20.0, v_max=20.0, coop=False),
+    ]
+    det, st = straight_encounter(specs)
+    assert det.has_collision
+    res = plan_at(det, st, 0.0)
+    assert res.status == "ok", res.message
+    assert set(res.profiles) == {"A"}
+    assert exact_order_violations(det, st, res, 1.0) == []
