@@ -1,0 +1,412 @@
+"""Conflict detection on the grid: conflicts, conflict zones, collisions and vehicle roles.
+
+Definitions (method.md section 3; the decisions the draft leaves open are marked *):
+
+- required separation of a pair (cells): sigma_req = sigma_i + sigma_j + sigma_safe, sigma being
+  a spread (m) divided by cell_m. *Two modes:
+  "paper": sigma_i is the largest spread of vehicle i over the whole horizon (one value per
+  vehicle and iteration, as the draft); "encounter": sigma_i is the largest spread of vehicle i
+  over the time its mean is inside the cell concerned, so each pair of cells gets its own
+  sigma_req (tighter when the spread grows along the horizon, and never less safe: the spread
+  at any instant the vehicle is in that cell is covered).
+- neighbours: two cells whose box-to-box gap (grid.cell_gap) is < sigma_req. *The gap is the
+  shortest distance between the closed cubes, so non-neighbours are at least sigma_req * cell_m
+  apart point to point (the centre distance is not conservative: the draft's Fig. 4a).
+- conflict: a cell of one vehicle and a neighbouring cell of another vehicle (space only: the
+  times do not matter, a conflict zone without collision is still reported).
+- conflict zone: for a pair, the cells of each vehicle in conflict with the other form maximal
+  runs of consecutive indices; runs linked by a conflict are joined (connected components) and a
+  vehicle's part of the zone is the index range from its first to its last conflicting cell
+  (*gaps inside a component are included, so the range covers every conflicting cell). Zones of
+  different pairs whose ranges overlap for a shared vehicle merge into one zone of three or more
+  vehicles; merging repeats until no ranges overlap.
+- collision: two vehicles of one zone whose occupancy intervals [t_in, t_out] of the zone
+  overlap; *with time_margin_s = m, intervals closer than m also collide. *As the draft ("a
+  vehicle may not enter a conflict zone while another vehicle is in it"), any two vehicles of a
+  merged zone are checked, not only the pairs whose cells conflict.
+- roles: "noncooperative" for cooperative=False; else "direct" when in a collision; else
+  "indirect" when it shares a zone with a direct vehicle (its path is cut by a direct one, so a
+  new profile of the direct one can create a collision with it); else "free".
+
+Guarantee (docs/detector.md): if no collision is reported, then at every time both vehicles of
+every pair occupy non-neighbouring cells or are outside each other's zone, so the distance
+between their predicted means is >= sigma_req * cell_m, and the distance between any two points
+within the spreads is >= sigma_safe * cell_m. Its premise for the planner: a vehicle A that
+leaves a zone (s_out) before B enters it (s_in) keeps that guarantee for that pair, whenever
+both stay within their predicted spreads.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from testbed.plan.grid import traverse
+from testbed.plan.types import (
+    CellSequence,
+    Collision,
+    ConflictZone,
+    Detection,
+    Trajectory,
+    ZoneVisit,
+)
+
+MODES = ("paper", "encounter")
+RUN_CAP = 8
+"""Longest run of consecutive cells of one vehicle in one bucket handled as one block."""
+
+# 26 neighbour offsets plus (0, 0, 0) of the bucket grid.
+_OFFSETS = np.stack(
+    np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), axis=-1
+).reshape(-1, 3)
+
+
+def _expand(lo: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For ranges [lo, lo + cnt): (owner range number, value) of every element, concatenated."""
+    total = int(cnt.sum())
+    own = np.repeat(np.arange(cnt.size), cnt)
+    val = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt - lo, cnt)
+    return own, val
+
+
+def _conflict_pairs(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray, safety_cells: float):
+    """All conflicting cell pairs between different vehicles.
+
+    The cells are cut into runs (consecutive cells of one vehicle inside one bucket of edge
+    ceil(max sigma_req) cells); candidate run pairs come from the same or adjacent buckets, are
+    pruned by their bounding boxes, and only then expanded to cell pairs.
+
+    Args:
+        cells: (N, 3) cell indices of every vehicle's sequence, concatenated by vehicle, each in
+            sequence order.
+        veh: (N,) vehicle number of each cell (non-decreasing).
+        sig: (N,) the vehicle's spread at that cell (cells).
+        safety_cells: sigma_safe (cells).
+
+    Returns:
+        (a, b, sigma_req): (P,) indices into the N cells with veh[a] < veh[b], and (P,) the
+        required separation of each conflicting pair.
+    """
+    n = cells.shape[0]
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+    reach = float(2.0 * sig.max() + safety_cells)
+    # gap < sigma_req needs |di| - 1 < sigma_req on every axis, i.e. |di| <= ceil(sigma_req):
+    # with buckets of that edge, every partner is in the same or an adjacent bucket.
+    edge = max(int(np.ceil(reach)), 1)
+    bk = np.floor_divide(cells, edge)
+    bk -= bk.min(axis=0) - 1
+    dims = bk.max(axis=0) + 2
+    key = (bk[:, 0] * dims[1] + bk[:, 1]) * dims[2] + bk[:, 2]
+    new = np.ones(n, dtype=bool)
+    new[1:] = (key[1:] != key[:-1]) | (veh[1:] != veh[:-1])
+    # cap the run length so that run pairs can be expanded as fixed (RUN_CAP x RUN_CAP) blocks
+    rs = np.flatnonzero(new)
+    inrun = np.arange(n) - np.repeat(rs, np.diff(np.append(rs, n)))
+    new |= inrun % RUN_CAP == 0
+    rs = np.flatnonzero(new)
+    rlen = np.diff(np.append(rs, n))
+    rkey = key[rs]
+    rveh = veh[rs]
+    rlo = np.minimum.reduceat(cells, rs, axis=0)
+    rhi = np.maximum.reduceat(cells, rs, axis=0)
+    rsig = np.maximum.reduceat(sig, rs)
+
+    order = np.argsort(rkey, kind="stable")
+    skey = rkey[order]
+    off = (_OFFSETS[:, 0] * dims[1] + _OFFSETS[:, 1]) * dims[2] + _OFFSETS[:, 2]
+    nkey = (rkey[:, None] + off[None, :]).ravel()
+    lo = np.searchsorted(skey, nkey, side="left")
+    cnt = np.searchsorted(skey, nkey, side="right") - lo
+    q, pos = _expand(lo, cnt)
+    ra = q // off.size
+    rb = order[pos]
+    keep = rveh[ra] < rveh[rb]
+    ra, rb = ra[keep], rb[keep]
+    # bounding-box gap of the two runs: a lower bound of every cell gap between them
+    g = np.maximum(np.maximum(rlo[rb] - rhi[ra], rlo[ra] - rhi[rb]) - 1, 0)
+    lim = rsig[ra] + rsig[rb] + safety_cells
+    keep = np.einsum("ij,ij->i", g, g) < lim * lim
+    ra, rb = ra[keep], rb[keep]
+    if ra.size == 0:
+        return empty
+    # every cell of run ra against every cell of run rb, as (R, CAP, CAP) blocks; slots past a
+    # run's end point at its last cell and are masked out
+    j = np.arange(RUN_CAP)
+    ia = rs[ra][:, None] + np.minimum(j[None, :], rlen[ra][:, None] - 1)  # (R, CAP)
+    ib = rs[rb][:, None] + np.minimum(j[None, :], rlen[rb][:, None] - 1)
+    valid = (j[None, :, None] < rlen[ra][:, None, None]) & (j[None, None, :] < rlen[rb][:, None, None])
+    gap2 = np.zeros(valid.shape, dtype=np.int64)
+    for k in range(3):
+        ck = cells[:, k]
+        d = np.abs(ck[ia][:, :, None] - ck[ib][:, None, :])
+        d -= 1
+        np.maximum(d, 0, out=d)
+        d *= d
+        gap2 += d
+    sreq = sig[ia][:, :, None] + sig[ib][:, None, :] + safety_cells
+    c = (gap2 < sreq * sreq) & valid  # gap < sigma_req, both non-negative
+    r, x, y = np.nonzero(c)
+    return ia[r, x], ib[r, y], sreq[r, x, y]
+
+
+def _components(n_nodes: int, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
+    """Connected-component label (smallest node id) of each node of an undirected graph."""
+    lab = np.arange(n_nodes)
+    while True:
+        m = np.minimum(lab[ea], lab[eb])
+        new = lab.copy()
+        np.minimum.at(new, ea, m)
+        np.minimum.at(new, eb, m)
+        new = new[new]
+        if np.array_equal(new, lab):
+            return lab
+        lab = new
+
+
+def _pair_zones(a, b, sreq, veh, kidx, n_veh, kmax):
+    """Group conflicting cell pairs into zones of vehicle pairs.
+
+    Returns:
+        (va, ka0, ka1, vb, kb0, kb1, sig): one row per pair zone; va < vb vehicle numbers, their
+        inclusive cell-index ranges, and the largest sigma_req of the zone's conflicts.
+    """
+    pair = veh[a] * n_veh + veh[b]
+    stride = kmax + 2  # a run never continues from one pair's last index into the next pair
+    ua, inv_a = np.unique(pair * stride + kidx[a], return_inverse=True)
+    ub, inv_b = np.unique(pair * stride + kidx[b], return_inverse=True)
+
+    def runs(u):
+        new = np.ones(u.size, dtype=bool)
+        new[1:] = np.diff(u) != 1
+        rid = np.cumsum(new) - 1
+        starts = np.flatnonzero(new)
+        ends = np.append(starts[1:] - 1, u.size - 1)
+        return rid, u[starts] % stride, u[ends] % stride, u[starts] // stride
+
+    rid_a, a0, a1, pa = runs(ua)
+    rid_b, b0, b1, pb = runs(ub)
+    na = a0.size
+    ea = rid_a[inv_a]
+    eb = rid_b[inv_b] + na
+    lab = _components(na + b0.size, ea, eb)
+    comp_ids, comp = np.unique(lab, return_inverse=True)
+    nc = comp_ids.size
+    ca = comp[:na]
+    cb = comp[na:]
+    big = np.iinfo(np.int64).max
+    ka0 = np.full(nc, big); ka1 = np.full(nc, -1)
+    kb0 = np.full(nc, big); kb1 = np.full(nc, -1)
+    np.minimum.at(ka0, ca, a0); np.maximum.at(ka1, ca, a1)
+    np.minimum.at(kb0, cb, b0); np.maximum.at(kb1, cb, b1)
+    pz = np.zeros(nc, dtype=np.int64)
+    pz[ca] = pa
+    sig = np.zeros(nc)
+    np.maximum.at(sig, comp[ea], sreq)
+    return pz // n_veh, ka0, ka1, pz % n_veh, kb0, kb1, sig
+
+
+def _merge(pz_veh: list[tuple[int, int]], pz_rng: list[tuple[tuple[int, int], tuple[int, int]]]):
+    """Merge pair zones whose ranges overlap for a shared vehicle (repeated to a fixed point).
+
+    Returns:
+        A list of groups; each is (members: list of pair-zone rows, hull: dict vehicle -> [k0, k1]).
+    """
+    groups = [([i], {pz_veh[i][0]: list(pz_rng[i][0]), pz_veh[i][1]: list(pz_rng[i][1])})
+              for i in range(len(pz_veh))]
+    while True:
+        intervals = sorted(
+            (v, r[0], r[1], g) for g, (_, hull) in enumerate(groups) for v, r in hull.items()
+        )
+        parent = list(range(len(groups)))
+
+        def find(x):
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        merged = False
+        cur_v, cur_end, cur_g = None, None, None
+        for v, k0, k1, g in intervals:
+            if v == cur_v and k0 <= cur_end:
+                ra, rb = find(cur_g), find(g)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+                    merged = True
+                cur_end = max(cur_end, k1)
+            else:
+                cur_v, cur_end, cur_g = v, k1, g
+        if not merged:
+            return groups
+        new: dict[int, tuple[list[int], dict[int, list[int]]]] = {}
+        for g, (members, hull) in enumerate(groups):
+            r = find(g)
+            tgt = new.setdefault(r, ([], {}))
+            tgt[0].extend(members)
+            for v, (k0, k1) in hull.items():
+                if v in tgt[1]:
+                    h = tgt[1][v]
+                    h[0] = min(h[0], k0)
+                    h[1] = max(h[1], k1)
+                else:
+                    tgt[1][v] = [k0, k1]
+        groups = [new[r] for r in sorted(new)]
+
+
+def _overlap(t_in_a, t_out_a, t_in_b, t_out_b, margin):
+    """Whether two occupancy intervals overlap (or come closer than margin), and the interval.
+
+    Intervals that only touch (one leaves at the instant the other enters) do not collide: at
+    that instant both are on the boundary of cells outside each other's conflicts. A visit of
+    zero duration (a one-sample trajectory) collides with any interval that contains it.
+    """
+    lo = max(t_in_a, t_in_b)
+    hi = min(t_out_a, t_out_b)
+    degenerate = t_in_a == t_out_a or t_in_b == t_out_b
+    hit = (lo - hi < margin) if margin > 0 else (lo < hi or (degenerate and lo <= hi))
+    return hit, min(lo, hi), max(lo, hi)
+
+
+def detect(
+    trajectories: Sequence[Trajectory],
+    cell_m: float,
+    safety_cells: float,
+    mode: str = "encounter",
+    time_margin_s: float = 0.0,
+) -> Detection:
+    """Conflicts, conflict zones, collisions and roles of a set of predicted trajectories.
+
+    Args:
+        trajectories: one per vehicle (unique ids; order does not matter).
+        cell_m: grid cell edge (m), > 0.
+        safety_cells: sigma_safe, the fixed safety distance (cells), >= 0.
+        mode: "paper" (one spread per vehicle: its max over the horizon) or "encounter" (the
+            spread while the vehicle is in the cell concerned).
+        time_margin_s: occupancy intervals closer than this also collide (s), >= 0.
+
+    Returns:
+        Detection: sequences keyed by vehicle id; zones sorted by earliest entry time, then
+        vehicle ids (zone_id = position); visits sorted by vehicle id; collisions sorted by
+        (zone_id, a, b) with a < b; roles for every vehicle.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if not cell_m > 0:
+        raise ValueError(f"cell_m must be > 0, got {cell_m}")
+    if not safety_cells >= 0:
+        raise ValueError(f"safety_cells must be >= 0, got {safety_cells}")
+    if not time_margin_s >= 0:
+        raise ValueError(f"time_margin_s must be >= 0, got {time_margin_s}")
+    ids = [tr.vehicle for tr in trajectories]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"vehicle ids must be unique, got {ids}")
+    trajs = sorted(trajectories, key=lambda tr: tr.vehicle)
+    ids = [tr.vehicle for tr in trajs]
+    nv = len(trajs)
+    trav = traverse(trajs, cell_m)
+    seqs: list[CellSequence] = [sq for sq, _ in trav]
+    sequences = {sq.vehicle: sq for sq in seqs}
+    roles = {tr.vehicle: ("free" if tr.cooperative else "noncooperative") for tr in trajs}
+    if nv < 2:
+        return Detection(sequences, (), (), roles)
+
+    if mode == "paper":
+        sig_v = [np.full(sq.cells.shape[0], float(np.max(tr.spread_m)) / cell_m)
+                 for sq, tr in zip(seqs, trajs)]
+    else:
+        sig_v = [w / cell_m for _, w in trav]
+    counts = np.array([sq.cells.shape[0] for sq in seqs])
+    cells = np.concatenate([sq.cells for sq in seqs])
+    sig = np.maximum(np.concatenate(sig_v), 0.0)
+    veh = np.repeat(np.arange(nv), counts)
+    kidx = np.arange(cells.shape[0]) - np.repeat(np.cumsum(counts) - counts, counts)
+
+    a, b, sreq = _conflict_pairs(cells, veh, sig, float(safety_cells))
+    if a.size == 0:
+        return Detection(sequences, (), (), roles)
+    va, ka0, ka1, vb, kb0, kb1, psig = _pair_zones(a, b, sreq, veh, kidx, nv, int(counts.max()))
+    pz_veh = list(zip(va.tolist(), vb.tolist()))
+    pz_rng = list(zip(zip(ka0.tolist(), ka1.tolist()), zip(kb0.tolist(), kb1.tolist())))
+    groups = _merge(pz_veh, pz_rng)
+
+    drafts = []
+    for members, hull in groups:
+        visits = []
+        for v in sorted(hull):
+            k0, k1 = hull[v]
+            sq = seqs[v]
+            visits.append(ZoneVisit(ids[v], int(k0), int(k1), float(sq.t_in[k0]),
+                                    float(sq.t_out[k1]), float(sq.s_in[k0]), float(sq.s_out[k1])))
+        zcells = np.unique(np.concatenate([seqs[v].cells[hull[v][0]:hull[v][1] + 1]
+                                           for v in sorted(hull)]), axis=0)
+        t_in = np.array([vi.t_in for vi in visits])
+        drafts.append((float(t_in.min()), tuple(vi.vehicle for vi in visits), visits, zcells,
+                       float(t_in.mean()), float(t_in.std()), float(psig[members].max())))
+    drafts.sort(key=lambda d: (d[0], d[1]))
+
+    zones, collisions = [], []
+    for zid, (_, _, visits, zcells, mu, sd, zsig) in enumerate(drafts):
+        hit_any = False
+        for i in range(len(visits)):
+            for j in range(i + 1, len(visits)):
+                p, q = visits[i], visits[j]
+                hit, t0, t1 = _overlap(p.t_in, p.t_out, q.t_in, q.t_out, time_margin_s)
+                if hit:
+                    hit_any = True
+                    collisions.append(Collision(zid, p.vehicle, q.vehicle, t0, t1))
+        zones.append(ConflictZone(zid, tuple(visits), zcells, mu, sd, zsig, hit_any))
+
+    coop = {tr.vehicle: tr.cooperative for tr in trajs}
+    direct = {c.a for c in collisions if coop[c.a]} | {c.b for c in collisions if coop[c.b]}
+    for v in direct:
+        roles[v] = "direct"
+    for z in zones:
+        if direct & set(z.vehicles):
+            for v in z.vehicles:
+                if roles[v] == "free":
+                    roles[v] = "indirect"
+    return Detection(sequences, tuple(zones), tuple(collisions), roles)
+
+
+def min_distance(a: Trajectory, b: Trajectory) -> tuple[float, float]:
+    """Exact minimum distance between two piecewise-linear mean trajectories over common times.
+
+    Both are interpolated on the union of their sample times inside the common interval; on
+    each sub-interval the relative position is linear in time, so the minimum is found in
+    closed form.
+
+    Returns:
+        (d_min_m, t_at_s); (inf, nan) when the time spans do not overlap.
+    """
+    t0 = max(a.t[0], b.t[0])
+    t1 = min(a.t[-1], b.t[-1])
+    if t0 > t1:
+        return float("inf"), float("nan")
+    tt = np.union1d(a.t[(a.t >= t0) & (a.t <= t1)], b.t[(b.t >= t0) & (b.t <= t1)])
+    tt = np.union1d(tt, [t0, t1])
+
+    def at(tr: Trajectory) -> np.ndarray:
+        return np.stack([np.interp(tt, tr.t, tr.pos[:, k]) for k in range(3)], axis=1)
+
+    r = at(a) - at(b)
+    if tt.size == 1:
+        return float(np.linalg.norm(r[0])), float(tt[0])
+    r0, dr = r[:-1], np.diff(r, axis=0)
+    den = np.einsum("ij,ij->i", dr, dr)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(den > 0, -np.einsum("ij,ij->i", r0, dr) / den, 0.0)
+    u = np.clip(u, 0.0, 1.0)
+    d = np.linalg.norm(r0 + u[:, None] * dr, axis=1)
+    k = int(np.argmin(d))
+    return float(d[k]), float(tt[k] + u[k] * (tt[k + 1] - tt[k]))
+
+
+def min_distance_check(trajectories: Sequence[Trajectory]) -> dict[tuple[str, str], tuple[float, float]]:
+    """`min_distance` of every pair (a < b by id): {(a, b): (d_min_m, t_at_s)}."""
+    trs = sorted(trajectories, key=lambda tr: tr.vehicle)
+    out = {}
+    for i in range(len(trs)):
+        for j in range(i + 1, len(trs)):
+            out[(trs[i].vehicle, trs[j].vehicle)] = min_distance(trs[i], trs[j])
+    return out

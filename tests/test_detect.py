@@ -1,0 +1,406 @@
+"""Conflict detection: known-answer encounters, both spread modes, the paper's Table I, the
+coverage of zones against a brute-force reference, and the separation guarantee (hypothesis)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from testbed.plan.detect import detect, min_distance, min_distance_check
+from testbed.plan.grid import cell_gap
+from testbed.plan.types import Trajectory
+
+CELL = 10.0
+SAFE = 2.0
+
+
+def straight(vid, p0, heading_deg=None, v=30.0, p1=None, t0=0.0, horizon=30.0, dt=1.0,
+             spread=0.0, cooperative=True, v_min=15.0, v_max=40.0, climb=0.0):
+    """Straight constant-speed trajectory; heading clockwise from north (ENU), or towards p1."""
+    p0 = np.asarray(p0, dtype=float)
+    if p1 is not None:
+        d = np.asarray(p1, dtype=float) - p0
+        u = d / np.linalg.norm(d)
+    else:
+        h = np.deg2rad(heading_deg)
+        u = np.array([np.sin(h), np.cos(h), climb])
+        u /= np.linalg.norm(u)
+    t = np.arange(t0, t0 + horizon + 1e-9, dt)
+    s = v * (t - t0)
+    pos = p0 + s[:, None] * u
+    sp = np.broadcast_to(np.asarray(spread, dtype=float), t.shape).copy()
+    return Trajectory(vid, t, pos, s, sp, v_min, v_max, cooperative)
+
+
+def true_min(a: Trajectory, b: Trajectory, n: int = 20001) -> float:
+    """Distance between the two piecewise-linear means on a fine common time grid."""
+    t = np.linspace(max(a.t[0], b.t[0]), min(a.t[-1], b.t[-1]), n)
+    pa = np.stack([np.interp(t, a.t, a.pos[:, k]) for k in range(3)], axis=1)
+    pb = np.stack([np.interp(t, b.t, b.pos[:, k]) for k in range(3)], axis=1)
+    return float(np.linalg.norm(pa - pb, axis=1).min())
+
+
+def pair_zones(det, a, b):
+    return [z for z in det.zones if a in z.vehicles and b in z.vehicles]
+
+
+def collides(det, a, b):
+    return any({c.a, c.b} == {a, b} for c in det.collisions)
+
+
+# ---------------------------------------------------------------------------- known answers
+
+@pytest.mark.parametrize("y_b, conflict", [(29.9, True), (30.1, False)])
+def test_parallel_tracks_at_the_cell_threshold(y_b, conflict):
+    # sigma_req = 2 cells: from cell row 0, rows 1 and 2 are neighbours (gap 0, 1), row 3 is not
+    a = straight("A", (-300, 5, 105), 90, v=20)
+    b = straight("B", (-300, y_b, 105), 90, v=20)
+    det = detect([a, b], CELL, SAFE)
+    assert det.has_collision is conflict
+    assert (len(det.zones) == 1) is conflict
+    if not conflict:
+        assert true_min(a, b) >= SAFE * CELL
+
+
+@pytest.mark.parametrize("y_a, y_b, conflict", [(0.1, 19.9, True), (9.9, 30.1, False)])
+def test_parallel_tracks_just_inside_and_outside_20_m(y_a, y_b, conflict):
+    # true distance 19.8 m < 20 m must be flagged; 20.2 m where the cells are 2 rows apart is free
+    a = straight("A", (-300, y_a, 105), 90, v=20)
+    b = straight("B", (-300, y_b, 105), 90, v=20)
+    det = detect([a, b], CELL, SAFE)
+    assert det.has_collision is conflict
+    d = true_min(a, b)
+    assert (d < SAFE * CELL) is conflict
+    if conflict:
+        assert det.roles == {"A": "direct", "B": "direct"}
+    else:
+        assert det.zones == () and det.roles == {"A": "free", "B": "free"}
+
+
+def test_crossing_90_degrees_known_zone():
+    a = straight("A", (-295, 5, 105), 90, v=30)   # east along y = 5, x = 5 at t = 10
+    b = straight("B", (5, -295, 105), 0, v=30)    # north along x = 5, y = 5 at t = 10
+    det = detect([a, b], CELL, SAFE)
+    assert len(det.zones) == 1 and det.has_collision
+    z = det.zones[0]
+    assert z.vehicles == ("A", "B")
+    for vid in "AB":
+        v = z.visit(vid)
+        seq = det.sequences[vid]
+        # conflicting cells: index -2..2 along the track (gap max(|i|-1, 0) < 2)
+        along = seq.cells[v.k_first:v.k_last + 1, 0 if vid == "A" else 1]
+        assert along.tolist() == [-2, -1, 0, 1, 2]
+        assert v.s_in == pytest.approx(275.0) and v.s_out == pytest.approx(325.0)
+        assert v.t_in == pytest.approx(275 / 30) and v.t_out == pytest.approx(325 / 30)
+    assert z.arrival_mean_s == pytest.approx(275 / 30) and z.arrival_std_s == pytest.approx(0.0)
+    assert z.sigma_req_cells == SAFE
+    (c,) = det.collisions
+    assert (c.a, c.b, c.zone_id) == ("A", "B", 0)
+    assert c.t_start == pytest.approx(275 / 30) and c.t_end == pytest.approx(325 / 30)
+
+
+def test_crossing_90_degrees_apart_in_time_is_a_zone_without_collision():
+    a = straight("A", (-295, 5, 105), 90, v=30)
+    b = straight("B", (5, -595, 105), 0, v=30)  # reaches the crossing 10 s after A
+    det = detect([a, b], CELL, SAFE)
+    assert len(det.zones) == 1 and not det.zones[0].collision and not det.has_collision
+    z = det.zones[0]
+    assert z.visit("A").t_out < z.visit("B").t_in
+    assert det.roles == {"A": "free", "B": "free"}
+    assert true_min(a, b) >= SAFE * CELL
+
+
+def test_time_margin_turns_a_near_miss_into_a_collision():
+    a = straight("A", (-295, 5, 105), 90, v=30)  # leaves the zone (x = 30) at 325/30 s
+    b = straight("B", (5, -405, 105), 0, v=30)   # enters it (y = -20) 2 s later
+    z = detect([a, b], CELL, SAFE).zones[0]
+    assert not z.collision
+    assert z.visit("B").t_in - z.visit("A").t_out == pytest.approx(2.0)
+    assert not detect([a, b], CELL, SAFE, time_margin_s=1.9).has_collision
+    det = detect([a, b], CELL, SAFE, time_margin_s=2.1)
+    (c,) = det.collisions
+    assert c.t_start == pytest.approx(325 / 30) and c.t_end == pytest.approx(325 / 30 + 2)
+
+
+def test_crossing_30_degrees_matches_brute_force():
+    a = straight("A", (-295, 5, 105), 90, v=30)
+    b = straight("B", (5 - 300 * np.sin(np.deg2rad(60)), 5 - 300 * np.cos(np.deg2rad(60)), 105),
+                 60, v=30)  # 30 degrees off A's course, through (5, 5) at t = 10
+    det = detect([a, b], CELL, SAFE)
+    assert len(det.zones) == 1 and det.has_collision
+    check_zone_coverage(det, [a, b], "paper", exact=True)
+    # a shallow crossing has a longer zone than a right-angle one
+    za = det.zones[0].visit("A")
+    assert za.k_last - za.k_first + 1 > 5
+    assert true_min(a, b) < 1.0
+
+
+def test_head_on():
+    a = straight("A", (-295, 5, 105), 90, v=30)
+    b = straight("B", (305, 5, 105), 270, v=30)  # meet at x = 5, t = 10
+    det = detect([a, b], CELL, SAFE)
+    assert det.has_collision
+    (c,) = det.collisions
+    assert c.t_start <= 10.0 <= c.t_end
+    # on a shared line the zone is the whole common stretch of path
+    z = det.zones[0]
+    assert z.visit("A").s_in == pytest.approx(0.0) and z.visit("B").s_in == pytest.approx(0.0)
+
+
+def test_overtaking_on_one_path():
+    slow = straight("S", (5, 5, 105), 90, v=20)
+    fast = straight("F", (-195, 5, 105), 90, v=40)  # catches up at t = 10, x = 205
+    det = detect([slow, fast], CELL, SAFE)
+    assert det.has_collision and len(det.zones) == 1
+    (c,) = det.collisions
+    assert c.t_start <= 10.0 <= c.t_end
+
+
+@pytest.mark.parametrize("dz, conflict", [(45.0, False), (25.0, False), (15.0, True)])
+def test_vertical_separation(dz, conflict):
+    # cells k = 10 and k = floor((105 + dz) / 10) = 15, 13, 12: gap 4, 2 (free at
+    # sigma_req = 2) and 1
+    a = straight("A", (-295, 5, 105), 90, v=30)
+    b = straight("B", (5, -295, 105 + dz), 0, v=30)
+    det = detect([a, b], CELL, SAFE)
+    assert det.has_collision is conflict
+    assert (len(det.zones) > 0) is conflict
+    assert min_distance(a, b)[0] == pytest.approx(dz, abs=1e-9)
+
+
+def test_three_paths_through_one_point_form_one_zone():
+    trs = [straight(f"U{i}", (5 - 300 * np.sin(np.deg2rad(h)), 5 - 300 * np.cos(np.deg2rad(h)), 105),
+                    h, v=30) for i, h in enumerate((0, 60, 120))]
+    det = detect(trs, CELL, SAFE)
+    assert len(det.zones) == 1
+    z = det.zones[0]
+    assert z.vehicles == ("U0", "U1", "U2")
+    assert z.collision and len(det.collisions) == 3
+    assert {(c.a, c.b) for c in det.collisions} == {("U0", "U1"), ("U0", "U2"), ("U1", "U2")}
+    assert all(r == "direct" for r in det.roles.values())
+    check_zone_coverage(det, trs, "paper", exact=False)
+    # the zone's cells are every cell of the three visits
+    n = sum(v.k_last - v.k_first + 1 for v in z.visits)
+    assert z.cells.shape[1] == 3 and z.cells.shape[0] <= n
+
+
+def test_noncooperative_intruder_and_roles():
+    a = straight("A", (-295, 5, 105), 90, v=30)
+    intruder = straight("X", (5, -295, 105), 0, v=30, cooperative=False)
+    c = straight("C", (105, -595, 105), 0, v=30)   # crosses A's path at x = 105 long after A
+    far = straight("D", (-295, 2005, 105), 90, v=30)
+    det = detect([a, intruder, c, far], CELL, SAFE)
+    assert det.roles == {"A": "direct", "X": "noncooperative", "C": "indirect", "D": "free"}
+    assert collides(det, "A", "X") and not collides(det, "A", "C")
+    assert pair_zones(det, "A", "C") and not pair_zones(det, "C", "X")
+    # a non-cooperative vehicle keeps its role even when nothing is near it
+    alone = detect([straight("X", (0, 0, 0), 0, cooperative=False)], CELL, SAFE)
+    assert alone.roles == {"X": "noncooperative"} and alone.zones == ()
+
+
+def test_input_order_does_not_matter_and_zones_are_sorted():
+    trs = [straight(f"U{i}", (5 - 300 * np.sin(np.deg2rad(h)), 5 - 300 * np.cos(np.deg2rad(h)), 105),
+                    h, v=v) for i, (h, v) in enumerate([(0, 30), (90, 25), (45, 20), (200, 35)])]
+    trs.append(straight("W", (-295, 205, 105), 90, v=30))
+    d1 = detect(trs, CELL, SAFE)
+    d2 = detect(trs[::-1], CELL, SAFE)
+    assert [(z.vehicles, z.visits) for z in d1.zones] == [(z.vehicles, z.visits) for z in d2.zones]
+    assert d1.collisions == d2.collisions and d1.roles == d2.roles
+    keys = [(min(v.t_in for v in z.visits), z.vehicles) for z in d1.zones]
+    assert keys == sorted(keys)
+    assert [z.zone_id for z in d1.zones] == list(range(len(d1.zones)))
+    for z in d1.zones:
+        assert list(z.vehicles) == sorted(z.vehicles)
+
+
+def test_bad_arguments():
+    a = straight("A", (0, 0, 0), 0)
+    with pytest.raises(ValueError):
+        detect([a, a], CELL, SAFE)
+    with pytest.raises(ValueError):
+        detect([a], CELL, SAFE, mode="fast")
+    with pytest.raises(ValueError):
+        detect([a], CELL, -1.0)
+    assert detect([], CELL, SAFE).zones == ()
+
+
+# ---------------------------------------------------------------------------- spread modes
+
+def test_paper_mode_uses_the_horizon_max_and_encounter_mode_the_local_spread():
+    # spreads grow from 0 to 30 m over the horizon; the crossing happens at t = 5 (spread 5 m)
+    # with 45 m of vertical offset: 4 cells of gap
+    grow = np.linspace(0.0, 30.0, 31)
+    a = straight("A", (-145, 5, 105), 90, v=30, spread=grow)
+    b = straight("B", (5, -145, 150), 0, v=30, spread=grow)
+    paper = detect([a, b], CELL, SAFE, mode="paper")
+    enc = detect([a, b], CELL, SAFE, mode="encounter")
+    # paper: 3 + 3 + 2 = 8 cells > 4: a collision
+    assert paper.has_collision and paper.zones[0].sigma_req_cells == pytest.approx(8.0)
+    # encounter: about 0.5 + 0.5 + 2 = 3 cells < 4 near the crossing: free
+    assert enc.zones == () and not enc.has_collision
+    # and the encounter answer is right: means stay apart by more than the spreads plus 20 m
+    t = a.t
+    d = np.linalg.norm(a.pos - b.pos, axis=1)
+    assert np.all(d >= a.spread_m + b.spread_m + SAFE * CELL)
+
+
+def test_encounter_mode_sigma_is_the_spread_in_the_cells_concerned():
+    a = straight("A", (-295, 5, 105), 90, v=30, spread=np.linspace(0.0, 30.0, 31))
+    b = straight("B", (5, -295, 105), 0, v=30, spread=10.0)
+    z = detect([a, b], CELL, SAFE, mode="encounter").zones[0]
+    # A's spread where it conflicts (x up to ~5 cells past the crossing at t = 10): ~10-12 m
+    assert 2.0 + 1.0 + 1.0 < z.sigma_req_cells < 2.0 + 1.0 + 1.4
+    zp = detect([a, b], CELL, SAFE, mode="paper").zones[0]
+    assert zp.sigma_req_cells == pytest.approx(2.0 + 1.0 + 3.0)
+    assert zp.visit("A").k_last - zp.visit("A").k_first > z.visit("A").k_last - z.visit("A").k_first
+
+
+# ---------------------------------------------------------------------------- Table I
+
+def table_one(t0, horizon, speeds, wind_along=0.0, spread=15.5):
+    """The draft's three UAVs (method.md section 6) at 100 m, flying straight at constant ground
+    speed = airspeed + wind component along the track, from where they are at t0."""
+    legs = {"UAV1": ((-500, 0), (500, 0)), "UAV2": ((0, -500), (0, 500)),
+            "UAV3": ((-500, 300), (500, 300))}
+    vmax = {"UAV1": 40.0, "UAV2": 20.0, "UAV3": 40.0}
+    out = []
+    for vid, (p0, p1) in legs.items():
+        g = speeds[vid] + wind_along
+        p0 = np.array([*p0, 100.0]); p1 = np.array([*p1, 100.0])
+        u = (p1 - p0) / 1000.0
+        t = np.arange(t0, t0 + horizon + 1e-9, 1.0)
+        s = np.minimum(g * t, 1000.0)
+        out.append(Trajectory(vid, t, p0 + s[:, None] * u, s, np.full(t.size, spread),
+                              15.0, vmax[vid]))
+    return out
+
+
+def test_table_one_initial_speed_15_with_wind():
+    # sigma_req = 1.55 + 1.55 + 2 = 5.1 cells = 51 m, the draft's minimum separation; 30 s
+    # horizon. At t = 0 the UAVs fly at their initial 15 m/s: at 30 s they are 50 m from the
+    # crossing, 70.7 m apart, and the grid finds no conflict (the draft: nothing at t = 0).
+    slow = {"UAV1": 15.0, "UAV2": 15.0, "UAV3": 15.0}
+    at0 = detect(table_one(0.0, 30.0, slow), CELL, SAFE, mode="paper")
+    assert not at0.has_collision and at0.zones == ()
+    # At t = 3 with the (1, 1) m/s wind along each track (16 m/s ground) both reach the
+    # crossing at 31.25 s: the collision the draft reports "at t = 31 s".
+    at3 = detect(table_one(3.0, 30.0, slow, 1.0), CELL, SAFE, mode="paper")
+    (c,) = at3.collisions
+    assert (c.a, c.b) == ("UAV1", "UAV2") and c.t_start <= 31.25 <= c.t_end
+    assert at3.zones[0].sigma_req_cells * CELL == pytest.approx(51.0)
+    assert at3.roles == {"UAV1": "direct", "UAV2": "direct", "UAV3": "free"}
+    # (With 16 m/s already from t = 0 the pair is flagged at t = 0: the 51 m neighbourhood of
+    # the crossing is entered at about 27.5 s, inside the horizon.)
+    assert detect(table_one(0.0, 30.0, slow, 1.0), CELL, SAFE, mode="paper").has_collision
+    # Over the whole flight (63 s) at 16 m/s: also the UAV2-UAV3 zone, without collision.
+    full = detect(table_one(0.0, 63.0, slow, 1.0), CELL, SAFE, mode="paper")
+    assert collides(full, "UAV1", "UAV2") and not collides(full, "UAV2", "UAV3")
+    (z23,) = pair_zones(full, "UAV2", "UAV3")
+    assert z23.visit("UAV3").t_out < z23.visit("UAV2").t_in
+    assert not pair_zones(full, "UAV1", "UAV3")  # parallel, 300 m apart
+    assert full.roles["UAV3"] == "indirect"
+
+
+def test_table_one_at_maximum_speeds():
+    # the search tree's starting point: every UAV at its maximum speed (40, 20, 40 m/s). UAV1 is
+    # then over the crossing at 12.5 s, long before UAV2 (25 s): zones, but no collision; UAV2
+    # reaches UAV3's track at 40 s, after UAV3 (12.5 s), as the draft's Fig. 8 describes
+    fast = {"UAV1": 40.0, "UAV2": 20.0, "UAV3": 40.0}
+    det = detect(table_one(0.0, 50.0, fast), CELL, SAFE, mode="paper")
+    assert not det.has_collision
+    (z12,) = pair_zones(det, "UAV1", "UAV2")
+    (z23,) = pair_zones(det, "UAV2", "UAV3")
+    assert z12.visit("UAV1").t_out < z12.visit("UAV2").t_in
+    assert z23.visit("UAV3").t_out < z23.visit("UAV2").t_in < 40.0 < z23.visit("UAV2").t_out
+
+
+# ---------------------------------------------------------------------------- coverage
+
+def brute_conflicts(det, trs, mode):
+    """{(a, b): set of (ka, kb)} from an all-pairs cell gap test (paper mode spreads only)."""
+    assert mode == "paper"
+    sp = {tr.vehicle: float(np.max(tr.spread_m)) / CELL for tr in trs}
+    out = {}
+    ids = sorted(det.sequences)
+    for a, b in itertools.combinations(ids, 2):
+        ca, cb = det.sequences[a].cells, det.sequences[b].cells
+        g = cell_gap(ca[:, None, :] - cb[None, :, :])
+        ka, kb = np.nonzero(g < sp[a] + sp[b] + SAFE)
+        out[(a, b)] = set(zip(ka.tolist(), kb.tolist()))
+    return out
+
+
+def check_zone_coverage(det, trs, mode, exact):
+    """Every conflicting cell pair lies inside one zone holding both vehicles; with exact=True
+    (two vehicles) each visit starts and ends on a conflicting cell."""
+    ref = brute_conflicts(det, trs, mode)
+    for (a, b), pairs in ref.items():
+        for ka, kb in pairs:
+            assert any(a in z.vehicles and b in z.vehicles
+                       and z.visit(a).k_first <= ka <= z.visit(a).k_last
+                       and z.visit(b).k_first <= kb <= z.visit(b).k_last for z in det.zones)
+        if exact:
+            kas = {p[0] for p in pairs}
+            kbs = {p[1] for p in pairs}
+            for z in det.zones:
+                if a in z.vehicles and b in z.vehicles:
+                    assert z.visit(a).k_first in kas and z.visit(a).k_last in kas
+                    assert z.visit(b).k_first in kbs and z.visit(b).k_last in kbs
+
+
+def test_zones_cover_all_conflicts_of_random_fleets():
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        trs = []
+        for i in range(6):
+            p0 = rng.uniform(-300, 300, 3) * [1, 1, 0.1] + [0, 0, 100]
+            trs.append(straight(f"V{i}", p0, rng.uniform(0, 360), v=rng.uniform(15, 40),
+                                climb=rng.uniform(-0.1, 0.1), spread=rng.uniform(0, 15)))
+        det = detect(trs, CELL, SAFE, mode="paper")
+        check_zone_coverage(det, trs, "paper", exact=False)
+        # zones of one vehicle never overlap (they would have been merged)
+        for vid in det.sequences:
+            rngs = sorted((z.visit(vid).k_first, z.visit(vid).k_last) for z in det.zones
+                          if vid in z.vehicles)
+            assert all(r1[0] > r0[1] for r0, r1 in zip(rngs, rngs[1:]))
+
+
+# ---------------------------------------------------------------------------- the guarantee
+
+def test_min_distance_is_exact():
+    a = straight("A", (-295, 5, 105), 90, v=30)
+    b = straight("B", (5, -405, 105), 0, v=30, t0=0.5, horizon=25.0)
+    d, t = min_distance(a, b)
+    assert d == pytest.approx(true_min(a, b), abs=1e-3)
+    assert d <= true_min(a, b) + 1e-9
+    ((pair, (d2, t2)),) = min_distance_check([b, a]).items()
+    assert pair == ("A", "B") and d2 == d and t2 == t
+    far = straight("C", (0, 0, 0), 0, t0=100.0)
+    assert min_distance(a, far)[0] == float("inf")
+
+
+pos_st = st.tuples(st.floats(-250, 250), st.floats(-250, 250), st.floats(50, 150))
+
+
+@settings(max_examples=150, deadline=None)
+@given(p0a=pos_st, p0b=pos_st, ha=st.floats(0, 360), hb=st.floats(0, 360),
+       ca=st.floats(-0.15, 0.15), cb=st.floats(-0.15, 0.15),
+       va=st.floats(15, 40), vb=st.floats(15, 40), t0b=st.floats(-5, 5),
+       cell=st.sampled_from([5.0, 7.5, 10.0, 20.0]), safe=st.sampled_from([1.0, 2.0, 3.0]),
+       spa=st.floats(0, 20), spb=st.floats(0, 20), mode=st.sampled_from(["paper", "encounter"]))
+def test_no_collision_means_separation(p0a, p0b, ha, hb, ca, cb, va, vb, t0b, cell, safe,
+                                       spa, spb, mode):
+    """Whenever no collision is reported, the means are never closer than the spreads plus
+    sigma_safe * cell_m (so points within the spreads are never closer than sigma_safe cells);
+    with zero spreads this is the true distance >= sigma_req * cell_m."""
+    a = straight("A", p0a, ha, v=va, climb=ca, spread=spa)
+    b = straight("B", p0b, hb, v=vb, climb=cb, t0=t0b, spread=spb)
+    det = detect([a, b], cell, safe, mode=mode)
+    if not det.has_collision:
+        need = spa + spb + safe * cell
+        assert true_min(a, b, n=6001) >= need - 1e-6
+        assert min_distance(a, b)[0] >= need - 1e-6
