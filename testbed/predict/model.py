@@ -1,0 +1,316 @@
+"""The draft's simplified command-tracking model (method.md section 2, eqs. 3-9) and its noise.
+
+Continuous model of one vehicle (ENU metres, heading psi in radians clockwise from north):
+
+    d east/dt  = v sin(psi) + wind_e          d north/dt = v cos(psi) + wind_n
+    d2h/dt2    = -a_hdot dh/dt + a_h (h_c - h)
+    dpsi/dt    = clip(a_psi wrap(psi_c - psi), -c, c)      (eq. 8: |dpsi/dt| <= c)
+    dv/dt      = a_v (v_c - v),  v_min <= v <= v_max         (eq. 9)
+
+(The draft writes x = v cos psi with psi from the x axis; with headings clockwise from north
+the east rate is v sin psi.)
+
+Discretisation, exact for commands held over a step of length h:
+- speed: v(h) = v_c + (v0 - v_c) exp(-a_v h), with v_c clipped to the limits first, so v stays
+  inside them whenever v0 is (a convex combination);
+- heading: the rate-limited lag is solved piecewise: while |e| > c/a_psi the error closes at the
+  constant rate c, then decays as exp(-a_psi t); `heading_error_step` gives the exact error
+  after h for any start error;
+- altitude: the second-order lag on (h - h_c, dh/dt) uses its 2x2 matrix exponential;
+- position: trapezoidal rule on the ground velocity at both ends of the step (second order;
+  the only non-exact part, its error is a few centimetres per step in the tightest turn).
+
+Wind and process noise (`ProcessNoise`): each particle draws a wind modulus and a direction
+from normals around the scenario's mean wind (the draft); on top of it each particle carries a
+horizontal Gauss-Markov (Ornstein-Uhlenbeck) gust, so the spread grows with the horizon the way
+turbulence makes it grow (our decision; the draft is open). `ProcessNoise.paper()` switches the
+gust off so each particle keeps its wind sample over the whole horizon.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import expm
+
+from testbed.errors import InputError
+
+F32 = np.float32
+
+MODEL_FILE = "model.toml"
+"""Name of the file `testbed identify` writes into an aircraft folder."""
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    """Parameters of the simplified model.
+
+    Defaults are the draft's values, identified by its authors for their own UAV.
+
+    Attributes:
+        a_v: speed lag (1/s).
+        a_psi: heading lag (1/s).
+        a_h: altitude stiffness (1/s^2).
+        a_hdot: climb-rate damping (1/s).
+        turn_rate_max: heading-rate limit c of eq. 8 (rad/s).
+    """
+
+    a_v: float = 1.48
+    a_psi: float = 1.32
+    a_h: float = 0.33
+    a_hdot: float = 1.52
+    turn_rate_max: float = 0.28
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            val = getattr(self, f.name)
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise ValueError(f"ModelParams.{f.name} must be a finite number > 0, got {val!r}")
+
+
+def load_params(aircraft_folder: str | Path) -> ModelParams:
+    """Model parameters of an airframe: `<aircraft_folder>/model.toml` or the draft's values.
+
+    The file (written by `testbed identify`) holds a table `[model]` with any of the
+    `ModelParams` fields; missing fields keep the draft's defaults. A malformed file raises
+    InputError naming it.
+    """
+    path = Path(aircraft_folder) / MODEL_FILE
+    if not path.is_file():
+        return ModelParams()
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML ({exc})", file=str(path)) from None
+    table = data.get("model")
+    if not isinstance(table, dict):
+        raise InputError("expected a [model] table", file=str(path), key="model")
+    known = {f.name for f in fields(ModelParams)}
+    values = {}
+    for key, val in table.items():
+        if key not in known:
+            raise InputError(f"unknown key; expected one of {sorted(known)}", file=str(path),
+                             key=f"model.{key}")
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) \
+                or val <= 0:
+            raise InputError(f"expected a finite number > 0, got {val!r}", file=str(path),
+                             key=f"model.{key}")
+        values[key] = float(val)
+    return ModelParams(**values)
+
+
+# --- turbulence levels -> gust intensity -----------------------------------------------------
+
+_W20_MPS = {"none": 0.0, "light": 15 * 0.5144, "moderate": 30 * 0.5144, "severe": 45 * 0.5144}
+"""Wind speed at 20 ft per turbulence level (MIL-F-8785C low-altitude model: 15/30/45 kt)."""
+
+
+@dataclass(frozen=True)
+class ProcessNoise:
+    """Wind uncertainty and gusts of the particles.
+
+    Attributes:
+        wind_speed_sigma: std of each particle's wind modulus about the mean wind's (m/s).
+        wind_dir_sigma: std of each particle's wind direction about the mean wind's (rad).
+            With a calm mean wind (modulus < 1e-6 m/s) the direction is drawn uniformly.
+        gust_sigma: stationary std of the horizontal gust, per axis (m/s); 0 switches it off.
+        gust_tau: correlation time of the Gauss-Markov gust (s).
+        gust_step_s: the gust is drawn exactly (OU transition) every gust_step_s and linearly
+            interpolated in between: fewer random numbers, same statistics at the knots.
+        roughen_wind_sigma: std of a jitter added to the wind of resampled particles (m/s), so
+            that repeated resampling does not collapse the wind samples onto a few values.
+        mode: "gauss_markov" (wind sample + gust) or "paper" (wind sample fixed per particle).
+    """
+
+    wind_speed_sigma: float = 0.5
+    wind_dir_sigma: float = math.radians(10.0)
+    gust_sigma: float = 1.0
+    gust_tau: float = 10.0
+    gust_step_s: float = 2.0
+    roughen_wind_sigma: float = 0.05
+    mode: str = "gauss_markov"
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("gauss_markov", "paper"):
+            raise ValueError(f"ProcessNoise.mode must be 'gauss_markov' or 'paper', got {self.mode!r}")
+        for name in ("wind_speed_sigma", "wind_dir_sigma", "gust_sigma", "roughen_wind_sigma"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val >= 0):
+                raise ValueError(f"ProcessNoise.{name} must be finite and >= 0, got {val!r}")
+        for name in ("gust_tau", "gust_step_s"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0):
+                raise ValueError(f"ProcessNoise.{name} must be finite and > 0, got {val!r}")
+
+    @property
+    def gust_on(self) -> bool:
+        return self.mode == "gauss_markov" and self.gust_sigma > 0
+
+    @classmethod
+    def paper(cls, wind_speed_sigma: float = 0.5,
+              wind_dir_sigma: float = math.radians(10.0)) -> "ProcessNoise":
+        """The draft's wind model: one wind sample per particle, fixed over the horizon."""
+        return cls(wind_speed_sigma=wind_speed_sigma, wind_dir_sigma=wind_dir_sigma,
+                   gust_sigma=0.0, roughen_wind_sigma=0.0, mode="paper")
+
+    @classmethod
+    def zero(cls) -> "ProcessNoise":
+        """No noise at all: every particle follows the deterministic model."""
+        return cls(wind_speed_sigma=0.0, wind_dir_sigma=0.0, gust_sigma=0.0,
+                   roughen_wind_sigma=0.0)
+
+    @classmethod
+    def for_turbulence(cls, level: str, altitude_m: float = 100.0, airspeed_mps: float = 20.0,
+                       **overrides) -> "ProcessNoise":
+        """Gust intensity and time scale from the MIL-F-8785C low-altitude turbulence model.
+
+        sigma_w = 0.1 W20, sigma_u = sigma_w / (0.177 + 0.000823 h)^0.4 and
+        L_u = h / (0.177 + 0.000823 h)^1.2 (h in feet); the gust time scale is L_u / airspeed.
+        These are a starting point; the predictor's spread is calibrated against the JSBSim
+        truth in benchmarks/calibration.py.
+        """
+        if level not in _W20_MPS:
+            raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")
+        h_ft = max(float(altitude_m), 10.0) / 0.3048
+        k = 0.177 + 0.000823 * min(h_ft, 1000.0)
+        sigma_u = 0.1 * _W20_MPS[level] / k ** 0.4
+        length_m = min(h_ft, 1000.0) / k ** 1.2 * 0.3048
+        kw = dict(gust_sigma=sigma_u, gust_tau=max(length_m / max(airspeed_mps, 1.0), 1.0))
+        kw.update(overrides)
+        return cls(**kw)
+
+
+# --- exact one-step solutions of the lags ----------------------------------------------------
+
+def speed_step(v: np.ndarray, v_cmd: np.ndarray, decay: np.ndarray | float) -> np.ndarray:
+    """Speed after one step of the first-order lag with the command held.
+
+    Args:
+        v: (N,) airspeed now (m/s).
+        v_cmd: (N,) commanded airspeed, already clipped to the vehicle's limits (m/s).
+        decay: exp(-a_v h), scalar or (N,).
+    """
+    return v_cmd + (v - v_cmd) * decay
+
+
+def heading_error_step(err: np.ndarray, a_psi: np.ndarray | float, rate_max: np.ndarray | float,
+                       h: float) -> np.ndarray:
+    """Heading error psi_c - psi (rad) after a step h (s) of the rate-limited first-order lag.
+
+    Exact for a command held over the step: the error closes at the rate limit c until
+    |e| = c / a_psi (after t1 = (|e| - c/a_psi) / c), then decays as exp(-a_psi t). Shapes
+    broadcast; err is already wrapped to [-pi, pi).
+    """
+    return err * heading_decay_factor(np.abs(err), a_psi, rate_max, h)
+
+
+def heading_decay_factor(ab: np.ndarray, a_psi, rate_max, h: float) -> np.ndarray:
+    """The factor r with e(h) = r e(0) of `heading_error_step`, from |e(0)| = ab (N,) (rad).
+
+    Written with min/max only (no sign, no clip: both are slow on float32 arrays).
+    """
+    thr = rate_max / a_psi
+    t1 = np.minimum(np.maximum((ab - thr) * (1.0 / rate_max), 0.0), h)
+    # |e| left after the saturated phase: |e| itself if never saturated, else max(c/a, |e| - c h)
+    left = np.minimum(ab, np.maximum(ab - rate_max * h, thr))
+    return left / np.maximum(ab, 1e-30) * np.exp(-a_psi * (h - t1))
+
+
+def altitude_transition(a_h: float, a_hdot: float, h: float) -> np.ndarray:
+    """(2, 2) transition of (h - h_c, dh/dt) over a step h (s) with the command held."""
+    a = np.array([[0.0, 1.0], [-a_h, -a_hdot]])
+    return expm(a * h)
+
+
+def wrap_pi32(x: np.ndarray) -> np.ndarray:
+    """Wrap angles (rad) to [-pi, pi), keeping float32 (np.mod is slow on float32)."""
+    two_pi = F32(2 * np.pi)
+    return x - two_pi * np.floor((x + F32(np.pi)) * F32(1 / (2 * np.pi)))
+
+
+# --- particle state --------------------------------------------------------------------------
+
+STATE_FIELDS = ("east", "north", "up", "climb", "psi", "v", "wind_e", "wind_n", "gust_e", "gust_n")
+
+
+@dataclass
+class ParticleState:
+    """The particles of one or several vehicles, one entry per particle (structure of arrays).
+
+    Float attributes are (N,) float32: east, north, up (m); climb = dh/dt (m/s); psi (rad,
+    clockwise from north, not wrapped); v airspeed (m/s); wind_e, wind_n the particle's own
+    steady wind (m/s); gust_e, gust_n its current gust (m/s). leg: (N,) int64 active leg index
+    in the vehicle's own path (local, 0 = first leg).
+    """
+
+    east: np.ndarray
+    north: np.ndarray
+    up: np.ndarray
+    climb: np.ndarray
+    psi: np.ndarray
+    v: np.ndarray
+    wind_e: np.ndarray
+    wind_n: np.ndarray
+    gust_e: np.ndarray
+    gust_n: np.ndarray
+    leg: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.east.shape[0])
+
+    def copy(self) -> "ParticleState":
+        return ParticleState(*(getattr(self, f).copy() for f in STATE_FIELDS), self.leg.copy())
+
+    def take(self, idx: np.ndarray) -> "ParticleState":
+        """A new state made of the particles idx (M',) (resampling)."""
+        return ParticleState(*(getattr(self, f)[idx] for f in STATE_FIELDS), self.leg[idx])
+
+    @classmethod
+    def concat(cls, states: list["ParticleState"]) -> "ParticleState":
+        return cls(*(np.concatenate([getattr(s, f) for s in states]) for f in STATE_FIELDS),
+                   np.concatenate([s.leg for s in states]))
+
+    def split(self, counts: list[int]) -> list["ParticleState"]:
+        """Inverse of concat: consecutive blocks of the given sizes (copies)."""
+        out, k = [], 0
+        for n in counts:
+            out.append(ParticleState(*(getattr(self, f)[k:k + n].copy() for f in STATE_FIELDS),
+                                     self.leg[k:k + n].copy()))
+            k += n
+        return out
+
+    @property
+    def pos(self) -> np.ndarray:
+        """(N, 3) float64 ENU positions (m)."""
+        return np.stack([self.east, self.north, self.up], axis=1).astype(float)
+
+    def ground_velocity(self) -> np.ndarray:
+        """(N, 3) float64 ground velocity (m/s): air velocity plus wind plus gust."""
+        v = self.v.astype(float)
+        psi = self.psi.astype(float)
+        ve = v * np.sin(psi) + self.wind_e + self.gust_e
+        vn = v * np.cos(psi) + self.wind_n + self.gust_n
+        return np.stack([ve, vn, self.climb.astype(float)], axis=1)
+
+
+def draw_wind(mean_en: np.ndarray, noise: ProcessNoise, n: int,
+              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Per-particle steady wind (east, north), each (n,) float32 (m/s).
+
+    Modulus ~ N(|mean|, wind_speed_sigma), direction ~ N(direction of mean, wind_dir_sigma)
+    (the direction the air moves to, clockwise from north); uniform direction for a calm mean.
+    """
+    mean_en = np.asarray(mean_en, dtype=float).reshape(2)
+    rho0 = float(np.hypot(mean_en[0], mean_en[1]))
+    if noise.wind_speed_sigma == 0 and noise.wind_dir_sigma == 0:
+        return np.full(n, mean_en[0], F32), np.full(n, mean_en[1], F32)
+    rho = rho0 + noise.wind_speed_sigma * rng.standard_normal(n)
+    if rho0 < 1e-6:
+        phi = rng.uniform(-np.pi, np.pi, n)
+    else:
+        phi = math.atan2(mean_en[0], mean_en[1]) + noise.wind_dir_sigma * rng.standard_normal(n)
+    return (rho * np.sin(phi)).astype(F32), (rho * np.cos(phi)).astype(F32)

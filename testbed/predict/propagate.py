@@ -1,0 +1,374 @@
+"""Propagation of particle sets of several vehicles in one array (the predictor's inner loop).
+
+All vehicles' particles are stacked along one axis (vehicle 0's particles first, then vehicle
+1's, ...); vehicle i's path is the i-th block of a `testbed.guidance.stack_paths` stack.
+
+The guidance law is `testbed.guidance.guide`, restated here in float32 with each particle's
+active-leg data cached between steps (`StackedGuidance`): the float64 `guide` costs about
+1.4 ms per call for 10 000 particles, more than the whole step budget. tests/test_predict_model.py
+checks that both give the same commands (to float32 rounding) across leg switches, arrival
+and crab-angle correction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from testbed.guidance import DEFAULT_CHI_INF_RAD, DEFAULT_K_PATH, PathGeometry, stack_paths
+from testbed.predict.model import (
+    F32,
+    ModelParams,
+    ParticleState,
+    ProcessNoise,
+    altitude_transition,
+    heading_decay_factor,
+    wrap_pi32,
+)
+from testbed.profile import SpeedProfile
+
+PROFILE_DS_M = 0.5
+"""Grid step (m) on which non-constant speed profiles are tabulated for the inner loop."""
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """What the propagation needs to know about one vehicle.
+
+    Attributes:
+        geom: the vehicle's single (unstacked) path.
+        params: its model parameters.
+        noise: its wind/gust noise.
+        v_min, v_max: airspeed limits (m/s).
+        wind_estimate: (2,) wind (east, north) that its autopilot uses for the crab angle (m/s).
+    """
+
+    geom: PathGeometry
+    params: ModelParams
+    noise: ProcessNoise
+    v_min: float
+    v_max: float
+    wind_estimate: tuple[float, float] = (0.0, 0.0)
+
+
+def _spread(values: list[float], counts: np.ndarray):
+    """A Python float when all vehicles share the value, else a (N,) float32 array."""
+    if all(v == values[0] for v in values):
+        return float(values[0])
+    return np.repeat(np.asarray(values, dtype=F32), counts)
+
+
+class StackedGuidance:
+    """`testbed.guidance.guide` over stacked paths in float32, with per-particle leg caches.
+
+    Args:
+        vehicles: the vehicles (their `geom` is stacked in this order).
+        counts: (V,) particles per vehicle.
+        chi_inf, k_path: the law's gains (as in `guide`).
+    """
+
+    def __init__(self, vehicles: list[VehicleModel], counts: np.ndarray,
+                 chi_inf: float = DEFAULT_CHI_INF_RAD, k_path: float = DEFAULT_K_PATH):
+        geom, first = stack_paths([v.geom for v in vehicles])
+        self.geom = geom
+        self.first = first
+        self.counts = np.asarray(counts, dtype=np.int64)
+        self.vid = np.repeat(np.arange(len(vehicles)), self.counts)
+        self.k_path = float(k_path)
+        self.gain = float(chi_inf * 2.0 / np.pi)
+        g = geom
+        switch = np.where(np.arange(g.n_legs) < g.last_leg, g.length_h, np.inf)
+        # per-leg tables (float32), gathered per particle on a leg change
+        self._tab = {
+            "se": g.start[:, 0], "sn": g.start[:, 1], "ue": g.unit_h[:, 0], "un": g.unit_h[:, 1],
+            "L": g.length_h, "Lsw": switch, "chi": g.course, "s0": g.s0, "z0": g.start[:, 2],
+            "dz": g.end[:, 2] - g.start[:, 2],
+        }
+        self._tab = {k: np.asarray(v, dtype=F32) for k, v in self._tab.items()}
+        self.flat = bool(np.all(self._tab["dz"] == 0))
+        west = np.array([v.wind_estimate[0] for v in vehicles], dtype=F32)
+        wnest = np.array([v.wind_estimate[1] for v in vehicles], dtype=F32)
+        self.calm = bool(np.all(west == 0) and np.all(wnest == 0))
+        self.west = np.repeat(west, self.counts)
+        self.wnest = np.repeat(wnest, self.counts)
+        self.gleg = np.zeros(int(self.counts.sum()), dtype=np.int64)
+        self.c = {}
+
+    def attach(self, local_leg: np.ndarray) -> None:
+        """Set each particle's active leg from its local leg index (N,) and fill the caches."""
+        self.gleg = self.first[self.vid] + np.asarray(local_leg, dtype=np.int64)
+        self.c = {k: t[self.gleg] for k, t in self._tab.items()}
+
+    def local_leg(self) -> np.ndarray:
+        return self.gleg - self.first[self.vid]
+
+    def _advance(self, east: np.ndarray, north: np.ndarray) -> None:
+        c = self.c
+        for _ in range(self.geom.n_legs):
+            along = (east - c["se"]) * c["ue"] + (north - c["sn"]) * c["un"]
+            idx = np.nonzero(along >= c["Lsw"])[0]
+            if idx.size == 0:
+                return
+            self.gleg[idx] += 1
+            gl = self.gleg[idx]
+            for k, t in self._tab.items():
+                c[k][idx] = t[gl]
+
+    def s_at(self, east: np.ndarray, north: np.ndarray) -> np.ndarray:
+        """(N,) along-path distance (m) of the particles on their cached legs (no switching)."""
+        c = self.c
+        along = (east - c["se"]) * c["ue"] + (north - c["sn"]) * c["un"]
+        return c["s0"] + np.minimum(np.maximum(along, F32(0)), c["L"])
+
+    def __call__(self, east: np.ndarray, north: np.ndarray, v: np.ndarray):
+        """Commands for the particles at (east, north) (N,) flying at airspeed v (N,).
+
+        Returns (heading_c, altitude_c, s): (N,) float32 commanded heading (rad, not wrapped),
+        commanded height (m) and along-path distance (m), as `guide` gives them.
+        """
+        c = self.c
+        rel_e = east - c["se"]
+        rel_n = north - c["sn"]
+        along = rel_e * c["ue"] + rel_n * c["un"]
+        if np.any(along >= c["Lsw"]):
+            self._advance(east, north)
+            rel_e = east - c["se"]
+            rel_n = north - c["sn"]
+            along = rel_e * c["ue"] + rel_n * c["un"]
+        cross = rel_e * c["un"] - rel_n * c["ue"]
+        course = c["chi"] - self.gain * np.arctan(self.k_path * cross)
+        if self.calm:
+            heading = course
+        else:
+            w_right = self.west * np.cos(course) - self.wnest * np.sin(course)
+            r = np.minimum(np.maximum(w_right / np.maximum(v, F32(1e-3)), F32(-0.95)), F32(0.95))
+            heading = course - np.arcsin(r)
+        clipped = np.minimum(np.maximum(along, F32(0)), c["L"])
+        s = c["s0"] + clipped
+        if self.flat:
+            alt = c["z0"]
+        else:
+            alt = c["z0"] + (clipped / c["L"]) * c["dz"]
+        return heading, alt, s
+
+
+class FleetPropagator:
+    """Propagates the stacked particles of several vehicles with the simplified model.
+
+    Args:
+        vehicles: (V) vehicle models.
+        counts: (V,) particles per vehicle.
+        h: model step (s).
+        profiles: (V) speed profiles (the commanded airspeed over along-path distance).
+    """
+
+    def __init__(self, vehicles: list[VehicleModel], counts, h: float,
+                 profiles: list[SpeedProfile]):
+        if len(profiles) != len(vehicles):
+            raise ValueError("one speed profile per vehicle")
+        if not (h > 0 and math.isfinite(h)):
+            raise ValueError(f"model step must be > 0, got {h!r}")
+        self.vehicles = vehicles
+        self.counts = np.asarray(counts, dtype=np.int64)
+        self.h = float(h)
+        self.guid = StackedGuidance(vehicles, self.counts)
+        cnt = self.counts
+        ps = [v.params for v in vehicles]
+        self.dec_v = _spread([math.exp(-p.a_v * h) for p in ps], cnt)
+        self.a_psi = _spread([p.a_psi for p in ps], cnt)
+        self.rate = _spread([p.turn_rate_max for p in ps], cnt)
+        phis = [altitude_transition(p.a_h, p.a_hdot, h) for p in ps]
+        self.phi = [_spread([float(m[i, j]) for m in phis], cnt) for i in (0, 1) for j in (0, 1)]
+        self.v_min = _spread([v.v_min for v in vehicles], cnt)
+        self.v_max = _spread([v.v_max for v in vehicles], cnt)
+        self._setup_profiles(profiles)
+
+    def _setup_profiles(self, profiles: list[SpeedProfile]) -> None:
+        cnt = self.counts
+        vmin = [v.v_min for v in self.vehicles]
+        vmax = [v.v_max for v in self.vehicles]
+        if all(p.is_constant for p in profiles):
+            vals = [min(max(float(p.v_mps[0]), lo), hi) for p, lo, hi in zip(profiles, vmin, vmax)]
+            self.v_const = np.repeat(np.asarray(vals, dtype=F32), cnt)
+            self.table = None
+            return
+        # nearest-node lookup on a PROFILE_DS_M grid: error <= slope * PROFILE_DS_M / 2
+        tables, offs, nmax = [], [], []
+        off = 0
+        for p, veh, lo, hi in zip(profiles, self.vehicles, vmin, vmax):
+            n = int(math.ceil(veh.geom.length_m / PROFILE_DS_M)) + 1
+            grid = np.arange(n) * PROFILE_DS_M
+            tables.append(np.clip(p.speed_at(grid), lo, hi))
+            offs.append(off)
+            nmax.append(n - 1)
+            off += n
+        self.v_const = None
+        self.table = np.concatenate(tables).astype(F32)
+        self.t_off = np.repeat(np.asarray(offs, dtype=np.int64), cnt)
+        self.t_max = np.repeat(np.asarray(nmax, dtype=np.int64), cnt)
+
+    def v_command(self, s: np.ndarray) -> np.ndarray:
+        """(N,) commanded airspeed (m/s), clipped to each vehicle's limits, at s (N,)."""
+        if self.table is None:
+            return self.v_const
+        idx = np.minimum((s * F32(1.0 / PROFILE_DS_M) + F32(0.5)).astype(np.int64), self.t_max)
+        return self.table[idx + self.t_off]
+
+    def _vertical_closed_form(self, z_cmd, dz0, climb0, n_steps, rec_up, sample_every):
+        """Height (and climb) under a constant command: (h - h_c, climb)(k h) = Phi(h)^k x0.
+
+        Fills rec_up (T, N) at every sample_every-th step when given; returns the final
+        (up, climb), each (N,) float32.
+        """
+        mats = np.stack([altitude_transition(v.params.a_h, v.params.a_hdot, self.h)
+                         for v in self.vehicles])  # (V, 2, 2)
+
+        def apply(p):  # p (V, 2, 2): rows of the transition for each vehicle's particles
+            r = [np.repeat(p[:, 0, i].astype(F32), self.counts) for i in (0, 1)]
+            r += [np.repeat(p[:, 1, i].astype(F32), self.counts) for i in (0, 1)]
+            return z_cmd + (r[0] * dz0 + r[1] * climb0), r[2] * dz0 + r[3] * climb0
+
+        if rec_up is not None:
+            step = np.linalg.matrix_power(mats, sample_every)
+            p = np.broadcast_to(np.eye(2), mats.shape).copy()
+            for j in range(rec_up.shape[0]):
+                rec_up[j] = apply(p)[0]
+                p = p @ step
+        return apply(np.linalg.matrix_power(mats, n_steps))
+
+    def _gust_plan(self, n_steps: int, rngs: list[np.random.Generator]):
+        """Knot steps and the gust values at the knots: (knots,), (K+1, N) east and north."""
+        noises = [v.noise for v in self.vehicles]
+        if not any(nz.gust_on for nz in noises):
+            return None
+        step = max(1, int(round(noises[0].gust_step_s / self.h)))
+        knots = list(range(0, n_steps, step)) + [n_steps]
+        n_int = len(knots) - 1
+        xi = []
+        for nz, m, rng in zip(noises, self.counts, rngs):
+            if nz.gust_on:
+                xi.append(rng.standard_normal((n_int, 2, int(m)), dtype=F32))
+            else:
+                xi.append(np.zeros((n_int, 2, int(m)), dtype=F32))
+        xi = np.concatenate(xi, axis=2)
+        sig = np.repeat(np.asarray([nz.gust_sigma if nz.gust_on else 0.0 for nz in noises]),
+                        self.counts)
+        tau = np.repeat(np.asarray([nz.gust_tau for nz in noises]), self.counts)
+        return knots, xi, sig, tau
+
+    def run(self, st: ParticleState, n_steps: int, rngs: list[np.random.Generator],
+            sample_every: int | None = None):
+        """Advance `st` (stacked, modified in place) by n_steps model steps.
+
+        Args:
+            st: the stacked particle state; its `leg` is the local leg of each particle.
+            n_steps: number of steps of length h.
+            rngs: one Generator per vehicle (gust noise is drawn from the vehicle's own).
+            sample_every: record the positions and along-path distance every so many steps
+                (including the start and the end); None records nothing.
+
+        Returns:
+            None, or a tuple (east, north, up, s) of (T, N) float32 arrays,
+            T = n_steps // sample_every + 1; s is made non-decreasing over the samples.
+        """
+        g = self.guid
+        g.attach(st.leg)
+        h = self.h
+        dec_v, a_psi, rate = self.dec_v, self.a_psi, self.rate
+        p11, p12, p21, p22 = self.phi
+        per_a = isinstance(a_psi, np.ndarray) or isinstance(rate, np.ndarray)
+        lin = (1.0 - np.exp(-a_psi * h)).astype(F32) if per_a else 1.0 - math.exp(-a_psi * h)
+        thr = (rate / a_psi).astype(F32) if per_a else rate / a_psi
+        # Commands are held over a step. Evaluating the guidance at the position the particle
+        # reaches `lead` seconds into the step, lead = h / (1 - exp(-a h)) - 1 / a (about h/2),
+        # makes the held command give the exact lag response to a command that varies linearly
+        # in time, and makes leg switches happen on average at the right time.
+        lead = h / lin - 1.0 / a_psi
+        if per_a:
+            lead = lead.astype(F32)
+        rec = None
+        if sample_every is not None:
+            if n_steps % sample_every:
+                raise ValueError("n_steps must be a multiple of sample_every")
+            n_rec = n_steps // sample_every + 1
+            rec = tuple(np.empty((n_rec, len(st)), dtype=F32) for _ in range(4))
+        plan = self._gust_plan(n_steps, rngs)
+        # On level paths the altitude command is a constant per particle and the vertical
+        # channel does not feed back into the horizontal one: solve it in closed form at the
+        # recorded steps only, instead of stepping it.
+        level = g.flat
+        e, n, up, climb, psi, v = st.east, st.north, st.up, st.climb, st.psi, st.v
+        if level:
+            z_cmd = g.c["z0"].copy()
+            dz0, climb0 = up - z_cmd, climb
+        we, wn, ge, gn = st.wind_e, st.wind_n, st.gust_e, st.gust_n
+        ve0 = v * np.sin(psi) + we + ge
+        vn0 = v * np.cos(psi) + wn + gn
+        half_h = 0.5 * h
+        ki = 0
+        ga_e = ga_n = db_e = db_n = None
+        for k in range(n_steps):
+            heading_c, alt_c, s_lead = g(e + ve0 * lead, n + vn0 * lead, v)
+            if rec is not None and k % sample_every == 0:
+                j = k // sample_every
+                rec[0][j], rec[1][j] = e, n
+                rec[3][j] = g.s_at(e, n)
+                if j:
+                    np.maximum(rec[3][j], rec[3][j - 1], out=rec[3][j])
+                if not level:
+                    rec[2][j] = up
+            v_c = self.v_command(s_lead)
+            # heading: the linear lag for all, then the exact rate-limited solution for the
+            # (few) particles whose error exceeds c / a_psi. Only those can need wrapping:
+            # an error below c / a_psi < pi is already in [-pi, pi).
+            err = heading_c - psi
+            dpsi = err * lin
+            sat = np.abs(err) > thr
+            if sat.any():
+                idx = np.nonzero(sat)[0]
+                a_s = a_psi[idx] if isinstance(a_psi, np.ndarray) else a_psi
+                c_s = rate[idx] if isinstance(rate, np.ndarray) else rate
+                e_s = wrap_pi32(err[idx])
+                dpsi[idx] = e_s * (1.0 - heading_decay_factor(np.abs(e_s), a_s, c_s, h))
+            psi = psi + dpsi
+            v = v_c + (v - v_c) * dec_v
+            if not level:
+                dh = up - alt_c
+                up = alt_c + (p11 * dh + p12 * climb)
+                climb = p21 * dh + p22 * climb
+            if plan is not None:
+                knots, xi, sig, tau = plan
+                if k == knots[ki]:
+                    span = knots[ki + 1] - knots[ki]
+                    dec = np.exp(-span * h / tau)
+                    q = sig * np.sqrt(1.0 - dec * dec)
+                    ga_e, ga_n = ge, gn
+                    db_e = ((dec - 1.0) * ga_e + q * xi[ki, 0]).astype(F32) / F32(span)
+                    db_n = ((dec - 1.0) * ga_n + q * xi[ki, 1]).astype(F32) / F32(span)
+                    ki += 1
+                frac = F32(k + 1 - knots[ki - 1])
+                ge = ga_e + db_e * frac
+                gn = ga_n + db_n * frac
+                ve1 = v * np.sin(psi) + (we + ge)
+                vn1 = v * np.cos(psi) + (wn + gn)
+            else:
+                ve1 = v * np.sin(psi) + we
+                vn1 = v * np.cos(psi) + wn
+            e = e + half_h * (ve0 + ve1)
+            n = n + half_h * (vn0 + vn1)
+            ve0, vn0 = ve1, vn1
+        if level:
+            up, climb = self._vertical_closed_form(z_cmd, dz0, climb0, n_steps,
+                                                   rec[2] if rec is not None else None,
+                                                   sample_every)
+        psi = wrap_pi32(psi)  # only sin/cos of psi matter; keep it from drifting by turns of 2 pi
+        st.east, st.north, st.up, st.climb, st.psi, st.v = e, n, up, climb, psi, v
+        st.gust_e, st.gust_n = ge, gn
+        if rec is not None:
+            g(e, n, v)  # leg switches up to the final position
+            rec[0][-1], rec[1][-1], rec[2][-1] = e, n, up
+            np.maximum(g.s_at(e, n), rec[3][-2], out=rec[3][-1])
+        st.leg = g.local_leg()
+        return rec
