@@ -25,7 +25,7 @@ import numpy as np
 
 DEFAULT_CHI_INF_RAD = np.deg2rad(60.0)
 """Approach angle far from the leg (rad)."""
-DEFAULT_K_PATH = 0.02
+DEFAULT_K_PATH = 0.05
 """Vector-field gain (1/m): the cross-track error at which the approach angle is half-way."""
 
 
