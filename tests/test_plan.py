@@ -79,7 +79,7 @@ def straight_encounter(specs, t_now=0.0, horizon_s=40.0, cell_m=10.0, safety_cel
     return detect(trajs, cell_m, safety_cells, mode="paper", time_margin_s=margin_s), states
 
 
-def exact_order_violations(detection, states, res, margin_s):
+def exact_order_violations(detection, states, res, margin_s, t_now=0.0):
     """Independent check of a PlanResult with the exact kinematics: list of violated pairs/limits."""
     bad = []
     zones = {z.zone_id: z for z in detection.zones}
@@ -90,8 +90,8 @@ def exact_order_violations(detection, states, res, margin_s):
         z = zones[zid]
         for a, b in zip(order[:-1], order[1:]):
             va, vb = z.visit(a), z.visit(b)
-            ta = times(a, [va.s_out])[0] + t_now_of(res) if states[a].cooperative else va.t_out
-            tb = times(b, [vb.s_in])[0] + t_now_of(res) if states[b].cooperative else vb.t_in
+            ta = times(a, [va.s_out])[0] + t_now if states[a].cooperative else va.t_out
+            tb = times(b, [vb.s_in])[0] + t_now if states[b].cooperative else vb.t_in
             if ta + margin_s > tb + 1e-9:
                 bad.append((zid, a, b, ta, tb))
     for vid, st in states.items():
@@ -104,19 +104,6 @@ def exact_order_violations(detection, states, res, margin_s):
         if peak_acceleration(prof, st.s_m, end, st.wind_along_mps) > st.a_max * (1 + 1e-9):
             bad.append((vid, "accel"))
     return bad
-
-
-_T_NOW = {}
-
-
-def t_now_of(res):
-    return _T_NOW.get(id(res), 0.0)
-
-
-def plan_at(detection, states, t_now, **kw):
-    res = plan(detection, states, t_now, **kw)
-    _T_NOW[id(res)] = t_now
-    return res
 
 
 def table1(t_now=3.0, horizon_s=50.0, v_min=15.0):
@@ -214,7 +201,7 @@ def test_model_profile_is_never_slower_and_never_accelerates_more():
 
 def test_two_uav_crossing_resolved_and_verified():
     det, st = two_crossing()
-    res = plan_at(det, st, 0.0)
+    res = plan(det, st, 0.0)
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A", "B"}
     assert res.orders[0] in (("A", "B"), ("B", "A"))
@@ -255,7 +242,7 @@ def test_earliest_arrival_order_infeasible_tree_permutes():
     assert tr.nodes > 1
     assert tr.orders[0] == ("B", "A")
     assert tr.orders[1] == ("B", "N")
-    res = plan_at(det, st, 0.0)
+    res = plan(det, st, 0.0)
     assert res.status == "ok", res.message
     assert res.orders[0] == ("B", "A")
     assert set(res.profiles) == {"A", "B"}
@@ -269,7 +256,7 @@ def test_noncooperative_intruder_only_cooperative_changes():
         "A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
         "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
     }
-    res = plan_at(det, st, 0.0)
+    res = plan(det, st, 0.0)
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A"}
     assert exact_order_violations(det, st, res, 1.0) == []
@@ -312,12 +299,12 @@ def test_none_resolver_reports_unresolved():
 
 def test_fcfs_later_vehicle_yields_and_paper_costs_no_more():
     det, st = two_crossing()
-    f = plan_at(det, st, 0.0, resolver="fcfs")
+    f = plan(det, st, 0.0, resolver="fcfs")
     assert f.status == "ok", f.message
     assert f.orders[0] == ("A", "B")  # tie on the predicted time: by id
     assert f.profiles["A"].is_constant  # the first comer keeps its speed
     assert exact_order_violations(det, st, f, 1.0) == []
-    p = plan_at(det, st, 0.0, resolver="paper")
+    p = plan(det, st, 0.0, resolver="paper")
     assert p.cost <= f.cost + 1e-9
 
 
@@ -353,12 +340,12 @@ def test_table1_uav1_passes_first_and_paper_beats_fcfs():
     det, st = table1()
     coll = {(c.a, c.b) for c in det.collisions}
     assert ("UAV1", "UAV2") in coll
-    res = plan_at(det, st, 3.0)
+    res = plan(det, st, 3.0)
     assert res.status == "ok", res.message
     zid = next(c.zone_id for c in det.collisions if (c.a, c.b) == ("UAV1", "UAV2"))
     order = res.orders[zid]
     assert order.index("UAV1") < order.index("UAV2")
-    assert exact_order_violations(det, st, res, 1.0) == []
+    assert exact_order_violations(det, st, res, 1.0, 3.0) == []
     # the UAV2-UAV3 zone (no collision): UAV3 passes first, as in the draft
     z23 = next(z for z in det.zones if set(z.vehicles) == {"UAV2", "UAV3"})
     assert not z23.collision
@@ -368,18 +355,18 @@ def test_table1_uav1_passes_first_and_paper_beats_fcfs():
     assert f.status == "infeasible"
     # with v_min = 10 m/s fcfs can, and the paper's answer costs no more
     det2, st2 = table1(v_min=10.0)
-    f2 = plan_at(det2, st2, 3.0, resolver="fcfs")
-    p2 = plan_at(det2, st2, 3.0, resolver="paper")
+    f2 = plan(det2, st2, 3.0, resolver="fcfs")
+    p2 = plan(det2, st2, 3.0, resolver="paper")
     assert f2.status == "ok" and p2.status == "ok", (f2.message, p2.message)
-    assert exact_order_violations(det2, st2, f2, 1.0) == []
-    assert exact_order_violations(det2, st2, p2, 1.0) == []
+    assert exact_order_violations(det2, st2, f2, 1.0, 3.0) == []
+    assert exact_order_violations(det2, st2, p2, 1.0, 3.0) == []
     assert p2.cost <= f2.cost + 1e-9
 
 
 def test_ring_4_resolved():
     det, st = ring(4)
     assert det.has_collision
-    res = plan_at(det, st, 0.0)
+    res = plan(det, st, 0.0)
     assert res.status == "ok", res.message
     assert exact_order_violations(det, st, res, 1.0) == []
     for z in det.zones:
@@ -404,7 +391,7 @@ def test_detected_intruder_only_cooperative_changes():
     ]
     det, st = straight_encounter(specs)
     assert det.has_collision
-    res = plan_at(det, st, 0.0)
+    res = plan(det, st, 0.0)
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A"}
     assert exact_order_violations(det, st, res, 1.0) == []
