@@ -53,7 +53,7 @@ from testbed.plan.types import (
 )
 
 MODES = ("paper", "encounter")
-RUN_CAP = 8
+RUN_CAP = 6
 """Longest run of consecutive cells of one vehicle in one bucket handled as one block."""
 
 # 26 neighbour offsets plus (0, 0, 0) of the bucket grid.
@@ -132,22 +132,42 @@ def _conflict_pairs(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray, safety_
         return empty
     # every cell of run ra against every cell of run rb, as (R, CAP, CAP) blocks; slots past a
     # run's end point at its last cell and are masked out
+    # Every cell of run ra against every cell of run rb, as (R, CAP, CAP) blocks. Slots past a
+    # run's end point at a sentinel cell far from everything (index n for a, n + 1 for b, on
+    # opposite sides), so they never conflict.
     j = np.arange(RUN_CAP)
-    ia = rs[ra][:, None] + np.minimum(j[None, :], rlen[ra][:, None] - 1)  # (R, CAP)
-    ib = rs[rb][:, None] + np.minimum(j[None, :], rlen[rb][:, None] - 1)
-    valid = (j[None, :, None] < rlen[ra][:, None, None]) & (j[None, None, :] < rlen[rb][:, None, None])
-    gap2 = np.zeros(valid.shape, dtype=np.int64)
+    ia = rs[ra][:, None] + j[None, :]
+    ia[j[None, :] >= rlen[ra][:, None]] = n
+    ib = rs[rb][:, None] + j[None, :]
+    ib[j[None, :] >= rlen[rb][:, None]] = n + 1
+    far = np.float32(4.0 * (np.abs(cells).max() + reach + 1.0))
+    gap2 = None
+    spanned = np.maximum(rhi[rb] - rlo[ra], rhi[ra] - rlo[rb])  # (R, 3) largest |di| per axis
     for k in range(3):
-        ck = cells[:, k]
+        # where every |di| <= 1 on this axis there is no gap along it (axis 0 is always done,
+        # so that the sentinel is seen)
+        if k > 0 and np.all(spanned[:, k] <= 1):
+            continue
+        ck = np.append(cells[:, k].astype(np.float32), [far, -far])
         d = np.abs(ck[ia][:, :, None] - ck[ib][:, None, :])
         d -= 1
         np.maximum(d, 0, out=d)
         d *= d
-        gap2 += d
-    sreq = sig[ia][:, :, None] + sig[ib][:, None, :] + safety_cells
-    c = (gap2 < sreq * sreq) & valid  # gap < sigma_req, both non-negative
+        if gap2 is None:
+            gap2 = d
+        else:
+            gap2 += d
+    sg = np.append(sig.astype(np.float32), np.zeros(2, dtype=np.float32))
+    sreq = sg[ia][:, :, None] + sg[ib][:, None, :]
+    sreq += np.float32(safety_cells)
+    sreq *= sreq
+    sreq *= np.float32(1.0 + 1e-5)  # float32 rounding: keep a superset, decided exactly below
+    c = gap2 < sreq  # gap < sigma_req, both non-negative
     r, x, y = np.nonzero(c)
-    return ia[r, x], ib[r, y], sreq[r, x, y]
+    a, b = ia[r, x], ib[r, y]
+    sr = sig[a] + sig[b] + safety_cells
+    exact = gap2[r, x, y] < sr * sr  # gap2 holds integers, exact in float32
+    return a[exact], b[exact], sr[exact]
 
 
 def _components(n_nodes: int, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
@@ -164,6 +184,21 @@ def _components(n_nodes: int, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
         lab = new
 
 
+def _dense_unique(keys: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted unique values of non-negative int keys < size, and the index of each key in them.
+
+    A dense mark-and-rank replaces np.unique's sort when the key space is small.
+    """
+    if size > 8 * keys.size + (1 << 16):
+        return np.unique(keys, return_inverse=True)
+    mark = np.zeros(size, dtype=bool)
+    mark[keys] = True
+    u = np.flatnonzero(mark)
+    rank = np.empty(size, dtype=np.int64)
+    rank[u] = np.arange(u.size)
+    return u, rank[keys]
+
+
 def _pair_zones(a, b, sreq, veh, kidx, n_veh, kmax):
     """Group conflicting cell pairs into zones of vehicle pairs.
 
@@ -171,10 +206,11 @@ def _pair_zones(a, b, sreq, veh, kidx, n_veh, kmax):
         (va, ka0, ka1, vb, kb0, kb1, sig): one row per pair zone; va < vb vehicle numbers, their
         inclusive cell-index ranges, and the largest sigma_req of the zone's conflicts.
     """
-    pair = veh[a] * n_veh + veh[b]
+    pairs, pc = _dense_unique(veh[a] * n_veh + veh[b], n_veh * n_veh)
     stride = kmax + 2  # a run never continues from one pair's last index into the next pair
-    ua, inv_a = np.unique(pair * stride + kidx[a], return_inverse=True)
-    ub, inv_b = np.unique(pair * stride + kidx[b], return_inverse=True)
+    size = pairs.size * stride
+    ua, inv_a = _dense_unique(pc * stride + kidx[a], size)
+    ub, inv_b = _dense_unique(pc * stride + kidx[b], size)
 
     def runs(u):
         new = np.ones(u.size, dtype=bool)
@@ -182,14 +218,18 @@ def _pair_zones(a, b, sreq, veh, kidx, n_veh, kmax):
         rid = np.cumsum(new) - 1
         starts = np.flatnonzero(new)
         ends = np.append(starts[1:] - 1, u.size - 1)
-        return rid, u[starts] % stride, u[ends] % stride, u[starts] // stride
+        return rid, u[starts] % stride, u[ends] % stride, pairs[u[starts] // stride]
 
     rid_a, a0, a1, pa = runs(ua)
     rid_b, b0, b1, pb = runs(ub)
-    na = a0.size
-    ea = rid_a[inv_a]
-    eb = rid_b[inv_b] + na
-    lab = _components(na + b0.size, ea, eb)
+    na, nb = a0.size, b0.size
+    # one edge per linked (run of a, run of b), with the largest sigma_req of its conflicts
+    edges, inv_e = _dense_unique(rid_a[inv_a] * nb + rid_b[inv_b], na * nb)
+    esig = np.zeros(edges.size)
+    np.maximum.at(esig, inv_e, sreq)
+    ea = edges // nb
+    eb = edges % nb + na
+    lab = _components(na + nb, ea, eb)
     comp_ids, comp = np.unique(lab, return_inverse=True)
     nc = comp_ids.size
     ca = comp[:na]
@@ -202,7 +242,7 @@ def _pair_zones(a, b, sreq, veh, kidx, n_veh, kmax):
     pz = np.zeros(nc, dtype=np.int64)
     pz[ca] = pa
     sig = np.zeros(nc)
-    np.maximum.at(sig, comp[ea], sreq)
+    np.maximum.at(sig, comp[ea], esig)
     return pz // n_veh, ka0, ka1, pz % n_veh, kb0, kb1, sig
 
 
@@ -252,6 +292,18 @@ def _merge(pz_veh: list[tuple[int, int]], pz_rng: list[tuple[tuple[int, int], tu
                 else:
                     tgt[1][v] = [k0, k1]
         groups = [new[r] for r in sorted(new)]
+
+
+def _unique_rows(c: np.ndarray) -> np.ndarray:
+    """Unique rows of an (M, 3) int array, in lexicographic order (np.unique(axis=0), faster)."""
+    lo = c.min(axis=0)
+    span = c.max(axis=0) - lo + 1
+    key = ((c[:, 0] - lo[0]) * span[1] + (c[:, 1] - lo[1])) * span[2] + (c[:, 2] - lo[2])
+    u = np.unique(key)
+    z = u % span[2]
+    y = (u // span[2]) % span[1]
+    x = u // (span[2] * span[1])
+    return np.stack([x + lo[0], y + lo[1], z + lo[2]], axis=1)
 
 
 def _overlap(t_in_a, t_out_a, t_in_b, t_out_b, margin):
@@ -338,8 +390,8 @@ def detect(
             sq = seqs[v]
             visits.append(ZoneVisit(ids[v], int(k0), int(k1), float(sq.t_in[k0]),
                                     float(sq.t_out[k1]), float(sq.s_in[k0]), float(sq.s_out[k1])))
-        zcells = np.unique(np.concatenate([seqs[v].cells[hull[v][0]:hull[v][1] + 1]
-                                           for v in sorted(hull)]), axis=0)
+        zcells = _unique_rows(np.concatenate([seqs[v].cells[hull[v][0]:hull[v][1] + 1]
+                                              for v in sorted(hull)]))
         t_in = np.array([vi.t_in for vi in visits])
         drafts.append((float(t_in.min()), tuple(vi.vehicle for vi in visits), visits, zcells,
                        float(t_in.mean()), float(t_in.std()), float(psig[members].max())))
