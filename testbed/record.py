@@ -8,6 +8,13 @@ Layout of a recording (timeline "sim_time", seconds):
     world/uav/<id>/now          current position
     plots/airspeed/<id>/actual  true airspeed (m/s); .../command the commanded airspeed
     plots/altitude/<id>         height (ENU up, m)
+    plots/separation/<a>-<b>/   true distance of the pair, the required separation sigma_req (m)
+                                predicted at each period, and the minimum separation (m)
+    world/uav/<id>/particles    predicted particles (every `stride`-th; the stride is in the
+                                entity's label), one cloud per horizon sample
+    world/uav/<id>/predicted    predicted mean trajectory over the horizon
+    world/zones                 conflict-zone cells as boxes, coloured per pair of vehicles;
+                                the cells of zones with a predicted collision are red and larger
     events                      text log (collision detected, plan changed, loss of separation)
 """
 
@@ -41,6 +48,7 @@ def blueprint(uav_ids: list[str]) -> rrb.Blueprint:
             rrb.Spatial3DView(origin="world", name="3-D scene"),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="plots/airspeed", name="airspeed (m/s)"),
+                rrb.TimeSeriesView(origin="plots/separation", name="pair distance vs required (m)"),
                 rrb.TimeSeriesView(origin="plots/altitude", name="altitude (m)"),
                 rrb.TextLogView(origin="events", name="events"),
             ),
@@ -116,6 +124,60 @@ class Recorder:
                     self.rec.set_time(TIMELINE, duration=float(t[end]))
                     self.rec.log(f"world/uav/{uid}/trail/{k:03d}",
                                  rr.LineStrips3D([pos[lo:end + 1]], colors=[color], radii=0.8))
+
+    def period(self, t_s: float, predictions: dict, detection, cell_m: float, result=None) -> None:
+        """One planning period: particles, predicted means and conflict zones at time t_s (s)."""
+        rec = self.rec
+        rec.set_time(TIMELINE, duration=float(t_s))
+        for uid, p in predictions.items():
+            color = self.colors[uid]
+            pts = np.asarray(p.particles, dtype=np.float32).reshape(-1, 3)
+            rec.log(f"world/uav/{uid}/particles",
+                    rr.Points3D(pts, colors=[np.append(color, 90).astype(np.uint8)], radii=0.5))
+            rec.log(f"world/uav/{uid}/particles/info",
+                    rr.TextLog(f"{uid}: {p.particles.shape[1]} particles shown (stride {p.stride}), "
+                               f"sigma_max {p.sigma_max:.1f} m", level="DEBUG"))
+            rec.log(f"world/uav/{uid}/predicted", rr.LineStrips3D([p.mean], colors=[color], radii=0.4))
+        centres, colors, sizes = [], [], []
+        for z in detection.zones:
+            if z.cells.size == 0:
+                continue
+            c = (z.cells.astype(float) + 0.5) * cell_m
+            centres.append(c)
+            idx = [self.ids.index(v) for v in z.vehicles if v in self.ids]
+            base = np.mean([uav_color(k) for k in idx], axis=0) if idx else np.array([200, 200, 200])
+            rgba = np.array([255, 30, 30, 200]) if z.collision else np.append(base, 70)
+            colors.append(np.tile(rgba.astype(np.uint8), (len(c), 1)))
+            sizes.append(np.full((len(c), 3), 0.5 * cell_m * (1.0 if z.collision else 0.9)))
+        if centres:
+            rec.log("world/zones", rr.Boxes3D(centers=np.vstack(centres), half_sizes=np.vstack(sizes),
+                                              colors=np.vstack(colors)))
+        else:
+            rec.log("world/zones", rr.Clear(recursive=False))
+
+    def separation(self, tracks: dict[str, dict[str, np.ndarray]],
+                   required: dict[tuple[str, str], list[tuple[float, float]]], minimum_m: float) -> None:
+        """Per pair: the true distance, the predicted required separation and the minimum (m)."""
+        from testbed.metrics import all_pairs
+
+        for p in all_pairs(tracks):
+            if p.t.size == 0:
+                continue
+            base = f"plots/separation/{p.a}-{p.b}"
+            times = rr.TimeColumn(TIMELINE, duration=p.t)
+            self.rec.log(f"{base}/distance", rr.SeriesLines(names=[f"{p.a}-{p.b} distance"]), static=True)
+            self.rec.send_columns(f"{base}/distance", indexes=[times],
+                                  columns=rr.Scalars.columns(scalars=p.distance_m))
+            self.rec.log(f"{base}/minimum", rr.SeriesLines(names=["minimum"], colors=[[255, 0, 0]]), static=True)
+            self.rec.send_columns(f"{base}/minimum", indexes=[rr.TimeColumn(TIMELINE, duration=p.t[[0, -1]])],
+                                  columns=rr.Scalars.columns(scalars=[minimum_m, minimum_m]))
+            req = required.get((p.a, p.b))
+            if req:
+                arr = np.asarray(req, dtype=float)
+                self.rec.log(f"{base}/required", rr.SeriesLines(names=[f"{p.a}-{p.b} required"], widths=[0.5]),
+                             static=True)
+                self.rec.send_columns(f"{base}/required", indexes=[rr.TimeColumn(TIMELINE, duration=arr[:, 0])],
+                                      columns=rr.Scalars.columns(scalars=arr[:, 1]))
 
     def close(self) -> None:
         """Flush and close the file."""

@@ -82,7 +82,8 @@ class Fleet:
         self._uavs = {u.id: u for u in scenario.uavs}
         self.geoms = {u.id: path_geometry(u.waypoints_array) for u in scenario.uavs}
         self._stack, first = stack_paths([self.geoms[i] for i in self.ids])
-        self._leg = {i: int(f) for i, f in zip(self.ids, first)}
+        self._first_leg = {i: int(f) for i, f in zip(self.ids, first)}
+        self._leg = dict(self._first_leg)
         self.profiles: dict[str, SpeedProfile] = {
             u.id: SpeedProfile.constant(u.nominal_speed_mps) for u in scenario.uavs}
         turb = seed_streams(seed)["turbulence"].spawn(len(self.ids))
@@ -109,6 +110,10 @@ class Fleet:
     def finished(self) -> bool:
         """True when every UAV has arrived."""
         return all(a is not None for a in self.arrival_s.values())
+
+    def leg_of(self, uav_id: str) -> int:
+        """Index of the active leg of UAV `uav_id` on its own path (0 = first leg)."""
+        return self._leg[uav_id] - self._first_leg[uav_id]
 
     def set_profile(self, uav_id: str, profile: SpeedProfile) -> None:
         """Make UAV `uav_id` follow a new airspeed profile over its along-path distance."""

@@ -1,0 +1,267 @@
+"""The closed loop of one run: truth, measurements, prediction, detection, planning, speed commands.
+
+Once per planning period (`[predictor] period_s`):
+
+1. every UAV's particle filter has absorbed the GPS fixes up to now (fixes arrive at
+   `[sensors] rate_hz`; between them the filter propagates with the simplified model);
+2. the predictor propagates copies of all particle sets to the horizon under the speed profiles
+   being flown (one batched call);
+3. the detector finds the conflict zones and collisions of the predicted trajectories;
+4. if a collision is predicted (a new one, or the current plan no longer holds) and avoidance is
+   on, the planner replans; otherwise the plan is kept;
+5. the new profiles go to the autopilots (the truth) and to the filters (the prediction).
+
+The truth then flies one period. Everything is recorded to Rerun (optional) and summarised in the
+metrics dict of interfaces.md.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from testbed.errors import InputError
+from testbed.metrics import all_pairs, build_metrics, write_json_atomic
+from testbed.plan.detect import detect
+from testbed.plan.planner import plan
+from testbed.plan.resolvers import get_resolver
+from testbed.plan.types import Detection, PlanResult, VehicleState
+from testbed.predict.filter import ParticleFilter, SensorModel, predict_horizon_batch
+from testbed.predict.model import ProcessNoise, load_params
+from testbed.profile import SpeedProfile
+from testbed.resources import aircraft_dir
+from testbed.scenario import Scenario
+from testbed.sim.fleet import Fleet, seed_streams
+from testbed.sim.sensors import Gps
+
+PARTICLES_LOGGED = 100
+"""About how many particles per UAV the recording keeps per period (the stride is logged)."""
+
+
+@dataclass
+class LoopLog:
+    """What the loop learnt, for the metrics and the report."""
+
+    predictor_ms: list[float] = field(default_factory=list)
+    planner_ms: list[float] = field(default_factory=list)
+    planner_calls: int = 0
+    replans: int = 0
+    infeasible: bool = False
+    first_collision_s: float | None = None
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    plan_statuses: list[tuple[float, str]] = field(default_factory=list)
+    required_sep_m: dict[tuple[str, str], list[tuple[float, float]]] = field(default_factory=dict)
+
+    def event(self, t: float, text: str, level: str = "INFO") -> None:
+        self.events.append((t, text, level))
+
+
+def _make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Generator,
+                  particles: int) -> ParticleFilter:
+    u = scenario.uav(uid)
+    folder = aircraft_dir() / u.aircraft
+    params = load_params(folder) if folder.is_dir() else None
+    noise = ProcessNoise.for_turbulence(scenario.environment.turbulence, altitude_m=u.altitude_m,
+                                        airspeed_mps=u.nominal_speed_mps)
+    sensor = SensorModel(max(scenario.sensors.gps_position_sigma_m, 1e-3),
+                         max(scenario.sensors.gps_velocity_sigma_mps, 1e-3))
+    return ParticleFilter(fleet.geoms[uid], rng, n_particles=particles, params=params, noise=noise,
+                          sensor=sensor, v_min=u.min_speed_mps, v_max=u.max_speed_mps,
+                          wind_mean=scenario.environment.wind_mps[:2], profile=fleet.profiles[uid],
+                          vehicle=uid)
+
+
+def _vehicle_states(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter],
+                    predictions: dict, ids: list[str]) -> dict[str, VehicleState]:
+    wind = np.asarray(scenario.environment.wind_mps[:2], dtype=float)
+    out = {}
+    for uid in ids:
+        u = scenario.uav(uid)
+        f = filters[uid]
+        w = f.weights
+        v_now = float(np.clip(w @ f.state.v.astype(float), u.min_speed_mps, u.max_speed_mps))
+        geom = fleet.geoms[uid]
+        leg = min(fleet.leg_of(uid), geom.n_legs - 1)
+        along = float(wind @ geom.unit_h[leg])
+        out[uid] = VehicleState(uid, float(predictions[uid].s_mean[0]), v_now, u.min_speed_mps,
+                                u.max_speed_mps, u.max_accel_mps2, u.nominal_speed_mps, geom.length_m,
+                                u.cooperative, along)
+    return out
+
+
+def _required_separation_m(pred_a, pred_b, scenario: Scenario) -> float:
+    """sigma_req of the pair in metres (paper mode: max spreads over the horizon + sigma_safe)."""
+    sep = scenario.separation
+    return float(pred_a.sigma_max + pred_b.sigma_max + sep.safety_cells * sep.cell_m)
+
+
+def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance: bool = True,
+        particles: int | None = None, out_dir: str | Path = "runs", rrd: bool = True,
+        stem: str | None = None, progress: Callable[[float], None] | None = None,
+        write: bool = True) -> dict[str, Any]:
+    """Fly one scenario closed loop and return (and write) its metrics.
+
+    Args:
+        scenario: the validated scenario.
+        seed: the run's seed; turbulence, sensors and particles all derive from it.
+        resolver: "paper" (default: the scenario's), "fcfs" or "none".
+        avoidance: False flies the same truth with the planner off (prediction and detection
+            still run and are recorded, so the predicted conflicts can be seen).
+        particles: particles per UAV (default: the scenario's).
+        out_dir: output folder of DIR/<stem>.json and .rrd.
+        rrd: write a Rerun recording.
+        stem: output file stem (default <scenario>-s<seed>).
+        progress: called with the simulation time (s) once per planning period.
+        write: write the metrics JSON.
+
+    Returns:
+        The metrics dict of interfaces.md (plus "first_collision_s" and "plan_events").
+    """
+    resolver = resolver or scenario.planner.resolver
+    get_resolver(resolver)  # an unknown name is an InputError before anything runs
+    n_particles = scenario.predictor.particles if particles is None else int(particles)
+    if n_particles < 1:
+        raise InputError(f"expected a particle count > 0, got {n_particles}", key="--particles")
+    out = Path(out_dir)
+    stem = stem or f"{scenario.name}-s{seed}"
+    wall0 = time.perf_counter()
+
+    streams = seed_streams(seed)
+    fleet = Fleet(scenario, seed)
+    gps = Gps(scenario.sensors.gps_position_sigma_m, scenario.sensors.gps_velocity_sigma_mps,
+              scenario.sensors.rate_hz, np.random.default_rng(streams["sensors"]))
+    filter_rngs = {uid: np.random.default_rng(ss)
+                   for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
+    filters: dict[str, ParticleFilter] = {}
+    log = LoopLog()
+    recorder = None
+    if rrd:
+        from testbed.record import Recorder
+
+        recorder = Recorder(out / f"{stem}.rrd", scenario, recording_id=stem)
+    pr = scenario.predictor
+    sep = scenario.separation
+    next_plan_s = 0.0
+    colliding_before: set[tuple[str, str]] = set()
+    error = None
+    try:
+        while fleet.t_s < scenario.duration_s - 1e-9 and not fleet.finished:
+            t = fleet.t_s
+            active = fleet.active
+            if active and gps.due(t):
+                pos = np.array([fleet.state[i].pos_enu_m for i in active])
+                vel = np.array([fleet.state[i].vel_enu_mps for i in active])
+                fix = gps.measure(t, pos, vel)
+                for k, uid in enumerate(active):
+                    if uid not in filters:
+                        filters[uid] = _make_filter(scenario, fleet, uid, filter_rngs[uid], n_particles)
+                        filters[uid].initialize(fix.pos_m[k], fix.vel_mps[k], t=t, leg=fleet.leg_of(uid))
+                    else:
+                        f = filters[uid]
+                        if t > f.t + 1e-9:
+                            f.predict(t - f.t)
+                        f.update(fix.pos_m[k], fix.vel_mps[k])
+            if t >= next_plan_s - 1e-9:
+                tracked = [i for i in active if i in filters]
+                if tracked:
+                    for uid in tracked:
+                        f = filters[uid]
+                        if t > f.t + 1e-9:
+                            f.predict(t - f.t)
+                    c0 = time.perf_counter()
+                    preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
+                                                  [fleet.profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED)
+                    log.predictor_ms.append((time.perf_counter() - c0) * 1e3)
+                    by_id = dict(zip(tracked, preds))
+                    trajectories = [p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
+                                                    scenario.uav(uid).max_speed_mps,
+                                                    scenario.uav(uid).cooperative, sep.spread)
+                                    for uid, p in by_id.items()]
+                    detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
+                                       time_margin_s=scenario.planner.margin_s)
+                    pairs_now = {(c.a, c.b) for c in detection.collisions}
+                    for a, b in sorted(pairs_now - colliding_before):
+                        log.event(t, f"collision predicted {a}-{b}", "WARN")
+                        if log.first_collision_s is None:
+                            log.first_collision_s = t
+                    colliding_before = pairs_now
+                    result = None
+                    if avoidance and detection.has_collision:
+                        result = _replan(scenario, fleet, filters, by_id, detection, tracked, t, resolver, log)
+                    for i, a in enumerate(tracked):
+                        for b in tracked[i + 1:]:
+                            key = tuple(sorted((a, b)))
+                            log.required_sep_m.setdefault(key, []).append(
+                                (t, _required_separation_m(by_id[a], by_id[b], scenario)))
+                    if recorder is not None:
+                        recorder.period(t, by_id, detection, sep.cell_m, result)
+                next_plan_s += pr.period_s
+                if progress is not None:
+                    progress(t)
+            fleet.step()
+    except InputError:
+        raise
+    except Exception as exc:  # recorded as a failed run; what was computed so far is kept
+        error = f"{type(exc).__name__}: {exc}"
+        log.event(fleet.t_s, f"run failed: {error}", "ERROR")
+
+    wall = time.perf_counter() - wall0
+    tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
+    for p in all_pairs(tracks):
+        if p.los_events(sep.minimum_m):
+            log.event(p.at_s, f"loss of separation {p.a}-{p.b}: {p.min_m:.1f} m < {sep.minimum_m:g} m", "ERROR")
+    rrd_path = None
+    if recorder is not None:
+        recorder.truth_tracks(tracks)
+        recorder.separation(tracks, log.required_sep_m, sep.minimum_m)
+        for t_ev, text, level in sorted(log.events, key=lambda e: e[0]):
+            recorder.event(t_ev, text, level)
+        recorder.close()
+        rrd_path = str(out / f"{stem}.rrd")
+    metrics = build_metrics(
+        scenario=scenario, seed=seed, resolver=resolver if avoidance else "none", avoidance=avoidance,
+        tracks=tracks, arrival_s=fleet.arrival_s, sim_time_s=fleet.t_s, wall_time_s=wall, error=error,
+        infeasible=log.infeasible, planner_calls=log.planner_calls, replans=log.replans,
+        planner_ms=log.planner_ms, predictor_ms=log.predictor_ms, rrd=rrd_path,
+        extra={"particles": n_particles, "first_collision_predicted_s": log.first_collision_s,
+               "plan_events": [{"t_s": round(t, 3), "status": s} for t, s in log.plan_statuses]})
+    if write:
+        write_json_atomic(out / f"{stem}.json", metrics)
+    return metrics
+
+
+def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter], by_id: dict,
+            detection: Detection, tracked: list[str], t: float, resolver: str, log: LoopLog) -> PlanResult:
+    """Call the planner and apply its profiles to the truth and to the filters."""
+    states = _vehicle_states(scenario, fleet, filters, by_id, tracked)
+    current = {uid: fleet.profiles[uid] for uid in tracked if scenario.uav(uid).cooperative}
+    c0 = time.perf_counter()
+    result = plan(detection, states, t, margin_s=scenario.planner.margin_s, resolver=resolver,
+                  max_nodes=scenario.planner.max_nodes, max_time_s=scenario.planner.max_time_s,
+                  current=current)
+    log.planner_ms.append((time.perf_counter() - c0) * 1e3)
+    log.planner_calls += 1
+    log.plan_statuses.append((t, result.status))
+    if result.status == "infeasible":
+        if not log.infeasible:
+            log.event(t, f"planner: no solution: {result.message}", "ERROR")
+        log.infeasible = True
+    changed = [uid for uid, prof in result.profiles.items()
+               if uid in fleet.profiles and not _same_profile(prof, fleet.profiles[uid])]
+    if changed and result.status in ("ok", "infeasible"):
+        log.replans += 1
+        orders = "; ".join(f"zone {z}: {' > '.join(o)}" for z, o in sorted(result.orders.items()))
+        log.event(t, f"plan {result.status} ({resolver}): new profiles for {', '.join(changed)}"
+                     + (f"; orders {orders}" if orders else ""))
+        for uid in changed:
+            fleet.set_profile(uid, result.profiles[uid])
+            filters[uid].set_profile(result.profiles[uid])
+    return result
+
+
+def _same_profile(a: SpeedProfile, b: SpeedProfile) -> bool:
+    return a.s_m.shape == b.s_m.shape and np.array_equal(a.s_m, b.s_m) and np.array_equal(a.v_mps, b.v_mps)
