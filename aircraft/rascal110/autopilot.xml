@@ -12,8 +12,8 @@
 
   Loops (successive loop closure, inner to outer):
     roll:     aileron  = PI(phi_c - phi) - kd_phi p
-    heading:  phi_c    = rate_limit(clip(PI(wrap(psi_c - psi) V / g), +-bank_limit))
-    yaw:      rudder   = PI(-beta) + k_r washout(r)            (turn coordination, yaw damper)
+    heading:  phi_c    = clip(PI(wrap(psi_c - psi) V / g), +-bank_limit)
+    yaw:      rudder   = k_r washout(r)                       (yaw damper)
     pitch:    elevator = de_ff(V) - kp_theta (theta_c - theta) + kd_theta q
     climb:    theta_c  = clip(theta_ff(V) + PI((hdot_c - hdot) / V), theta limits)
     altitude: hdot_c   = clip(k_h (h_c - h), -descent limit(V), climb_rate_max)
@@ -83,14 +83,8 @@
       <trigger> ap/heading-integrator-hold </trigger>
       <clipto> <min> -0.5235987755982988 </min> <max> 0.5235987755982988 </max> </clipto>
     </pid>
-    <actuator name="ap/bank-cmd-limited-rad">
-      <!-- a rate-limited bank command: a gentle roll-in keeps the sideslip transient (and the
-           bank overshoot it causes through the roll due to yaw rate) small -->
-      <input> ap/bank-cmd-rad </input>
-      <rate_limit> 0.5235987755982988 </rate_limit>
-    </actuator>
     <fcs_function name="ap/bank-error-rad">
-      <function> <difference> <property> ap/bank-cmd-limited-rad </property> <property> attitude/phi-rad </property> </difference> </function>
+      <function> <difference> <property> ap/bank-cmd-rad </property> <property> attitude/phi-rad </property> </difference> </function>
     </fcs_function>
     <fcs_function name="ap/roll-integrator-hold">
       <!-- the integrator trims out steady roll moments (propeller torque, the roll due to yaw
@@ -98,15 +92,15 @@
       <function>
         <ifthen> <lt> <property> ap/enable </property> <value> 0.5 </value> </lt>
           <value> -1 </value>
-          <ifthen> <gt> <abs> <property> ap/bank-error-rad </property> </abs> <value> 0.08726646259971647 </value> </gt>
+          <ifthen> <gt> <abs> <property> ap/bank-error-rad </property> </abs> <value> 0.017453292519943295 </value> </gt>
             <value> 1 </value> <value> 0 </value> </ifthen>
         </ifthen>
       </function>
     </fcs_function>
     <pid name="ap/roll-pi-norm">
       <input> ap/bank-error-rad </input>
-      <kp> 3.0 </kp>
-      <ki> 4.0 </ki>
+      <kp> 4.0 </kp>
+      <ki> 8.0 </ki>
       <kd> 0.0 </kd>
       <trigger> ap/roll-integrator-hold </trigger>
     </pid>
@@ -114,7 +108,7 @@
       <function>
         <difference>
           <property> ap/roll-pi-norm </property>
-          <product> <value> 0.0 </value> <property> velocities/p-rad_sec </property> </product>
+          <product> <value> 0.1 </value> <property> velocities/p-rad_sec </property> </product>
         </difference>
       </function>
       <clipto> <min> -1 </min> <max> 1 </max> </clipto>
@@ -123,29 +117,9 @@
       <input> velocities/r-rad_sec </input>
       <c1> 1.0 </c1>
     </washout_filter>
-    <fcs_function name="ap/sideslip-integrator-hold">
-      <function>
-        <ifthen> <lt> <property> ap/enable </property> <value> 0.5 </value> </lt>
-          <value> -1 </value> <value> 0 </value>
-        </ifthen>
-      </function>
-    </fcs_function>
-    <pid name="ap/sideslip-pi-norm">
-      <!-- turn coordination: rudder against sideslip (positive rudder yaws left, so a
-           positive sideslip, wind from the right, asks for negative rudder) -->
-      <input> -aero/beta-rad </input>
-      <kp> 2.0 </kp>
-      <ki> 2.0 </ki>
-      <kd> 0.0 </kd>
-      <trigger> ap/sideslip-integrator-hold </trigger>
-      <clipto> <min> -1 </min> <max> 1 </max> </clipto>
-    </pid>
     <fcs_function name="ap/rudder-cmd-norm">
       <function>
-        <sum>
-          <property> ap/sideslip-pi-norm </property>
-          <product> <value> 0.2 </value> <property> ap/yaw-rate-washout </property> </product>
-        </sum>
+        <product> <value> 0.2 </value> <property> ap/yaw-rate-washout </property> </product>
       </function>
       <clipto> <min> -1 </min> <max> 1 </max> </clipto>
     </fcs_function>

@@ -446,13 +446,13 @@
 
     <axis name="YAW">
       <function name="aero/moment/n_beta">
-        <description>Weathercock stability (Cn_beta = 0.06)</description>
+        <description>Weathercock stability (Cn_beta = 0.09: vertical tail volume 0.036 x lift slope 3 /rad, less the fuselage)</description>
         <product>
           <property> aero/qbar-psf </property>
           <property> metrics/Sw-sqft </property>
           <property> metrics/bw-ft </property>
           <property> aero/beta-rad </property>
-          <value> 0.06 </value>
+          <value> 0.09 </value>
         </product>
       </function>
       <function name="aero/moment/n_p">

@@ -43,8 +43,8 @@ TEMPLATE = """<?xml version="1.0"?>
 
   Loops (successive loop closure, inner to outer):
     roll:     aileron  = PI(phi_c - phi) - kd_phi p
-    heading:  phi_c    = rate_limit(clip(PI(wrap(psi_c - psi) V / g), +-bank_limit))
-    yaw:      rudder   = PI(-beta) + k_r washout(r)            (turn coordination, yaw damper)
+    heading:  phi_c    = clip(PI(wrap(psi_c - psi) V / g), +-bank_limit)
+    yaw:      rudder   = k_r washout(r)                       (yaw damper)
     pitch:    elevator = de_ff(V) - kp_theta (theta_c - theta) + kd_theta q
     climb:    theta_c  = clip(theta_ff(V) + PI((hdot_c - hdot) / V), theta limits)
     altitude: hdot_c   = clip(k_h (h_c - h), -descent limit(V), climb_rate_max)
@@ -114,14 +114,8 @@ TEMPLATE = """<?xml version="1.0"?>
       <trigger> ap/heading-integrator-hold </trigger>
       <clipto> <min> -{bank_cmd_rad} </min> <max> {bank_cmd_rad} </max> </clipto>
     </pid>
-    <actuator name="ap/bank-cmd-limited-rad">
-      <!-- a rate-limited bank command: a gentle roll-in keeps the sideslip transient (and the
-           bank overshoot it causes through the roll due to yaw rate) small -->
-      <input> ap/bank-cmd-rad </input>
-      <rate_limit> {bank_rate_limit} </rate_limit>
-    </actuator>
     <fcs_function name="ap/bank-error-rad">
-      <function> <difference> <property> ap/bank-cmd-limited-rad </property> <property> attitude/phi-rad </property> </difference> </function>
+      <function> <difference> <property> ap/bank-cmd-rad </property> <property> attitude/phi-rad </property> </difference> </function>
     </fcs_function>
     <fcs_function name="ap/roll-integrator-hold">
       <!-- the integrator trims out steady roll moments (propeller torque, the roll due to yaw
@@ -154,29 +148,9 @@ TEMPLATE = """<?xml version="1.0"?>
       <input> velocities/r-rad_sec </input>
       <c1> {yaw_washout_c1} </c1>
     </washout_filter>
-    <fcs_function name="ap/sideslip-integrator-hold">
-      <function>
-        <ifthen> <lt> <property> ap/enable </property> <value> 0.5 </value> </lt>
-          <value> -1 </value> <value> 0 </value>
-        </ifthen>
-      </function>
-    </fcs_function>
-    <pid name="ap/sideslip-pi-norm">
-      <!-- turn coordination: rudder against sideslip (positive rudder yaws left, so a
-           positive sideslip, wind from the right, asks for negative rudder) -->
-      <input> -aero/beta-rad </input>
-      <kp> {kp_beta} </kp>
-      <ki> {ki_beta} </ki>
-      <kd> 0.0 </kd>
-      <trigger> ap/sideslip-integrator-hold </trigger>
-      <clipto> <min> -1 </min> <max> 1 </max> </clipto>
-    </pid>
     <fcs_function name="ap/rudder-cmd-norm">
       <function>
-        <sum>
-          <property> ap/sideslip-pi-norm </property>
-          <product> <value> {k_r} </value> <property> ap/yaw-rate-washout </property> </product>
-        </sum>
+        <product> <value> {k_r} </value> <property> ap/yaw-rate-washout </property> </product>
       </function>
       <clipto> <min> -1 </min> <max> 1 </max> </clipto>
     </fcs_function>
@@ -353,7 +327,6 @@ def write(name: str, gains: dict, trims: list[tuple[float, float, float, float]]
         a_psi=gains["a_psi"],
         ki_psi=gains["ki_psi"],
         bank_cmd_rad=math.radians(gains["bank_cmd_deg"]),
-        bank_rate_limit=math.radians(gains["bank_rate_limit_dps"]),
         kp_phi=gains["kp_phi"],
         kd_phi=gains["kd_phi"],
         ki_phi=gains["ki_phi"],
@@ -363,8 +336,6 @@ def write(name: str, gains: dict, trims: list[tuple[float, float, float, float]]
         descent_rate_max=gains["descent_rate_max_mps"],
         yaw_washout_c1=gains["yaw_washout_c1"],
         k_r=gains["k_r"],
-        kp_beta=gains["kp_beta"],
-        ki_beta=gains["ki_beta"],
         k_h=gains["k_h"],
         climb_rate_max=gains["climb_rate_max_mps"],
         theta_min=math.radians(gains["pitch_min_deg"]),

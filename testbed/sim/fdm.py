@@ -212,7 +212,6 @@ class UavFdm:
         f["ap/airspeed-pi/initial-integrator-value"] = f["fcs/throttle-cmd-norm"] - f["ap/throttle-ff-norm"]
         f["ap/climb-pi-rad/initial-integrator-value"] = f["attitude/theta-rad"] - f["ap/pitch-ff-rad"]
         f["ap/roll-pi-norm/initial-integrator-value"] = f["fcs/aileron-cmd-norm"] + f["fcs/roll-trim-cmd-norm"]
-        f["ap/sideslip-pi-norm/initial-integrator-value"] = f["fcs/rudder-cmd-norm"] + f["fcs/yaw-trim-cmd-norm"]
 
     # --- flying --------------------------------------------------------------------------------
 
