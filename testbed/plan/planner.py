@@ -147,9 +147,10 @@ def resolve_paper(
         profiles = profiles_from_model(problem, p, states, current)
         bad = verify(problem, profiles, tree.orders, states)
         if not bad:
-            msg = f"{note}resolved by the {name} profile after {tree.nodes} tree node(s), J = {cost:.4g} s^2"
+            why = "".join(f"{f} failed verification; " for f in failures)
+            msg = f"{note}{why}resolved by the {name} profile after {tree.nodes} tree node(s), J = {cost:.4g} s^2"
             return PlanResult("ok", profiles, dict(tree.orders), float(cost), msg, tree.nodes, "paper")
-        failures.append(f"{name}: {bad[0]}")
+        failures.append(f"{name} ({bad[0]})")
     return infeasible_result(
         problem, states, current, "verification failed: " + "; ".join(failures), tree.nodes, "paper"
     )

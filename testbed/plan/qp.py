@@ -45,6 +45,8 @@ from testbed.plan.kinematics import model_segment_times
 from testbed.plan.tree import Problem, schedule_cost
 
 EPS = 1e-6
+P_SCALE = 1.0 / 25.0
+"""The QP's slowness variables are p / P_SCALE (order 1, like the stay times in seconds)."""
 MAX_ITER = 20000
 _CACHE_SIZE = 16
 
@@ -112,7 +114,7 @@ def _build(problem: Problem, orders, p_tree):
         for k in range(K):
             rr += [r, r, r]
             cc += [to + k, po + k, po + k + 1]
-            vv += [1.0, -0.5 * d[k], -0.5 * d[k]]
+            vv += [1.0, -0.5 * d[k] * P_SCALE, -0.5 * d[k] * P_SCALE]
             lo.append(0.0)
             hi.append(0.0)
             r += 1
@@ -123,25 +125,27 @@ def _build(problem: Problem, orders, p_tree):
             cc.append(po + j)
             vv.append(1.0)
             if j == 0:
-                lo.append(m.p0)
-                hi.append(m.p0)
+                lo.append(m.p0 / P_SCALE)
+                hi.append(m.p0 / P_SCALE)
             else:
-                lo.append(max(m.p_lo, float(ph[j])))
-                hi.append(m.p_hi)
+                lo.append(max(m.p_lo, float(ph[j])) / P_SCALE)
+                hi.append(m.p_hi / P_SCALE)
             r += 1
         # acceleration: sigma (p_a - p_b) - 3 c P^2 p_j <= -2 c P^3, j in {a, b}
         for k in range(K):
             P = min(float(ph[k]), float(ph[k + 1]))
             c = float(m.c[k])
+            # row divided by c P^3 so that OSQP's absolute tolerance is relative to the limit
+            sc = 1.0 / (c * P**3)
             for sgn in (1.0, -1.0):
                 for j in (k, k + 1):
                     ca = sgn - (3.0 * c * P * P if j == k else 0.0)
                     cb = -sgn - (3.0 * c * P * P if j == k + 1 else 0.0)
                     rr += [r, r]
                     cc += [po + k, po + k + 1]
-                    vv += [ca, cb]
+                    vv += [ca * sc * P_SCALE, cb * sc * P_SCALE]
                     lo.append(-np.inf)
-                    hi.append(-2.0 * c * P**3)
+                    hi.append(-2.0)
                     r += 1
         Pdiag[to : to + K] = 2.0 * m.weight
         q[to : to + K] = -2.0 * m.weight * m.t_ref
@@ -186,7 +190,7 @@ def _build(problem: Problem, orders, p_tree):
     x0 = np.zeros(lay.n)
     for vid in lay.ids:
         m = problem.vehicles[vid]
-        x0[lay.p_off[vid] : lay.p_off[vid] + m.K + 1] = p_tree[vid]
+        x0[lay.p_off[vid] : lay.p_off[vid] + m.K + 1] = p_tree[vid] / P_SCALE
         x0[lay.t_off[vid] : lay.t_off[vid] + m.K] = model_segment_times(m.s, p_tree[vid])
     return lay, key, Pm, q, A, np.asarray(lo), np.asarray(hi), x0
 
@@ -232,7 +236,7 @@ class QPSolver:
         p = {}
         for vid in lay.ids:
             m = problem.vehicles[vid]
-            pv = x[lay.p_off[vid] : lay.p_off[vid] + m.K + 1].copy()
+            pv = x[lay.p_off[vid] : lay.p_off[vid] + m.K + 1] * P_SCALE
             # remove the solver's 1e-6 round-off on the bounds; acceleration and ordering keep
             # their own safety (ACCEL_SAFETY, TIME_PAD_S) and are verified exactly afterwards
             pv = np.clip(pv, np.maximum(m.p_lo, p_tree[vid]), m.p_hi)
