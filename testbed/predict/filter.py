@@ -243,6 +243,14 @@ class ParticleFilter:
         self.log_w = np.full(m, -math.log(m))
         self.t = float(t)
 
+    def set_particles(self, state: ParticleState, t: float) -> None:
+        """Replace the particle set (M particles, uniform weights) at time t (s)."""
+        if len(state) != self.m:
+            raise ValueError(f"expected {self.m} particles, got {len(state)}")
+        self.state = state.copy()
+        self.log_w = np.full(self.m, -math.log(self.m))
+        self.t = float(t)
+
     def _require(self) -> ParticleState:
         if self.state is None:
             raise RuntimeError("the filter has not been initialised (call initialize first)")

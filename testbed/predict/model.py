@@ -270,6 +270,16 @@ class ParticleState:
         return ParticleState(*(getattr(self, f)[idx] for f in STATE_FIELDS), self.leg[idx])
 
     @classmethod
+    def uniform(cls, m: int, pos, psi: float, v: float, climb: float = 0.0,
+                wind_en=(0.0, 0.0), leg: int = 0) -> "ParticleState":
+        """m identical particles at pos (3,) (m) with heading psi (rad), airspeed v (m/s)."""
+        pos = np.asarray(pos, dtype=float).reshape(3)
+        full = lambda x: np.full(m, x, dtype=F32)  # noqa: E731
+        return cls(full(pos[0]), full(pos[1]), full(pos[2]), full(climb), full(psi), full(v),
+                   full(wind_en[0]), full(wind_en[1]), full(0.0), full(0.0),
+                   np.full(m, int(leg), dtype=np.int64))
+
+    @classmethod
     def concat(cls, states: list["ParticleState"]) -> "ParticleState":
         return cls(*(np.concatenate([getattr(s, f) for s in states]) for f in STATE_FIELDS),
                    np.concatenate([s.leg for s in states]))

@@ -177,6 +177,8 @@ class FleetPropagator:
         cnt = self.counts
         ps = [v.params for v in vehicles]
         self.dec_v = _spread([math.exp(-p.a_v * h) for p in ps], cnt)
+        # mean of the speed lag's response over a step: v_c + (v0 - v_c) * kap_v
+        self.kap_v = _spread([(1.0 - math.exp(-p.a_v * h)) / (p.a_v * h) for p in ps], cnt)
         self.a_psi = _spread([p.a_psi for p in ps], cnt)
         self.rate = _spread([p.turn_rate_max for p in ps], cnt)
         phis = [altitude_transition(p.a_h, p.a_hdot, h) for p in ps]
@@ -277,6 +279,7 @@ class FleetPropagator:
         g.attach(st.leg)
         h = self.h
         dec_v, a_psi, rate = self.dec_v, self.a_psi, self.rate
+        kap_v = self.kap_v
         p11, p12, p21, p22 = self.phi
         per_a = isinstance(a_psi, np.ndarray) or isinstance(rate, np.ndarray)
         lin = (1.0 - np.exp(-a_psi * h)).astype(F32) if per_a else 1.0 - math.exp(-a_psi * h)
@@ -304,13 +307,17 @@ class FleetPropagator:
             z_cmd = g.c["z0"].copy()
             dz0, climb0 = up - z_cmd, climb
         we, wn, ge, gn = st.wind_e, st.wind_n, st.gust_e, st.gust_n
-        ve0 = v * np.sin(psi) + we + ge
-        vn0 = v * np.cos(psi) + wn + gn
+        h_we, h_wn = we * F32(h), wn * F32(h)
+        sn, cs = np.sin(psi), np.cos(psi)
+        # displacement of the last step, for the lead position (the first: from the state)
+        de = (v * sn + we + ge) * F32(h)
+        dn = (v * cs + wn + gn) * F32(h)
+        lead_h = lead / h
         half_h = 0.5 * h
         ki = 0
         ga_e = ga_n = db_e = db_n = None
         for k in range(n_steps):
-            heading_c, alt_c, s_lead = g(e + ve0 * lead, n + vn0 * lead, v)
+            heading_c, alt_c, s_lead = g(e + de * lead_h, n + dn * lead_h, v)
             if rec is not None and k % sample_every == 0:
                 j = k // sample_every
                 rec[0][j], rec[1][j] = e, n
@@ -333,11 +340,17 @@ class FleetPropagator:
                 e_s = wrap_pi32(err[idx])
                 dpsi[idx] = e_s * (1.0 - heading_decay_factor(np.abs(e_s), a_s, c_s, h))
             psi = psi + dpsi
-            v = v_c + (v - v_c) * dec_v
+            # speed: exact end value, and its exact mean over the step for the distance flown
+            dv = v - v_c
+            v_mean_hh = (v_c + dv * kap_v) * F32(half_h)
+            v = v_c + dv * dec_v
             if not level:
                 dh = up - alt_c
                 up = alt_c + (p11 * dh + p12 * climb)
                 climb = p21 * dh + p22 * climb
+            sn1, cs1 = np.sin(psi), np.cos(psi)
+            # position: exact mean airspeed along the mean of the start and end directions
+            # (trapezoid on the direction only), plus the wind, plus the gust's exact integral
             if plan is not None:
                 knots, xi, sig, tau = plan
                 if k == knots[ki]:
@@ -349,16 +362,17 @@ class FleetPropagator:
                     db_n = ((dec - 1.0) * ga_n + q * xi[ki, 1]).astype(F32) / F32(span)
                     ki += 1
                 frac = F32(k + 1 - knots[ki - 1])
-                ge = ga_e + db_e * frac
-                gn = ga_n + db_n * frac
-                ve1 = v * np.sin(psi) + (we + ge)
-                vn1 = v * np.cos(psi) + (wn + gn)
+                ge1 = ga_e + db_e * frac
+                gn1 = ga_n + db_n * frac
+                de = v_mean_hh * (sn + sn1) + (ge + ge1) * F32(half_h) + h_we
+                dn = v_mean_hh * (cs + cs1) + (gn + gn1) * F32(half_h) + h_wn
+                ge, gn = ge1, gn1
             else:
-                ve1 = v * np.sin(psi) + we
-                vn1 = v * np.cos(psi) + wn
-            e = e + half_h * (ve0 + ve1)
-            n = n + half_h * (vn0 + vn1)
-            ve0, vn0 = ve1, vn1
+                de = v_mean_hh * (sn + sn1) + h_we
+                dn = v_mean_hh * (cs + cs1) + h_wn
+            e = e + de
+            n = n + dn
+            sn, cs = sn1, cs1
         if level:
             up, climb = self._vertical_closed_form(z_cmd, dz0, climb0, n_steps,
                                                    rec[2] if rec is not None else None,

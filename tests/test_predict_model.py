@@ -1,0 +1,243 @@
+"""The simplified model: exact lag steps, limits, guidance equivalence, zero-noise behaviour."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from testbed.errors import InputError
+from testbed.guidance import guide, path_geometry, wrap_pi
+from testbed.predict.filter import ParticleFilter, SensorModel
+from testbed.predict.model import (
+    ModelParams,
+    ParticleState,
+    ProcessNoise,
+    altitude_transition,
+    heading_error_step,
+    load_params,
+)
+from testbed.predict.propagate import StackedGuidance, VehicleModel
+from testbed.profile import SpeedProfile
+
+P = ModelParams()
+NORTH_LEG = np.array([[0.0, 0.0, 100.0], [0.0, 5000.0, 100.0]])
+
+
+def quiet_filter(waypoints, m=1, profile=None, dt=0.5, v_min=15.0, v_max=40.0, wind=(0.0, 0.0),
+                 noise=None, seed=0):
+    return ParticleFilter(path_geometry(np.asarray(waypoints, float)), np.random.default_rng(seed),
+                          n_particles=m, noise=noise or ProcessNoise.zero(), v_min=v_min,
+                          v_max=v_max, wind_mean=wind, profile=profile or SpeedProfile.constant(20.0),
+                          dt_model=dt)
+
+
+def fly(f, n, dt):
+    """States after each of n predict(dt) calls: dict of (n+1, M) arrays."""
+    keys = ("east", "north", "up", "psi", "v", "climb")
+    out = {k: [getattr(f.state, k).astype(float).copy()] for k in keys}
+    for _ in range(n):
+        f.predict(dt)
+        for k in keys:
+            out[k].append(getattr(f.state, k).astype(float).copy())
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def test_speed_step_matches_first_order_response():
+    f = quiet_filter(NORTH_LEG, profile=SpeedProfile.constant(30.0))
+    f.set_particles(ParticleState.uniform(1, (0, 0, 100), psi=0.0, v=20.0), 0.0)
+    tr = fly(f, 20, 0.5)
+    t = 0.5 * np.arange(21)
+    expect = 30.0 - 10.0 * np.exp(-P.a_v * t)
+    np.testing.assert_allclose(tr["v"][:, 0], expect, atol=1e-4)
+    # and the distance flown is its integral (trapezoid error only)
+    dist = 30.0 * t - 10.0 / P.a_v * (1 - np.exp(-P.a_v * t))
+    np.testing.assert_allclose(tr["north"][:, 0], dist, atol=0.2)
+
+
+def test_speed_step_down_with_coarse_step():
+    f = quiet_filter(NORTH_LEG, profile=SpeedProfile.constant(16.0), dt=1.0)
+    f.set_particles(ParticleState.uniform(1, (0, 0, 100), psi=0.0, v=35.0), 0.0)
+    tr = fly(f, 8, 1.0)
+    t = np.arange(9.0)
+    np.testing.assert_allclose(tr["v"][:, 0], 16.0 + 19.0 * np.exp(-P.a_v * t), atol=1e-4)
+
+
+@pytest.mark.parametrize("a_psi, c", [(1.32, 0.28), (0.5, 0.1), (3.0, 1.0)])
+def test_heading_step_is_the_exact_solution_of_the_rate_limited_lag(a_psi, c):
+    err0 = np.linspace(-3.1, 3.1, 41)
+    h = 0.7
+    # fine explicit integration of de/dt = -clip(a e, -c, c)
+    e = err0.copy()
+    n = 20000
+    for _ in range(n):
+        e = e - np.clip(a_psi * e, -c, c) * (h / n)
+    np.testing.assert_allclose(heading_error_step(err0, a_psi, c, h), e, atol=2e-4)
+
+
+def test_turn_rate_limit_holds_and_the_turn_is_made():
+    wp = [[0, 0, 100], [0, 200, 100], [-400, 200, 100], [-400, -300, 100]]
+    f = quiet_filter(wp, m=20, noise=ProcessNoise(), wind=(3.0, -2.0), seed=4)
+    f.initialize((0, 0, 100), (3.0, 18.0, 0.0))
+    tr = fly(f, 120, 0.5)
+    rate = np.abs(wrap_pi(np.diff(tr["psi"], axis=0))) / 0.5
+    assert rate.max() <= P.turn_rate_max * (1 + 1e-4)
+    assert rate.max() >= 0.99 * P.turn_rate_max  # the turns do saturate: the limit was active
+    # it ends up flying south on the last leg
+    assert np.all(np.abs(wrap_pi(tr["psi"][-1] - np.pi)) < 0.3)
+
+
+@pytest.mark.parametrize("cmd, expect", [(55.0, 30.0), (5.0, 17.0)])
+def test_speed_stays_within_limits(cmd, expect):
+    prof = SpeedProfile(np.array([0.0, 150.0, 300.0]), np.array([20.0, cmd, cmd]))
+    f = quiet_filter(NORTH_LEG, m=50, profile=prof, v_min=17.0, v_max=30.0,
+                     noise=ProcessNoise(), seed=1)
+    f.initialize((0, 0, 100), (0, 20, 0))
+    tr = fly(f, 60, 0.5)
+    assert tr["v"].min() >= 17.0 - 1e-5 and tr["v"].max() <= 30.0 + 1e-5
+    np.testing.assert_allclose(tr["v"][-1], expect, atol=1e-3)
+
+
+def analytic_altitude(t, h0, hc):
+    r = np.roots([1.0, P.a_hdot, P.a_h])  # overdamped with the draft's values: two real roots
+    r1, r2 = np.real(r)
+    x = (r2 * np.exp(r1 * t) - r1 * np.exp(r2 * t)) / (r2 - r1)
+    return hc + (h0 - hc) * x
+
+
+@pytest.mark.parametrize("second_leg_up", [150.0, 400.0])
+def test_altitude_step_matches_second_order_response(second_leg_up):
+    # a level path (closed-form vertical channel) and one whose later leg climbs (stepped)
+    wp = [[0, 0, 150], [0, 4000, 150], [0, 8000, second_leg_up]]
+    f = quiet_filter(wp, profile=SpeedProfile.constant(20.0))
+    f.set_particles(ParticleState.uniform(1, (0, 0, 100), psi=0.0, v=20.0), 0.0)
+    pred = f.predict_horizon(30.0, 1.0)
+    np.testing.assert_allclose(pred.mean[:, 2], analytic_altitude(pred.t, 100.0, 150.0), atol=2e-3)
+    tr = fly(f, 40, 0.5)
+    np.testing.assert_allclose(tr["up"][:, 0], analytic_altitude(0.5 * np.arange(41), 100.0, 150.0),
+                               atol=2e-3)
+
+
+def test_altitude_transition_is_the_matrix_exponential():
+    phi = altitude_transition(P.a_h, P.a_hdot, 0.5)
+    two = altitude_transition(P.a_h, P.a_hdot, 1.0)
+    np.testing.assert_allclose(phi @ phi, two, atol=1e-12)
+    assert abs(np.linalg.det(phi) - math.exp(-P.a_hdot * 0.5)) < 1e-12  # det e^A = e^tr A
+
+
+def test_stacked_guidance_gives_the_commands_of_guide():
+    rng = np.random.default_rng(3)
+    paths = [path_geometry(np.array([[0, 0, 100], [0, 300, 120], [400, 300, 80], [400, -200, 80.]])),
+             path_geometry(np.array([[-500, 0, 50], [500, 10, 50.]]))]
+    winds = [(3.0, -2.0), (0.0, 4.0)]
+    vm = [VehicleModel(g, P, ProcessNoise(), 15, 40, w) for g, w in zip(paths, winds)]
+    m = 400
+    sg = StackedGuidance(vm, [m, m])
+    pos = np.concatenate([
+        np.c_[rng.uniform(-50, 450, m), rng.uniform(-250, 350, m), rng.uniform(50, 150, m)],
+        np.c_[rng.uniform(-600, 600, m), rng.normal(0, 50, m), np.full(m, 50.0)]]).astype(np.float32)
+    legs = [rng.integers(0, 3, m), np.zeros(m, int)]
+    v = rng.uniform(15, 40, 2 * m).astype(np.float32)
+    sg.attach(np.concatenate(legs))
+    heading, alt, s = sg(pos[:, 0], pos[:, 1], v)
+    for i, (g, w) in enumerate(zip(paths, winds)):
+        sl = slice(i * m, (i + 1) * m)
+        ref = guide(g, pos[sl].astype(float), legs[i], v[sl].astype(float), np.array(w))
+        assert np.all(sg.local_leg()[sl] == ref.leg)
+        assert np.abs(wrap_pi(heading[sl] - ref.heading)).max() < 2e-6
+        assert np.abs(alt[sl] - ref.altitude).max() < 1e-4
+        assert np.abs(s[sl] - ref.s).max() < 1e-3
+    assert len(set(sg.local_leg()[:m])) >= 3  # leg switching and arrival were exercised
+
+
+def reference_flight(waypoints, x0, profile, wind, t_end, dt=0.005):
+    """Float64 fine-step integration of the continuous model with `guide` at every step."""
+    geom = path_geometry(np.asarray(waypoints, float))
+    e, n, u, climb, psi, v = x0
+    leg = np.zeros(1, int)
+    out = []
+    for k in range(int(round(t_end / dt)) + 1):
+        if k % int(round(1.0 / dt)) == 0:
+            out.append((e, n, u))
+        cmd = guide(geom, np.array([[e, n, u]]), leg, np.array([v]), np.array(wind))
+        leg = cmd.leg
+        v_c = float(np.clip(profile.speed_at(cmd.s[0]), 15.0, 40.0))
+        dpsi = float(np.clip(P.a_psi * wrap_pi(cmd.heading[0] - psi), -P.turn_rate_max,
+                             P.turn_rate_max))
+        dv = P.a_v * (v_c - v)
+        dclimb = -P.a_hdot * climb + P.a_h * (cmd.altitude[0] - u)
+        e += dt * (v * math.sin(psi + 0.5 * dt * dpsi) + wind[0])
+        n += dt * (v * math.cos(psi + 0.5 * dt * dpsi) + wind[1])
+        u += dt * (climb + 0.5 * dt * dclimb)
+        psi += dt * dpsi
+        v += dt * dv
+        climb += dt * dclimb
+    return np.array(out)
+
+
+def test_coarse_step_follows_the_continuous_model():
+    # straight leg, 40 m off track, 30 deg off heading, a speed change and a climb, in wind
+    wp = [[0, 0, 100], [0, 3000, 140]]
+    prof = SpeedProfile(np.array([0.0, 200.0, 400.0]), np.array([18.0, 30.0, 22.0]))
+    wind = (2.0, -1.0)
+    x0 = (40.0, 0.0, 90.0, 0.0, math.radians(30.0), 18.0)
+    ref = reference_flight(wp, x0, prof, wind, 30.0)
+    f = quiet_filter(wp, profile=prof, wind=wind)
+    f.set_particles(ParticleState(*(np.array([x], np.float32) for x in
+                                    (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], wind[0], wind[1],
+                                     0.0, 0.0)), np.zeros(1, np.int64)), 0.0)
+    pred = f.predict_horizon(30.0, 1.0)
+    err = np.linalg.norm(pred.mean - ref, axis=1)
+    assert err.max() < 0.5, err.max()
+
+
+def test_zero_noise_particles_coincide_and_equal_the_deterministic_model():
+    wp = [[0, 0, 100], [0, 300, 100], [500, 300, 130]]
+    prof = SpeedProfile(np.array([0.0, 300.0]), np.array([18.0, 26.0]))
+    start = ParticleState.uniform(1, (10, -5, 95), psi=0.3, v=19.0, wind_en=(1.0, 1.0))
+    many = quiet_filter(wp, m=300, profile=prof, wind=(1.0, 1.0))
+    many.set_particles(start.take(np.zeros(300, int)), 2.0)
+    one = quiet_filter(wp, m=1, profile=prof, wind=(1.0, 1.0))
+    one.set_particles(start, 2.0)
+    pm, p1 = many.predict_horizon(30.0, 1.0, n_keep=300), one.predict_horizon(30.0, 1.0)
+    assert np.all(np.ptp(pm.particles, axis=1) == 0)
+    assert pm.spread_max.max() < 1e-3
+    np.testing.assert_allclose(pm.mean, p1.mean, atol=1e-3)
+    np.testing.assert_allclose(pm.s_mean, p1.s_mean, atol=1e-3)
+    assert p1.mean[-1, 0] > 100  # it did turn onto the second leg
+
+
+def test_straight_path_in_calm_air_keeps_the_set_on_it():
+    f = quiet_filter(NORTH_LEG, m=500, seed=2)
+    f.initialize((0, 0, 100), (0, 20, 0))
+    cross0 = np.abs(f.state.east).max()
+    pred = f.predict_horizon(30.0, 1.0, n_keep=500)
+    cross = np.abs(pred.particles[:, :, 0])
+    assert cross0 > 3.0  # the GPS noise did spread the set at the start
+    assert cross[-1].max() < 0.5
+    assert np.all(np.abs(pred.mean[:, 0]) < 0.5)
+    assert np.all(np.abs(pred.particles[:, :, 2] - 100.0) < 10.0)
+
+
+def test_load_params_defaults_and_file(tmp_path):
+    assert load_params(tmp_path) == ModelParams(1.48, 1.32, 0.33, 1.52, 0.28)
+    (tmp_path / "model.toml").write_text("[model]\na_v = 0.9\nturn_rate_max = 0.4\n")
+    p = load_params(tmp_path)
+    assert (p.a_v, p.turn_rate_max, p.a_psi) == (0.9, 0.4, 1.32)
+    (tmp_path / "model.toml").write_text("[model]\na_x = 0.9\n")
+    with pytest.raises(InputError, match="a_x"):
+        load_params(tmp_path)
+    (tmp_path / "model.toml").write_text("[model]\na_v = -1\n")
+    with pytest.raises(InputError, match="a_v"):
+        load_params(tmp_path)
+
+
+def test_noise_parameters_are_validated_and_scale_with_turbulence():
+    with pytest.raises(ValueError):
+        ProcessNoise(mode="other")
+    with pytest.raises(ValueError):
+        ProcessNoise(gust_tau=0.0)
+    sig = [ProcessNoise.for_turbulence(lv).gust_sigma for lv in ("none", "light", "moderate", "severe")]
+    assert sig[0] == 0.0 and sig[1] < sig[2] < sig[3]
+    assert not ProcessNoise.paper().gust_on and ProcessNoise().gust_on
