@@ -113,6 +113,40 @@ def _print_summary(metrics: dict) -> None:
 
 
 @app.command()
+def run(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="Scenario file or library name."),
+        seed: Optional[int] = typer.Option(None, "--seed", help="Run seed (default: the scenario's)."),
+        out: Path = typer.Option(Path("runs"), "--out", help="Output folder."),
+        no_avoidance: bool = typer.Option(False, "--no-avoidance",
+                                          help="Same truth (same seed, same turbulence), planner off."),
+        particles: Optional[int] = typer.Option(None, "--particles", help="Particles per UAV."),
+        resolver: Optional[str] = typer.Option(None, "--resolver", help="paper (default), fcfs or none."),
+        no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write a Rerun recording.")) -> None:
+    """Fly one scenario closed loop: truth, prediction, detection, planning, speed commands."""
+    from testbed.loop import run as run_loop
+
+    def body() -> int:
+        sc, s = _load(scenario, seed)
+        if particles is not None and particles < 1:
+            raise InputError(f"expected a particle count > 0, got {particles}", key="--particles")
+        progress, update = _progress_bar(f"running {sc.name}", sc.duration_s)
+        with progress:
+            metrics = run_loop(sc, s, resolver=resolver, avoidance=not no_avoidance, particles=particles,
+                               out_dir=out, rrd=not no_rrd, progress=update)
+        _print_summary(metrics)
+        pl = metrics["planner"]
+        console.print(f"resolver {metrics['resolver']}, planner calls {pl['calls']}, replans {pl['replans']}, "
+                      f"p95 {pl['p95_ms']} ms; first collision predicted at "
+                      f"{metrics['first_collision_predicted_s']} s", highlight=False)
+        console.print(f"metrics: {out / f'{sc.name}-s{s}.json'}", highlight=False)
+        if metrics["status"] == "failed":
+            err_console.print(f"[red]run failed:[/red] {metrics['error']}", highlight=False)
+            return EXIT_INTERNAL
+        return EXIT_LOS if metrics["los_events"] > 0 else EXIT_OK
+
+    _guarded(body)
+
+
+@app.command()
 def fly(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="Scenario file or library name."),
         seed: Optional[int] = typer.Option(None, "--seed", help="Run seed (default: the scenario's)."),
         out: Path = typer.Option(Path("runs"), "--out", help="Output folder."),

@@ -47,6 +47,12 @@ class SpeedProfile:
         """Commanded airspeed (m/s) at along-path distances s (any shape, m)."""
         return np.interp(s, self.s_m, self.v_mps)
 
+    def speed_at_scalar(self, s: float) -> float:
+        """Commanded airspeed (m/s) at one along-path distance s (m): the truth loop's fast path."""
+        if self.v_mps.shape[0] == 1:
+            return float(self.v_mps[0])
+        return float(np.interp(s, self.s_m, self.v_mps))
+
     @property
     def is_constant(self) -> bool:
         return bool(np.all(self.v_mps == self.v_mps[0]))

@@ -21,7 +21,8 @@ from testbed.scenario import Scenario
 from testbed.sim.fdm import FdmState, UavFdm
 
 DEFAULT_DT_S = 1.0 / 100.0
-DEFAULT_GUIDANCE_HZ = 10.0
+DEFAULT_GUIDANCE_HZ = 5.0
+"""Guidance rate (Hz); the inner loops run in JSBSim at 1/dt_s."""
 
 
 def seed_streams(seed: int) -> dict[str, np.random.SeedSequence]:
@@ -144,25 +145,24 @@ class Fleet:
             cmd = guide(self._stack, pos, leg, airspeed, self._wind[:2])
             for k, uid in enumerate(active):
                 self._leg[uid] = int(cmd.leg[k])
-                st = self.state[uid]
-                self._record(uid, st, cmd, k)
+                v_cmd = self.profiles[uid].speed_at_scalar(float(cmd.s[k]))
+                self._record(uid, self.state[uid], cmd, k, v_cmd)
                 if cmd.arrived[k]:
                     self.arrival_s[uid] = self.t_s
                     continue
-                v_cmd = float(self.profiles[uid].speed_at(cmd.s[k]))
                 self.fdms[uid].set_commands(float(cmd.heading[k]), float(cmd.altitude[k]), v_cmd)
                 self.fdms[uid].run(self.block_steps)
                 self.state[uid] = self.fdms[uid].state()
         self.t_s = round(self.t_s + self.period_s, 9)
         self._spawn_due()
 
-    def _record(self, uid: str, st: FdmState, cmd: GuidanceCommand, k: int) -> None:
+    def _record(self, uid: str, st: FdmState, cmd: GuidanceCommand, k: int, v_cmd: float) -> None:
         tr = self.tracks[uid]
         tr.t.append(self.t_s)
         tr.pos.append(st.pos_enu_m)
         tr.vel.append(st.vel_enu_mps)
         tr.airspeed.append(st.airspeed_mps)
-        tr.airspeed_cmd.append(float(self.profiles[uid].speed_at(cmd.s[k])))
+        tr.airspeed_cmd.append(v_cmd)
         tr.heading.append(st.heading_rad)
         tr.bank.append(st.bank_rad)
         tr.cross_track.append(float(cmd.cross_track[k]))
