@@ -430,13 +430,6 @@ def first_orders(problem: Problem, arrivals: dict[int, dict[str, float]]) -> dic
     return {zid: tuple(sorted(arr, key=lambda v: (arr[v], v))) for zid, arr in arrivals.items()}
 
 
-def _order_allowed(z: ZoneProblem, order: tuple[str, ...]) -> bool:
-    """Non-cooperative vehicles keep their predicted relative order."""
-    nc = [v for v in order if not z.passage(v).cooperative]
-    times = [z.passage(v).t_in for v in nc]
-    return all(t0 <= t1 for t0, t1 in zip(times[:-1], times[1:]))
-
-
 @dataclass(frozen=True)
 class TreeResult:
     """Step A's answer.
@@ -512,26 +505,49 @@ def _relaxed_ok(prefix: list[str], bounds: dict[str, _Bounds], margin: float, co
 
 class _ZoneOrders:
     """The orders of one zone that pass the relaxation, in lexicographic order of the first order
-    (so the later vehicles are reordered first), generated lazily by a depth-first search that
-    prunes failing prefixes."""
+    (so the later vehicles are reordered first), generated lazily by a depth-first search.
+
+    The search carries the relaxed exit time of the prefix (`_relaxed_ok`) and prunes a prefix
+    when a remaining vehicle can no longer enter in time, or when the same set of vehicles has
+    already been placed with an earlier or equal exit and had no completion (the relaxation of a
+    completion depends on the prefix only through its set and its exit time). Non-cooperative
+    vehicles are placed in their predicted order.
+    """
 
     def __init__(self, z: ZoneProblem, first: tuple[str, ...], bounds: dict[str, _Bounds], margin: float):
         self.items: list[tuple[str, ...]] = []
         self.done = False
-        coop = {p.vehicle: p.cooperative for p in z.passages}
-        self._gen = self._dfs(list(first), [], bounds, margin, coop, z)
-        self.pruned = 0
+        self._b = bounds
+        self._m = margin
+        self._coop = {p.vehicle: p.cooperative for p in z.passages}
+        self._failed: dict[frozenset, float] = {}
+        self._gen = self._dfs(tuple(first), (), -np.inf)
 
-    def _dfs(self, rest, prefix, bounds, margin, coop, z):
+    def _dfs(self, rest, prefix, exit_prev):
         if not rest:
-            yield tuple(prefix)
+            yield prefix
             return
+        b, m, coop = self._b, self._m, self._coop
+        key = frozenset(prefix)
+        if exit_prev >= self._failed.get(key, np.inf):
+            return
+        for v in rest:
+            if max(b[v].e_min, exit_prev + m) > b[v].e_max + 1e-9:
+                self._failed[key] = min(self._failed.get(key, np.inf), exit_prev)
+                return
+        found = False
+        nc_next = min((b[v].e_min for v in rest if not coop[v]), default=np.inf)
         for i, v in enumerate(rest):
-            cand = prefix + [v]
-            if not _relaxed_ok(cand, bounds, margin, coop) or not _order_allowed_prefix(z, cand):
-                self.pruned += 1
+            bv = b[v]
+            if not coop[v] and bv.e_min > nc_next:
                 continue
-            yield from self._dfs(rest[:i] + rest[i + 1 :], cand, bounds, margin, coop, z)
+            entry = max(bv.e_min, exit_prev + m)
+            ex = bv.x_min if not coop[v] else max(bv.x_min, entry + bv.occ_min)
+            for order in self._dfs(rest[:i] + rest[i + 1 :], prefix + (v,), ex):
+                found = True
+                yield order
+        if not found:
+            self._failed[key] = min(self._failed.get(key, np.inf), exit_prev)
 
     def get(self, i: int) -> tuple[str, ...] | None:
         while len(self.items) <= i and not self.done:
@@ -540,10 +556,6 @@ class _ZoneOrders:
             except StopIteration:
                 self.done = True
         return self.items[i] if i < len(self.items) else None
-
-
-def _order_allowed_prefix(z: ZoneProblem, order: list[str]) -> bool:
-    return _order_allowed(z, tuple(order))
 
 
 def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, base: str = "max") -> TreeResult:

@@ -1,0 +1,109 @@
+"""Planning time of the velocity planner (tree + QP) on the paper's scenario and on rings of 8 and 16.
+
+Predictions are synthetic: every UAV flies its straight path at constant speed (airspeed plus the
+wind along the path), sampled every second over the horizon, with a constant spread; they go
+through the real detector once, and the planner is then timed alone (median of --repeats calls,
+each with a fresh QP cache except where noted, so the number includes building the problem).
+
+    python benchmarks/plan_speed.py [--repeats N]
+
+Cases:
+- paper: the draft's Table I at t = 3 s (15 m/s, wind (1, 1) m/s, 30 s horizon, cell 10 m,
+  sigma_safe 2 cells, spread 15 m): UAV1 and UAV2 collide at the origin.
+- ring8 / ring16: N UAVs on a circle of radius 1000 m at 25 m/s (15..40 m/s) flying through the
+  centre, start points 180/N degrees apart (scenarios/ring_8.toml), predicted at t = 10 s when
+  the 30 s horizon first reaches the centre; spread 5 m.
+
+Goals on this machine: 20, 200 and 2000 ms. The last line is a JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+
+import numpy as np
+
+from testbed.plan.detect import detect
+from testbed.plan.planner import plan
+from testbed.plan.qp import QPSolver
+from testbed.plan.types import Trajectory, VehicleState
+
+
+def straight(specs, t_now, horizon_s, spread_m, wind=(0.0, 0.0), cell_m=10.0, safety_cells=2, margin_s=1.0):
+    trajs, states = [], {}
+    for sp in specs:
+        a = np.array(sp["start"], float)
+        b = np.array(sp["goal"], float)
+        L = float(np.linalg.norm(b - a))
+        u = (b - a) / L
+        w = float(np.dot(u, wind))
+        v = sp["v"]
+        s0 = (v + w) * t_now
+        t = t_now + np.arange(0.0, horizon_s + 1e-9, 1.0)
+        s = np.minimum(s0 + (v + w) * (t - t_now), L)
+        pos = np.column_stack((a[None, :] + s[:, None] * u[None, :], np.full(t.size, 100.0)))
+        trajs.append(Trajectory(sp["id"], t, pos, s, np.full(t.size, spread_m), sp["v_min"], sp["v_max"], True))
+        states[sp["id"]] = VehicleState(sp["id"], s0, v, sp["v_min"], sp["v_max"], 2.0, v, L, True, w)
+    t0 = time.perf_counter()
+    det = detect(trajs, cell_m, safety_cells, mode="paper", time_margin_s=margin_s)
+    return det, states, (time.perf_counter() - t0) * 1e3
+
+
+def paper_case():
+    specs = [
+        dict(id="UAV1", start=(-500, 0), goal=(500, 0), v=15.0, v_min=15.0, v_max=40.0),
+        dict(id="UAV2", start=(0, -500), goal=(0, 500), v=15.0, v_min=15.0, v_max=20.0),
+        dict(id="UAV3", start=(-500, 300), goal=(500, 300), v=15.0, v_min=15.0, v_max=40.0),
+    ]
+    return straight(specs, 3.0, 30.0, 15.0, wind=(1.0, 1.0)) + (3.0,)
+
+
+def ring_case(n, radius_m=1000.0, v=25.0):
+    specs = []
+    for i in range(n):
+        ang = -math.pi / 2 - math.pi * i / n
+        a = (radius_m * math.cos(ang), radius_m * math.sin(ang))
+        specs.append(dict(id=f"R{i:02d}", start=a, goal=(-a[0], -a[1]), v=v, v_min=15.0, v_max=40.0))
+    t_now = (radius_m - v * 30.0) / v
+    return straight(specs, t_now, 30.0, 5.0) + (t_now,)
+
+
+def time_plan(det, states, t_now, repeats, warm=False):
+    times, res = [], None
+    shared = QPSolver()
+    for _ in range(repeats):
+        solver = shared if warm else QPSolver()
+        t0 = time.perf_counter()
+        res = plan(det, states, t_now, qp_solver=solver)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times), res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=9)
+    args = ap.parse_args()
+    out = {}
+    goals = {"paper": 20.0, "ring8": 200.0, "ring16": 2000.0}
+    for name, case in (("paper", paper_case), ("ring8", lambda: ring_case(8)), ("ring16", lambda: ring_case(16))):
+        det, states, det_ms, t_now = case()
+        ms, res = time_plan(det, states, t_now, args.repeats)
+        warm_ms, _ = time_plan(det, states, t_now, args.repeats, warm=True)
+        n_zones = len(det.zones)
+        print(
+            f"{name:7s} plan {ms:8.2f} ms (warm QP cache {warm_ms:8.2f} ms, goal {goals[name]:.0f} ms) "
+            f"detect {det_ms:7.2f} ms  zones {n_zones} collisions {len(det.collisions)}  "
+            f"status {res.status}: {res.message[:110]}"
+        )
+        out[f"{name}_ms"] = round(ms, 3)
+        out[f"{name}_warm_ms"] = round(warm_ms, 3)
+        out[f"{name}_status"] = res.status
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
