@@ -64,6 +64,13 @@ def main() -> None:
         print(f"{mode:<10} {len(trajs):>4} {cells:>6} {len(det.zones):>5} "
               f"{len(det.collisions):>5} {p50:>8.2f} {p95:>8.2f}")
         result[mode] = (p50, p95, cells, len(det.zones), len(det.collisions))
+    print()
+    print(f"{'scaling (encounter)':<20} {'uavs':>4} {'cells':>6} {'p50 ms':>8}")
+    for n in (4, 8, 32):
+        tr = ring_trajectories(n, np.random.default_rng(n))
+        p50n, _, detn = time_detect(tr, "encounter", max(args.repeats // 4, 10))
+        cn = sum(sq.cells.shape[0] for sq in detn.sequences.values())
+        print(f"{'':<20} {n:>4} {cn:>6} {p50n:>8.2f}")
     p50, p95, cells, nz, nc = result["encounter"]
     print(json.dumps({"detect_ms": round(p50, 3), "detect_p95_ms": round(p95, 3),
                       "paper_detect_ms": round(result["paper"][0], 3), "uavs": len(trajs),

@@ -160,6 +160,15 @@ def test_overtaking_on_one_path():
     assert c.t_start <= 10.0 <= c.t_end
 
 
+def test_in_trail_following_is_reported_as_a_collision():
+    # a documented limit of the zone model: the zone is the whole shared path, both are in it
+    lead = straight("L", (205, 5, 105), 90, v=30)
+    trail = straight("T", (5, 5, 105), 90, v=30)  # 200 m behind, same speed: never closer
+    det = detect([lead, trail], CELL, SAFE)
+    assert det.has_collision
+    assert min_distance(lead, trail)[0] == pytest.approx(200.0)
+
+
 @pytest.mark.parametrize("dz, conflict", [(45.0, False), (25.0, False), (15.0, True)])
 def test_vertical_separation(dz, conflict):
     # cells k = 10 and k = floor((105 + dz) / 10) = 15, 13, 12: gap 4, 2 (free at
@@ -404,3 +413,41 @@ def test_no_collision_means_separation(p0a, p0b, ha, hb, ca, cb, va, vb, t0b, ce
         need = spa + spb + safe * cell
         assert true_min(a, b, n=6001) >= need - 1e-6
         assert min_distance(a, b)[0] >= need - 1e-6
+
+
+def wandering(vid, rng, horizon=30.0):
+    """A random polyline at 15-40 m/s with turns and climbs, and a spread growing in time."""
+    t = np.arange(0.0, horizon + 1e-9, 1.0)
+    v = rng.uniform(15, 40)
+    head = rng.uniform(0, 2 * np.pi) + np.cumsum(rng.normal(0, 0.15, t.size))
+    climb = rng.normal(0, 0.05, t.size)
+    step = np.stack([np.sin(head), np.cos(head), climb], axis=1) * v
+    pos = rng.uniform([-200, -200, 80], [200, 200, 120]) + np.concatenate([[[0, 0, 0]], np.cumsum(step[:-1], axis=0)])
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1))])
+    spread = rng.uniform(0, 5) + rng.uniform(0, 0.6) * t
+    return Trajectory(vid, t, pos, s, spread, 15.0, 40.0)
+
+
+@pytest.mark.parametrize("mode", ["paper", "encounter"])
+def test_separation_guarantee_on_random_turning_fleets(mode):
+    """For every pair of every fleet without a collision between them, at every time the means
+    are at least spread_a(t) + spread_b(t) + sigma_safe * cell_m apart (the spreads interpolated
+    linearly, as the detector assumes)."""
+    rng = np.random.default_rng(5 if mode == "paper" else 6)
+    checked = 0
+    for _ in range(12):
+        trs = [wandering(f"V{i}", rng) for i in range(6)]
+        det = detect(trs, CELL, SAFE, mode=mode)
+        colliding = {frozenset((c.a, c.b)) for c in det.collisions}
+        tf = np.linspace(0.0, 30.0, 3001)
+        for a, b in itertools.combinations(trs, 2):
+            if frozenset((a.vehicle, b.vehicle)) in colliding:
+                continue
+            pa = np.stack([np.interp(tf, a.t, a.pos[:, k]) for k in range(3)], axis=1)
+            pb = np.stack([np.interp(tf, b.t, b.pos[:, k]) for k in range(3)], axis=1)
+            need = np.interp(tf, a.t, a.spread_m) + np.interp(tf, b.t, b.spread_m) + SAFE * CELL
+            if mode == "paper":
+                need = a.spread_m.max() + b.spread_m.max() + SAFE * CELL
+            assert np.all(np.linalg.norm(pa - pb, axis=1) >= need - 1e-6)
+            checked += 1
+    assert checked > 50
