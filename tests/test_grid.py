@@ -127,6 +127,10 @@ def test_bad_input_is_rejected():
         cell_sequence(make_traj([[0, 0, 0], [1, 0, 0]]), 0.0)
     with pytest.raises(ValueError):
         cell_sequence(make_traj([[0, 0, 0], [1, 0, 0]], v_min=0.0), 10.0)
+    with pytest.raises(ValueError):
+        cell_sequence(make_traj([[0, 0, 0], [1, 0, 0]], spread=[1.0, np.nan]), 10.0)
+    with pytest.raises(ValueError):
+        cell_sequence(make_traj([[0, 0, 0], [1, 0, 0]], spread=[1.0, -1.0]), 10.0)
 
 
 coord = st.floats(-200.0, 200.0, allow_nan=False)

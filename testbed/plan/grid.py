@@ -98,8 +98,11 @@ def _check_trajectory(traj: Trajectory) -> None:
         raise ValueError(f"{traj.vehicle}: s and spread_m must have shape ({n},)")
     if n > 1 and np.any(np.diff(t) <= 0):
         raise ValueError(f"{traj.vehicle}: t must be strictly increasing")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(pos))):
-        raise ValueError(f"{traj.vehicle}: t and pos must be finite")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(pos)) and np.all(np.isfinite(traj.s))):
+        raise ValueError(f"{traj.vehicle}: t, pos and s must be finite")
+    w = np.asarray(traj.spread_m)
+    if not (np.all(np.isfinite(w)) and np.all(w >= 0)):
+        raise ValueError(f"{traj.vehicle}: spread_m must be finite and >= 0")
     if not (0 < traj.v_min <= traj.v_max):
         raise ValueError(f"{traj.vehicle}: need 0 < v_min <= v_max, got {traj.v_min}, {traj.v_max}")
 
