@@ -130,8 +130,6 @@ def _conflict_pairs(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray, safety_
     ra, rb = ra[keep], rb[keep]
     if ra.size == 0:
         return empty
-    # every cell of run ra against every cell of run rb, as (R, CAP, CAP) blocks; slots past a
-    # run's end point at its last cell and are masked out
     # Every cell of run ra against every cell of run rb, as (R, CAP, CAP) blocks. Slots past a
     # run's end point at a sentinel cell far from everything (index n for a, n + 1 for b, on
     # opposite sides), so they never conflict.
@@ -166,7 +164,8 @@ def _conflict_pairs(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray, safety_
     r, x, y = np.nonzero(c)
     a, b = ia[r, x], ib[r, y]
     sr = sig[a] + sig[b] + safety_cells
-    exact = gap2[r, x, y] < sr * sr  # gap2 holds integers, exact in float32
+    # gap2 holds integers, exact in float32 below 2**24 (gaps under 4096 cells)
+    exact = gap2[r, x, y] < sr * sr
     return a[exact], b[exact], sr[exact]
 
 
