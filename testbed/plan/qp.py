@@ -3,15 +3,21 @@
 With the arrival orders fixed by the tree, minimise J = sum_i sum_k w_ik (t_ik - t_ik_ref)^2
 (eq. 11; w = cost_unit / d makes a cell-length segment count once, see tree.build_problem).
 
-Variables per cooperative vehicle: the ground slowness p_j = 1 / g_j at its K+1 knots and the
-stay time t_k of each of its K segments. Constraints:
+Variables per cooperative vehicle: the ground slowness p_j = 1 / g_j at its K+1 knots (scaled
+by P_SCALE). The stay time of segment k is
 
-- stay time (eq. 12): t_k = d_k (p_k + p_{k+1}) / 2. The draft linearises t = d / v between a
-  chord and a tangent over [v_min, v_max]; in slowness the relation is linear, so the chord and the
-  tangent coincide and the stay time has no linearisation error (the planning model of
-  kinematics.py). This is where the implementation departs from the draft, on purpose: with the
-  draft's bounds the QP may claim a later arrival than the flown speeds give (up to ~25% of a
-  segment's time over [15, 40] m/s), which is exactly the failure the draft warns about.
+- t_k = d_k (p_k + p_{k+1}) / 2 (eq. 12). The draft linearises t = d / v between a chord and a
+  tangent over [v_min, v_max]; in slowness the relation is linear, so the chord and the tangent
+  coincide and the stay time has no linearisation error (the planning model of kinematics.py).
+  Being an exact linear function of the p's, t is substituted into the cost and the ordering
+  rows instead of being carried as a variable with an equality row (the same QP, with fewer
+  rows; OSQP converges about 2.5 times faster). This is where the implementation departs from the
+  draft, on purpose: with the draft's bounds the QP may claim a later arrival than the flown
+  speeds give (up to ~25% of a segment's time over [15, 40] m/s), exactly the failure the draft
+  warns about.
+
+Constraints:
+
 - speed limits: 1 / (v_max + w) <= p <= 1 / (v_min + w), p_0 = current slowness; and p >= the
   tree's schedule (the QP only slows down further than step A: step A is the fastest profile
   of the chosen orders, and this trust region is what makes the acceleration rows below exact
@@ -41,7 +47,6 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from testbed.plan.kinematics import model_segment_times
 from testbed.plan.tree import Problem, schedule_cost
 
 EPS = 1e-6
@@ -74,14 +79,10 @@ class _Layout:
     def __init__(self, problem: Problem):
         self.ids = sorted(problem.vehicles)
         self.p_off: dict[str, int] = {}
-        self.t_off: dict[str, int] = {}
         n = 0
         for vid in self.ids:
-            K = problem.vehicles[vid].K
             self.p_off[vid] = n
-            n += K + 1
-            self.t_off[vid] = n
-            n += K
+            n += problem.vehicles[vid].K + 1
         self.n = n
 
 
@@ -100,29 +101,35 @@ def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]):
 
 
 def _build(problem: Problem, orders, p_tree):
+    """Sparse QP data in the scaled variables y = p / P_SCALE (all vehicles' knots, sorted ids).
+
+    Returns (layout, shape key, P upper triangle, q, A, l, u, x0 = the tree's schedule).
+    """
     lay = _Layout(problem)
     rr, cc, vv, lo, hi = [], [], [], [], []
-    r = 0
-    Pdiag = np.zeros(lay.n)
+    pr, pc, pv = [], [], []
     q = np.zeros(lay.n)
+    r = 0
     for vid in lay.ids:
         m = problem.vehicles[vid]
-        po, to = lay.p_off[vid], lay.t_off[vid]
+        o = lay.p_off[vid]
         K = m.K
         d = np.diff(m.s)
-        # stay times: t_k - d/2 p_k - d/2 p_{k+1} = 0
-        for k in range(K):
-            rr += [r, r, r]
-            cc += [to + k, po + k, po + k + 1]
-            vv += [1.0, -0.5 * d[k] * P_SCALE, -0.5 * d[k] * P_SCALE]
-            lo.append(0.0)
-            hi.append(0.0)
-            r += 1
-        # slowness bounds (trust region: not faster than the tree)
         ph = p_tree[vid]
+        # cost w_k (t_k - t_ref_k)^2 with t_k = b_k (y_k + y_k+1), b_k = d_k P_SCALE / 2
+        for k in range(K):
+            b = 0.5 * d[k] * P_SCALE
+            h = 2.0 * m.weight[k] * b * b
+            pr += [o + k, o + k, o + k + 1]
+            pc += [o + k, o + k + 1, o + k + 1]
+            pv += [h, h, h]
+            g = -2.0 * m.weight[k] * b * m.t_ref[k]
+            q[o + k] += g
+            q[o + k + 1] += g
+        # slowness bounds (trust region: not faster than the tree); knot 0 is the current speed
         for j in range(K + 1):
             rr.append(r)
-            cc.append(po + j)
+            cc.append(o + j)
             vv.append(1.0)
             if j == 0:
                 lo.append(m.p0 / P_SCALE)
@@ -136,62 +143,51 @@ def _build(problem: Problem, orders, p_tree):
             P = min(float(ph[k]), float(ph[k + 1]))
             c = float(m.c[k])
             # row divided by c P^3 so that OSQP's absolute tolerance is relative to the limit
-            sc = 1.0 / (c * P**3)
+            sc = P_SCALE / (c * P**3)
             for sgn in (1.0, -1.0):
                 for j in (k, k + 1):
                     ca = sgn - (3.0 * c * P * P if j == k else 0.0)
                     cb = -sgn - (3.0 * c * P * P if j == k + 1 else 0.0)
                     rr += [r, r]
-                    cc += [po + k, po + k + 1]
-                    vv += [ca * sc * P_SCALE, cb * sc * P_SCALE]
+                    cc += [o + k, o + k + 1]
+                    vv += [ca * sc, cb * sc]
                     lo.append(-np.inf)
                     hi.append(-2.0)
                     r += 1
-        Pdiag[to : to + K] = 2.0 * m.weight
-        q[to : to + K] = -2.0 * m.weight * m.t_ref
-    margin = problem.plan_margin_s
     shape_rows = []
     for a, b, pa, pb in _order_rows(problem, orders):
-        # sum_a t (exit of a) - sum_b t (entry of b) <= -margin  (with fixed times moved right)
-        bound = -margin
-        n_terms = 0
-        if pa.cooperative:
-            for k in range(pa.k_out):
-                rr.append(r)
-                cc.append(lay.t_off[a] + k)
-                vv.append(1.0)
-                n_terms += 1
-        else:
-            bound -= pa.t_out
-        if pb.cooperative:
-            for k in range(pb.k_in):
-                rr.append(r)
-                cc.append(lay.t_off[b] + k)
-                vv.append(-1.0)
-                n_terms += 1
-        else:
-            bound += pb.t_in
-        shape_rows.append((a, b, pa.k_out, pb.k_in))
-        if n_terms == 0:
-            # a cooperative vehicle whose zone knot is knot 0: constraint on constants only
-            rr.append(r)
-            cc.append(0)
-            vv.append(0.0)
+        # T_a(exit) + margin <= T_b(entry), T(J) = sum_{k<J} b_k (y_k + y_k+1); fixed times of a
+        # non-cooperative vehicle move to the right-hand side
+        bound = -problem.plan_margin_s
+        for vid, J, sgn in ((a, pa.k_out, 1.0), (b, pb.k_in, -1.0)):
+            pas = pa if vid == a else pb
+            if not pas.cooperative:
+                bound += -pas.t_out if sgn > 0 else pas.t_in
+                continue
+            m = problem.vehicles[vid]
+            d = np.diff(m.s)
+            o = lay.p_off[vid]
+            for k in range(J):
+                bk = 0.5 * d[k] * P_SCALE * sgn
+                rr += [r, r]
+                cc += [o + k, o + k + 1]
+                vv += [bk, bk]
+        # an explicit zero keeps the row in the pattern when both sums are empty
+        rr.append(r)
+        cc.append(0)
+        vv.append(0.0)
         lo.append(-np.inf)
         hi.append(bound)
+        shape_rows.append((a, b, pa.k_out, pb.k_in))
         r += 1
     A = sp.csc_matrix((vv, (rr, cc)), shape=(r, lay.n))
     A.sum_duplicates()
     A.sort_indices()
-    Pm = sp.csc_matrix(sp.diags(np.maximum(Pdiag, 0.0)))
-    # keep structurally the full diagonal so that Px has a fixed length
-    Pm = sp.csc_matrix((np.maximum(Pdiag, 0.0), (np.arange(lay.n), np.arange(lay.n))), shape=(lay.n, lay.n))
+    Pm = sp.csc_matrix((pv, (pr, pc)), shape=(lay.n, lay.n))
+    Pm.sum_duplicates()
+    Pm.sort_indices()
     key = (tuple((vid, problem.vehicles[vid].K) for vid in lay.ids), tuple(shape_rows))
-    x0 = np.zeros(lay.n)
-    for vid in lay.ids:
-        m = problem.vehicles[vid]
-        x0[lay.p_off[vid] : lay.p_off[vid] + m.K + 1] = p_tree[vid] / P_SCALE
-        x0[lay.t_off[vid] : lay.t_off[vid] + m.K] = model_segment_times(m.s, p_tree[vid])
+    x0 = np.concatenate([p_tree[vid] / P_SCALE for vid in lay.ids])
     return lay, key, Pm, q, A, np.asarray(lo), np.asarray(hi), x0
 
 
