@@ -395,3 +395,13 @@ def test_detected_intruder_only_cooperative_changes():
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A"}
     assert exact_order_violations(det, st, res, 1.0) == []
+
+
+def test_intruder_needs_no_state_when_its_role_says_noncooperative():
+    z = hand_zone(0, [("A", 450, 550, 22.5, 27.5), ("N", 450, 550, 22.0, 27.0)])
+    det = hand_detection([z])
+    det = Detection(det.sequences, det.zones, det.collisions, {"A": "direct", "N": "noncooperative"})
+    st = {"A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0)}
+    res = plan(det, st, 0.0)
+    assert res.status == "ok", res.message
+    assert set(res.profiles) == {"A"}

@@ -147,7 +147,6 @@ def build_problem(
     margin_s: float,
     segments_per_interval: int = SEGMENTS_PER_INTERVAL,
     cost_unit_m: float = 10.0,
-    base: str = "max",
 ) -> Problem:
     """Turn a Detection and the vehicles' states into the planning problem.
 
@@ -157,28 +156,33 @@ def build_problem(
     or is dropped. A cooperative vehicle already inside a zone enters it at knot 0 (now).
 
     Args:
-        base: unused here; kept for symmetry with the resolvers (the base speed is chosen by
-            the schedule).
+        detection: the detector's answer; states: VehicleState per vehicle id.
+        t_now: absolute time (s) of the states. margin_s: time margin of eq. 14 (s).
+        segments_per_interval: model segments between two breakpoints of a vehicle's path.
         cost_unit_m: length (m) of the cost's unit segment: a segment of length d has weight
             cost_unit_m / d, which makes J independent of the segmentation (a cell of that
             length counts once, as in eq. 11).
 
     Raises:
-        InputError: a cooperative vehicle of a zone has no VehicleState.
+        InputError: a vehicle of a zone has no VehicleState (a vehicle whose detection role is
+            "noncooperative" needs none).
     """
-    del base
     visits: dict[str, list] = {}
     for z in detection.zones:
         for v in z.visits:
             visits.setdefault(v.vehicle, []).append(v)
     coop_ids = []
+    is_coop: dict[str, bool] = {}
     for vid in sorted(visits):
         st = states.get(vid)
-        seq_coop = True
         if st is None:
+            # a mobile obstacle needs no state: its predicted zone times are all that is used
+            if detection.roles.get(vid) == "noncooperative":
+                is_coop[vid] = False
+                continue
             raise InputError(f"no VehicleState for vehicle {vid!r} of a conflict zone", key="states")
-        seq_coop = st.cooperative
-        if seq_coop:
+        is_coop[vid] = bool(st.cooperative)
+        if st.cooperative:
             coop_ids.append(vid)
 
     models: dict[str, VehicleModel] = {}
@@ -221,8 +225,7 @@ def build_problem(
     for z in detection.zones:
         ps = []
         for v in z.visits:
-            st = states[v.vehicle]
-            if st.cooperative:
+            if is_coop[v.vehicle]:
                 m = models.get(v.vehicle)
                 if m is None or v.s_out <= m.s[0]:
                     continue
