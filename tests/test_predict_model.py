@@ -126,14 +126,15 @@ def test_altitude_transition_is_the_matrix_exponential():
     assert abs(np.linalg.det(phi) - math.exp(-P.a_hdot * 0.5)) < 1e-12  # det e^A = e^tr A
 
 
-def test_stacked_guidance_gives_the_commands_of_guide():
+@pytest.mark.parametrize("winds", [[(3.0, -2.0), (0.0, 4.0)], [(14.0, -5.0), (0.0, 0.0)]])
+def test_stacked_guidance_gives_the_commands_of_guide(winds):
     rng = np.random.default_rng(3)
     paths = [path_geometry(np.array([[0, 0, 100], [0, 300, 120], [400, 300, 80], [400, -200, 80.]])),
              path_geometry(np.array([[-500, 0, 50], [500, 10, 50.]]))]
-    winds = [(3.0, -2.0), (0.0, 4.0)]
     vm = [VehicleModel(g, P, ProcessNoise(), 15, 40, w) for g, w in zip(paths, winds)]
     m = 400
     sg = StackedGuidance(vm, [m, m])
+    assert sg.crab_clip == (winds[0][0] > 10)  # the strong wind takes the clipping branch
     pos = np.concatenate([
         np.c_[rng.uniform(-50, 450, m), rng.uniform(-250, 350, m), rng.uniform(50, 150, m)],
         np.c_[rng.uniform(-600, 600, m), rng.normal(0, 50, m), np.full(m, 50.0)]]).astype(np.float32)

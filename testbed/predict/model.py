@@ -29,6 +29,7 @@ gust off so each particle keeps its wind sample over the whole horizon.
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, fields
@@ -130,7 +131,7 @@ class ProcessNoise:
     wind_dir_sigma: float = math.radians(10.0)
     gust_sigma: float = 1.0
     gust_tau: float = 10.0
-    gust_step_s: float = 2.0
+    gust_step_s: float = 3.0
     roughen_wind_sigma: float = 0.05
     mode: str = "gauss_markov"
 
@@ -222,8 +223,13 @@ def heading_decay_factor(ab: np.ndarray, a_psi, rate_max, h: float) -> np.ndarra
 
 def altitude_transition(a_h: float, a_hdot: float, h: float) -> np.ndarray:
     """(2, 2) transition of (h - h_c, dh/dt) over a step h (s) with the command held."""
-    a = np.array([[0.0, 1.0], [-a_h, -a_hdot]])
-    return expm(a * h)
+    return np.array(_altitude_transition(float(a_h), float(a_hdot), float(h)))
+
+
+@functools.lru_cache(maxsize=256)
+def _altitude_transition(a_h: float, a_hdot: float, h: float) -> tuple:
+    m = expm(np.array([[0.0, 1.0], [-a_h, -a_hdot]]) * h)
+    return tuple(map(tuple, m))
 
 
 def wrap_pi32(x: np.ndarray) -> np.ndarray:

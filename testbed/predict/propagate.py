@@ -91,6 +91,10 @@ class StackedGuidance:
         west = np.array([v.wind_estimate[0] for v in vehicles], dtype=F32)
         wnest = np.array([v.wind_estimate[1] for v in vehicles], dtype=F32)
         self.calm = bool(np.all(west == 0) and np.all(wnest == 0))
+        # guide() clips the crab ratio to +-0.95 and the airspeed to >= 1 mm/s; a propagated
+        # airspeed never leaves [v_min, v_max], so when every wind estimate is below
+        # 0.95 v_min neither clip can act and both are skipped (same result, fewer passes)
+        self.crab_clip = any(math.hypot(*v.wind_estimate) >= 0.95 * v.v_min for v in vehicles)
         self.west = np.repeat(west, self.counts)
         self.wnest = np.repeat(wnest, self.counts)
         self.gleg = np.zeros(int(self.counts.sum()), dtype=np.int64)
@@ -104,17 +108,20 @@ class StackedGuidance:
     def local_leg(self) -> np.ndarray:
         return self.gleg - self.first[self.vid]
 
-    def _advance(self, east: np.ndarray, north: np.ndarray) -> None:
+    def _advance(self, east: np.ndarray, north: np.ndarray, along: np.ndarray) -> None:
+        """Switch every particle past its leg's end plane to the next leg (repeatedly)."""
         c = self.c
+        idx = np.nonzero(along >= c["Lsw"])[0]
         for _ in range(self.geom.n_legs):
-            along = (east - c["se"]) * c["ue"] + (north - c["sn"]) * c["un"]
-            idx = np.nonzero(along >= c["Lsw"])[0]
             if idx.size == 0:
                 return
             self.gleg[idx] += 1
             gl = self.gleg[idx]
             for k, t in self._tab.items():
                 c[k][idx] = t[gl]
+            # only the particles that just switched can be past their new leg's end too
+            a = (east[idx] - c["se"][idx]) * c["ue"][idx] + (north[idx] - c["sn"][idx]) * c["un"][idx]
+            idx = idx[a >= c["Lsw"][idx]]
 
     def s_at(self, east: np.ndarray, north: np.ndarray) -> np.ndarray:
         """(N,) along-path distance (m) of the particles on their cached legs (no switching)."""
@@ -133,7 +140,7 @@ class StackedGuidance:
         rel_n = north - c["sn"]
         along = rel_e * c["ue"] + rel_n * c["un"]
         if np.any(along >= c["Lsw"]):
-            self._advance(east, north)
+            self._advance(east, north, along)
             rel_e = east - c["se"]
             rel_n = north - c["sn"]
             along = rel_e * c["ue"] + rel_n * c["un"]
@@ -143,7 +150,11 @@ class StackedGuidance:
             heading = course
         else:
             w_right = self.west * np.cos(course) - self.wnest * np.sin(course)
-            r = np.minimum(np.maximum(w_right / np.maximum(v, F32(1e-3)), F32(-0.95)), F32(0.95))
+            if self.crab_clip:
+                r = np.minimum(np.maximum(w_right / np.maximum(v, F32(1e-3)), F32(-0.95)),
+                               F32(0.95))
+            else:
+                r = w_right / v
             heading = course - np.arcsin(r)
         clipped = np.minimum(np.maximum(along, F32(0)), c["L"])
         s = c["s0"] + clipped
@@ -315,7 +326,8 @@ class FleetPropagator:
         lead_h = lead / h
         half_h = 0.5 * h
         ki = 0
-        ga_e = ga_n = db_e = db_n = None
+        db_e = db_n = base_e = base_n = None
+        k_a = 0
         for k in range(n_steps):
             heading_c, alt_c, s_lead = g(e + de * lead_h, n + dn * lead_h, v)
             if rec is not None and k % sample_every == 0:
@@ -354,19 +366,23 @@ class FleetPropagator:
             if plan is not None:
                 knots, xi, sig, tau = plan
                 if k == knots[ki]:
+                    # exact OU transition to the next knot; in between the gust is linear, so
+                    # its integral over step k is h * (g_a + db * (k - k_a + 1/2))
                     span = knots[ki + 1] - knots[ki]
                     dec = np.exp(-span * h / tau)
                     q = sig * np.sqrt(1.0 - dec * dec)
-                    ga_e, ga_n = ge, gn
-                    db_e = ((dec - 1.0) * ga_e + q * xi[ki, 0]).astype(F32) / F32(span)
-                    db_n = ((dec - 1.0) * ga_n + q * xi[ki, 1]).astype(F32) / F32(span)
+                    gb_e = (dec * ge + q * xi[ki, 0]).astype(F32)
+                    gb_n = (dec * gn + q * xi[ki, 1]).astype(F32)
+                    db_e = (gb_e - ge) * F32(h / span)
+                    db_n = (gb_n - gn) * F32(h / span)
+                    base_e = ge * F32(h) + h_we
+                    base_n = gn * F32(h) + h_wn
+                    ge, gn = gb_e, gb_n
+                    k_a = k
                     ki += 1
-                frac = F32(k + 1 - knots[ki - 1])
-                ge1 = ga_e + db_e * frac
-                gn1 = ga_n + db_n * frac
-                de = v_mean_hh * (sn + sn1) + (ge + ge1) * F32(half_h) + h_we
-                dn = v_mean_hh * (cs + cs1) + (gn + gn1) * F32(half_h) + h_wn
-                ge, gn = ge1, gn1
+                frac = F32(k - k_a + 0.5)
+                de = v_mean_hh * (sn + sn1) + (base_e + db_e * frac)
+                dn = v_mean_hh * (cs + cs1) + (base_n + db_n * frac)
             else:
                 de = v_mean_hh * (sn + sn1) + h_we
                 dn = v_mean_hh * (cs + cs1) + h_wn
