@@ -55,3 +55,13 @@ def test_ned_to_enu():
 def test_bad_origin():
     with pytest.raises(ValueError):
         LocalFrame(95.0, 0.0, 0.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(-5000, 5000), st.floats(-5000, 5000), st.floats(-50, 2000))
+def test_enu_from_ecef_matches_pymap3d(e, n, u):
+    import pymap3d
+
+    lat, lon, h = FRAME.to_geodetic([e, n, u])
+    x, y, z = pymap3d.geodetic2ecef(lat, lon, h)
+    np.testing.assert_allclose(FRAME.enu_from_ecef(float(x), float(y), float(z)), [e, n, u], atol=1e-5)

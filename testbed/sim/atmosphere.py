@@ -38,6 +38,13 @@ def check_turbulence(level: str) -> str:
     return level
 
 
+def check_seed(seed) -> int:
+    """Return `seed` as an int if it is a non-negative integer, else raise InputError."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}", key="seed")
+    return int(seed)
+
+
 def apply_wind(fdm: Any, wind_enu_mps) -> None:
     """Set the steady wind of `fdm` from an ENU vector (3,) in m/s (the direction it blows to)."""
     w = np.asarray(wind_enu_mps, dtype=float).reshape(3)
@@ -55,10 +62,8 @@ def apply_turbulence(fdm: Any, level: str, seed: int) -> None:
     nothing random is left unseeded.
     """
     check_turbulence(level)
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise InputError(f"seed must be a non-negative integer, got {seed!r}", key="seed")
     # JSBSim stores the seed as an int: fold any larger integer into its range
-    fdm["atmosphere/randomseed"] = int(seed) % 2_147_483_647
+    fdm["atmosphere/randomseed"] = check_seed(seed) % 2_147_483_647
     if level == "none":
         fdm["atmosphere/turb-type"] = 0
         fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = 0.0

@@ -23,12 +23,13 @@ import numpy as np
 
 from testbed.errors import InputError
 from testbed.sim.airframes import AirframeLimits, airframe_limits, available_aircraft, jsbsim_root
-from testbed.sim.atmosphere import apply_turbulence, apply_wind, check_turbulence
+from testbed.sim.atmosphere import apply_turbulence, apply_wind, check_seed, check_turbulence
 from testbed.sim.frames import LocalFrame
 
 __all__ = ["AirframeLimits", "FdmState", "UavFdm", "airframe_limits", "available_aircraft"]
 
 M_PER_FT = 0.3048
+_TWO_PI = 2.0 * math.pi
 FT_PER_M = 1.0 / M_PER_FT
 
 # the autopilot's set-point properties (aircraft/<name>/autopilot.xml)
@@ -96,15 +97,22 @@ class UavFdm:
         self.frame = LocalFrame(float(origin[0]), float(origin[1]), float(origin[2]))
         self.dt_s = float(dt_s)
         self.limits: AirframeLimits | None = airframe_limits(aircraft)
-        fdm = jsbsim.FGFDMExec(str(root))
+        self._root = root
+        self._fdm = self._load()
+        self._has_autopilot = self._fdm.get_property_manager().hasNode(AP_ENABLE)
+        self._wind_ned_fps = (0.0, 0.0, 0.0)
+        self._used = False  # True once the FDM has been stepped (initialise then reloads it)
+        self._t0 = 0.0
+
+    def _load(self) -> jsbsim.FGFDMExec:
+        fdm = jsbsim.FGFDMExec(str(self._root))
         fdm.set_debug_level(0)
-        if not fdm.load_model(aircraft):
-            raise InputError(f"JSBSim cannot load aircraft {aircraft!r} from {root}", key="aircraft")
+        if not fdm.load_model(self.aircraft):
+            raise InputError(f"JSBSim cannot load aircraft {self.aircraft!r} from {self._root}",
+                             key="aircraft")
         fdm.disable_output()
         fdm.set_dt(self.dt_s)
-        self._fdm = fdm
-        self._has_autopilot = fdm.get_property_manager().hasNode(AP_ENABLE)
-        self._initialised = False
+        return fdm
 
     @property
     def fdm(self) -> jsbsim.FGFDMExec:
@@ -114,19 +122,31 @@ class UavFdm:
     # --- set-up --------------------------------------------------------------------------------
 
     def _set_ic(self, lat: float, lon: float, h_sl_m: float, heading_rad: float, v_mps: float) -> None:
+        """Initial conditions: level flight at true airspeed v_mps on heading_rad in the wind.
+
+        JSBSim's run_ic and do_trim reset the atmosphere's wind to the initial-condition wind,
+        so the horizontal wind is given to the IC (ic/vw-mag-fps, ic/vw-dir-deg: the direction
+        it blows to), then the attitude, then the ground velocity = air velocity + wind; that
+        order leaves the IC's heading and airspeed as asked (its wind setters rotate the IC).
+        """
         f = self._fdm
+        wn, we, _ = self._wind_ned_fps
+        f["ic/vw-mag-fps"] = math.hypot(wn, we)
+        f["ic/vw-dir-deg"] = math.degrees(math.atan2(we, wn))
         f["ic/lat-geod-deg"] = lat
         f["ic/long-gc-deg"] = lon
         f["ic/terrain-elevation-ft"] = self.frame.h0_m * FT_PER_M
         f["ic/h-sl-ft"] = h_sl_m * FT_PER_M
         f["ic/psi-true-rad"] = heading_rad
         f["ic/phi-rad"] = 0.0
-        f["ic/beta-rad"] = 0.0
-        f["ic/gamma-rad"] = 0.0
+        f["ic/theta-rad"] = 0.0
         f["ic/p-rad_sec"] = 0.0
         f["ic/q-rad_sec"] = 0.0
         f["ic/r-rad_sec"] = 0.0
-        f["ic/vt-fps"] = v_mps * FT_PER_M
+        v = v_mps * FT_PER_M
+        f["ic/vn-fps"] = v * math.cos(heading_rad) + wn
+        f["ic/ve-fps"] = v * math.sin(heading_rad) + we
+        f["ic/vd-fps"] = 0.0
 
     def initialise(self, enu_m, heading_rad: float, airspeed_mps: float,
                    wind_enu_mps=(0.0, 0.0, 0.0), turbulence: str = "none", seed: int = 0) -> None:
@@ -154,8 +174,16 @@ class UavFdm:
             raise InputError(f"aircraft {self.aircraft} cannot fly {v:g} m/s: its speed range is "
                              f"{lim.min_speed_mps:g}-{lim.max_speed_mps:g} m/s", key="airspeed_mps")
         check_turbulence(turbulence)
+        check_seed(seed)
+        w = np.asarray(wind_enu_mps, dtype=float).reshape(3)
+        if not np.all(np.isfinite(w)):
+            raise InputError(f"wind must be finite, got {w.tolist()}", key="wind_mps")
+        if self._used:
+            # a fresh FDM: run_ic keeps filter, turbulence and rotor states, a reload does not
+            self._fdm = self._load()
+            self._used = False
         f = self._fdm
-        apply_wind(f, wind_enu_mps)  # before the ICs: JSBSim's vt initial condition is air-relative
+        self._wind_ned_fps = (float(w[1]) * FT_PER_M, float(w[0]) * FT_PER_M, -float(w[2]) * FT_PER_M)
         if self._has_autopilot:
             # set-points first: the disengaged autopilot runs through the trim, so its
             # feed-forward terms are those of the trimmed state when it engages
@@ -163,18 +191,19 @@ class UavFdm:
             f[AP_ALTITUDE] = self.frame.h0_m + float(enu[2])
             f[AP_AIRSPEED] = v
         self.trim(enu, heading_rad, v)
+        apply_wind(f, w)  # also the vertical component, which JSBSim's IC cannot hold
         apply_turbulence(f, turbulence, seed)
         if self._has_autopilot:
             self._bumpless_start()
             f[AP_ENABLE] = 1.0
         self._t0 = f.get_sim_time()
-        self._initialised = True
 
     def trim(self, enu_m, heading_rad: float, airspeed_mps: float) -> float:
         """Place the UAV and trim it in level flight (fdm.do_trim(1)), autopilot disengaged.
 
-        No speed-limit check and no environment change (initialise does both); the wind already
-        set on the FDM is taken into account. Returns the trimmed height above the ellipsoid (m).
+        No speed-limit check and no turbulence (initialise does both); the trim is in the steady
+        horizontal wind of the last initialise (calm air before any). Returns the trimmed
+        height above the ellipsoid (m).
 
         Raises:
             InputError: when JSBSim cannot trim the airframe there.
@@ -184,6 +213,7 @@ class UavFdm:
         lat, lon, _ = self.frame.to_geodetic(enu)
         h_sl = self.frame.h0_m + float(enu[2])  # height along the vertical, as the autopilot holds it
         f = self._fdm
+        self._used = True
         if self._has_autopilot:
             f[AP_ENABLE] = 0.0
         self._set_ic(float(lat), float(lon), h_sl, float(heading_rad), v)
@@ -246,7 +276,9 @@ class UavFdm:
         """The current truth state (see FdmState)."""
         f = self._fdm
         h_sl = f["position/h-sl-meters"]
-        pos = self.frame.to_enu(f["position/lat-geod-deg"], f["position/long-gc-deg"], h_sl)
+        pos = np.array(self.frame.enu_from_ecef(f["position/ecef-x-ft"] * M_PER_FT,
+                                                f["position/ecef-y-ft"] * M_PER_FT,
+                                                f["position/ecef-z-ft"] * M_PER_FT))
         vel = np.array([f["velocities/v-east-fps"], f["velocities/v-north-fps"],
                         -f["velocities/v-down-fps"]]) * M_PER_FT
         return FdmState(
@@ -254,7 +286,7 @@ class UavFdm:
             pos_enu_m=pos,
             vel_enu_mps=vel,
             airspeed_mps=f["velocities/vt-fps"] * M_PER_FT,
-            heading_rad=f["attitude/psi-rad"],
+            heading_rad=f["attitude/psi-rad"] % _TWO_PI,
             course_rad=f["flight-path/psi-gt-rad"],
             bank_rad=f["attitude/phi-rad"],
             pitch_rad=f["attitude/theta-rad"],
