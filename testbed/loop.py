@@ -38,6 +38,9 @@ from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet, seed_streams
 from testbed.sim.sensors import Gps
 
+PHASES = ("truth", "filter", "prediction", "detection", "planning", "recording")
+"""The parts of a run whose wall time is measured (metrics["phase_wall_s"])."""
+
 PARTICLES_LOGGED = 100
 """About how many particles per UAV the recording keeps per period (the stride is logged)."""
 
@@ -55,6 +58,7 @@ class LoopLog:
     events: list[tuple[float, str, str]] = field(default_factory=list)
     plan_statuses: list[tuple[float, str]] = field(default_factory=list)
     required_sep_m: dict[tuple[str, str], list[tuple[float, float]]] = field(default_factory=dict)
+    phase_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
 
     def event(self, t: float, text: str, level: str = "INFO") -> None:
         self.events.append((t, text, level))
@@ -152,6 +156,7 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
         while fleet.t_s < scenario.duration_s - 1e-9 and not fleet.finished:
             t = fleet.t_s
             active = fleet.active
+            c_filter = time.perf_counter()
             if active and gps.due(t):
                 pos = np.array([fleet.state[i].pos_enu_m for i in active])
                 vel = np.array([fleet.state[i].vel_enu_mps for i in active])
@@ -165,6 +170,7 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
                         if t > f.t + 1e-9:
                             f.predict(t - f.t)
                         f.update(fix.pos_m[k], fix.vel_mps[k])
+            log.phase_s["filter"] += time.perf_counter() - c_filter
             if t >= next_plan_s - 1e-9:
                 tracked = [i for i in active if i in filters]
                 if tracked:
@@ -176,13 +182,16 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
                     preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
                                                   [fleet.profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED)
                     log.predictor_ms.append((time.perf_counter() - c0) * 1e3)
+                    log.phase_s["prediction"] += time.perf_counter() - c0
                     by_id = dict(zip(tracked, preds))
                     trajectories = [p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
                                                     scenario.uav(uid).max_speed_mps,
                                                     scenario.uav(uid).cooperative, sep.spread)
                                     for uid, p in by_id.items()]
+                    c0 = time.perf_counter()
                     detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
                                        time_margin_s=scenario.planner.margin_s)
+                    log.phase_s["detection"] += time.perf_counter() - c0
                     pairs_now = {(c.a, c.b) for c in detection.collisions}
                     for a, b in sorted(pairs_now - colliding_before):
                         log.event(t, f"collision predicted {a}-{b}", "WARN")
@@ -198,37 +207,44 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
                             log.required_sep_m.setdefault(key, []).append(
                                 (t, _required_separation_m(by_id[a], by_id[b], scenario)))
                     if recorder is not None:
+                        c0 = time.perf_counter()
                         recorder.period(t, by_id, detection, sep.cell_m, result)
+                        log.phase_s["recording"] += time.perf_counter() - c0
                 next_plan_s += pr.period_s
                 if progress is not None:
                     progress(t)
+            c0 = time.perf_counter()
             fleet.step()
+            log.phase_s["truth"] += time.perf_counter() - c0
     except InputError:
         raise
     except Exception as exc:  # recorded as a failed run; what was computed so far is kept
         error = f"{type(exc).__name__}: {exc}"
         log.event(fleet.t_s, f"run failed: {error}", "ERROR")
 
-    wall = time.perf_counter() - wall0
     tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
     for p in all_pairs(tracks):
         if p.los_events(sep.minimum_m):
             log.event(p.at_s, f"loss of separation {p.a}-{p.b}: {p.min_m:.1f} m < {sep.minimum_m:g} m", "ERROR")
     rrd_path = None
     if recorder is not None:
+        c0 = time.perf_counter()
         recorder.truth_tracks(tracks)
         recorder.separation(tracks, log.required_sep_m, sep.minimum_m)
         for t_ev, text, level in sorted(log.events, key=lambda e: e[0]):
             recorder.event(t_ev, text, level)
         recorder.close()
+        log.phase_s["recording"] += time.perf_counter() - c0
         rrd_path = str(out / f"{stem}.rrd")
+    wall = time.perf_counter() - wall0
     metrics = build_metrics(
         scenario=scenario, seed=seed, resolver=resolver if avoidance else "none", avoidance=avoidance,
         tracks=tracks, arrival_s=fleet.arrival_s, sim_time_s=fleet.t_s, wall_time_s=wall, error=error,
         infeasible=log.infeasible, planner_calls=log.planner_calls, replans=log.replans,
         planner_ms=log.planner_ms, predictor_ms=log.predictor_ms, rrd=rrd_path,
         extra={"particles": n_particles, "first_collision_predicted_s": log.first_collision_s,
-               "plan_events": [{"t_s": round(t, 3), "status": s} for t, s in log.plan_statuses]})
+               "plan_events": [{"t_s": round(t, 3), "status": s} for t, s in log.plan_statuses],
+               "phase_wall_s": {k: round(v, 4) for k, v in log.phase_s.items()}})
     if write:
         write_json_atomic(out / f"{stem}.json", metrics)
     return metrics
@@ -244,6 +260,7 @@ def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter]
                   max_nodes=scenario.planner.max_nodes, max_time_s=scenario.planner.max_time_s,
                   current=current)
     log.planner_ms.append((time.perf_counter() - c0) * 1e3)
+    log.phase_s["planning"] += time.perf_counter() - c0
     log.planner_calls += 1
     log.plan_statuses.append((t, result.status))
     if result.status == "infeasible":
