@@ -69,3 +69,23 @@ def test_returned_profiles_are_safe_or_infeasible(enc):
     tree = search(prob, max_time_s=2.0)
     assert tree.feasible and tree.orders == res.orders
     assert res.cost <= schedule_cost(prob, tree.p) * (1 + 1e-9) + 1e-12
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(encounters())
+def test_relaxation_pruning_loses_no_feasible_order(enc):
+    specs, wind = enc
+    det, states = straight_encounter(specs, horizon_s=40.0, wind=wind)
+    if not det.has_collision:
+        return
+    prob = build_problem(det, states, 0.0, 1.0)
+    full = search(prob, max_nodes=3000, max_time_s=3.0, prune=False)
+    if full.exhausted:
+        event("unpruned search out of budget")
+        return
+    pruned = search(prob, max_nodes=3000, max_time_s=3.0)
+    event("feasible" if full.feasible else "infeasible")
+    assert pruned.feasible == full.feasible
+    assert pruned.nodes <= full.nodes
+    if full.feasible:  # the pruned enumeration is the same order restricted: same first answer
+        assert pruned.orders == full.orders

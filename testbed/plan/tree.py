@@ -464,7 +464,7 @@ class _Bounds:
 
 
 def zone_bounds(problem: Problem, base: str = "max") -> dict[int, dict[str, _Bounds]]:
-    """Bounds used by the relaxation that prunes the tree (`_relaxed_ok`).
+    """Bounds used by the relaxation that prunes the tree (_ZoneOrders).
 
     Cooperative vehicles: earliest entry and exit and the least occupancy come from the fastest
     profile of the base speed (pointwise fastest, so its occupancy is the least), the latest entry
@@ -488,37 +488,27 @@ def zone_bounds(problem: Problem, base: str = "max") -> dict[int, dict[str, _Bou
     return out
 
 
-def _relaxed_ok(prefix: list[str], bounds: dict[str, _Bounds], margin: float, coop: dict[str, bool]) -> bool:
-    """Necessary condition for an order prefix of one zone, ignoring the other zones.
-
-    The k-th vehicle cannot enter before the (k-1)-th has left plus the margin, nor leave before
-    its entry plus its least occupancy: these lower bounds must stay below each vehicle's latest
-    possible entry (fixed entry for a non-cooperative one). Adding vehicles or zones only delays,
-    so a prefix that fails here fails in every completion and every combination.
-    """
-    exit_prev = -np.inf
-    for v in prefix:
-        b = bounds[v]
-        entry = max(b.e_min, exit_prev + margin)
-        if entry > b.e_max + 1e-9:
-            return False
-        exit_prev = b.x_min if not coop[v] else max(b.x_min, entry + b.occ_min)
-    return True
+# The relaxation that prunes the tree (_ZoneOrders): in one zone, the k-th vehicle of an order
+# cannot enter before the (k-1)-th has left plus the margin, nor leave before its entry plus its
+# least occupancy (or its earliest exit); these lower bounds must stay below each vehicle's
+# latest possible entry (the fixed entry of a non-cooperative one). Adding vehicles or zones only
+# delays, so a prefix that fails here fails in every completion and every combination.
 
 
 class _ZoneOrders:
     """The orders of one zone that pass the relaxation, in lexicographic order of the first order
     (so the later vehicles are reordered first), generated lazily by a depth-first search.
 
-    The search carries the relaxed exit time of the prefix (`_relaxed_ok`) and prunes a prefix
+    The search carries the relaxed exit time of the prefix (the relaxation above) and prunes a prefix
     when a remaining vehicle can no longer enter in time, or when the same set of vehicles has
     already been placed with an earlier or equal exit and had no completion (the relaxation of a
     completion depends on the prefix only through its set and its exit time). Non-cooperative
     vehicles are placed in their predicted order.
     """
 
-    def __init__(self, z: ZoneProblem, first: tuple[str, ...], bounds: dict[str, _Bounds], margin: float):
+    def __init__(self, z: ZoneProblem, first: tuple[str, ...], bounds: dict[str, _Bounds], margin: float, prune: bool = True):
         self.items: list[tuple[str, ...]] = []
+        self._prune = prune
         self.done = False
         self._b = bounds
         self._m = margin
@@ -532,12 +522,13 @@ class _ZoneOrders:
             return
         b, m, coop = self._b, self._m, self._coop
         key = frozenset(prefix)
-        if exit_prev >= self._failed.get(key, np.inf):
-            return
-        for v in rest:
-            if max(b[v].e_min, exit_prev + m) > b[v].e_max + 1e-9:
-                self._failed[key] = min(self._failed.get(key, np.inf), exit_prev)
+        if self._prune:
+            if exit_prev >= self._failed.get(key, np.inf):
                 return
+            for v in rest:
+                if max(b[v].e_min, exit_prev + m) > b[v].e_max + 1e-9:
+                    self._failed[key] = min(self._failed.get(key, np.inf), exit_prev)
+                    return
         found = False
         nc_next = min((b[v].e_min for v in rest if not coop[v]), default=np.inf)
         for i, v in enumerate(rest):
@@ -549,7 +540,7 @@ class _ZoneOrders:
             for order in self._dfs(rest[:i] + rest[i + 1 :], prefix + (v,), ex):
                 found = True
                 yield order
-        if not found:
+        if not found and self._prune:
             self._failed[key] = min(self._failed.get(key, np.inf), exit_prev)
 
     def get(self, i: int) -> tuple[str, ...] | None:
@@ -561,11 +552,11 @@ class _ZoneOrders:
         return self.items[i] if i < len(self.items) else None
 
 
-def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, base: str = "max") -> TreeResult:
+def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, base: str = "max", prune: bool = True) -> TreeResult:
     """Explore combinations of arrival orders (see module docstring) until one is feasible.
 
     Each zone's orders are enumerated by a depth-first search over order prefixes, pruned by a
-    one-zone relaxation (`_relaxed_ok`, a necessary condition, so no feasible order is lost);
+    one-zone relaxation (a necessary condition, so no feasible order is lost);
     combinations of zones are visited like an odometer whose fastest digit is the zone with the
     highest T = mu - sigma. Each combination that survives is one node: a full schedule.
 
@@ -574,6 +565,7 @@ def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, bas
         max_nodes: at most this many schedules are evaluated.
         max_time_s: wall-time budget (s).
         base: 'max' (the draft) or 'nominal'.
+        prune: use the relaxation (False: every order is a node; for tests and comparisons).
     """
     t0 = time.perf_counter()
     arrivals = estimated_arrivals(problem, base)
@@ -584,7 +576,7 @@ def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, bas
     bounds = zone_bounds(problem, base)
     # zones with the highest T = mu - sigma are permuted first: they are the fastest digits
     digits = sorted(problem.zones, key=lambda z: (-z.priority, z.zone_id))
-    lists = [_ZoneOrders(z, first[z.zone_id], bounds[z.zone_id], problem.plan_margin_s) for z in digits]
+    lists = [_ZoneOrders(z, first[z.zone_id], bounds[z.zone_id], problem.plan_margin_s, prune) for z in digits]
     for z, lst in zip(digits, lists):
         if lst.get(0) is None:
             f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages), "no order of this zone fits the speed limits (relaxation)")
