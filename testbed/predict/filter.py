@@ -10,6 +10,7 @@ copy of the particles without measurements and summarises it as a `Prediction`.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -337,6 +338,29 @@ class ParticleFilter:
                                      None if profile is None else [profile], n_keep, quantile)[0]
 
 
+_PROPAGATORS: OrderedDict = OrderedDict()
+_PROPAGATOR_CACHE_SIZE = 8
+
+
+def _fleet_propagator(models: list[VehicleModel], counts: list[int], h: float,
+                      profiles: list[SpeedProfile]) -> FleetPropagator:
+    """A FleetPropagator, reused while the same vehicles are predicted with the same profiles.
+
+    Models and profiles are frozen, so identity is a safe key; the entry keeps them alive so
+    that their ids cannot be reused by other objects.
+    """
+    key = (tuple(map(id, models)), tuple(counts), h, tuple(map(id, profiles)))
+    hit = _PROPAGATORS.get(key)
+    if hit is not None:
+        _PROPAGATORS.move_to_end(key)
+        return hit[0]
+    prop = FleetPropagator(models, counts, h, profiles)
+    _PROPAGATORS[key] = (prop, list(models), list(profiles))
+    if len(_PROPAGATORS) > _PROPAGATOR_CACHE_SIZE:
+        _PROPAGATORS.popitem(last=False)
+    return prop
+
+
 def _horizon_steps(horizon_s: float, sample_s: float, dt_model: float) -> tuple[int, int, float]:
     if not (horizon_s > 0 and sample_s > 0):
         raise ValueError("horizon_s and sample_s must be > 0")
@@ -383,7 +407,7 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
             copies.append(st.copy())
     counts = [f.m for f in filters]
     stacked = ParticleState.concat(copies)
-    prop = FleetPropagator([f.model for f in filters], counts, h, list(profiles))
+    prop = _fleet_propagator([f.model for f in filters], counts, h, list(profiles))
     east, north, up, s = prop.run(stacked, n_samples * per, [f.rng for f in filters],
                                   sample_every=per)
     t_rel = sample_s * np.arange(n_samples + 1)
@@ -418,13 +442,12 @@ def _set_statistics(e, n, u, s, quantile: float, n_keep: int):
     particles (T, V, m, 3), s (T, V, M) and the subsampling stride.
     """
     m = e.shape[2]
-    mean = np.stack([e.mean(axis=2, dtype=float), n.mean(axis=2, dtype=float),
-                     u.mean(axis=2, dtype=float)], axis=2)
-    mf = mean.astype(F32)
-    d = np.sqrt((e - mf[..., 0:1]) ** 2 + (n - mf[..., 1:2]) ** 2 + (u - mf[..., 2:3]) ** 2)
+    mf = np.stack([e.mean(axis=2), n.mean(axis=2), u.mean(axis=2)], axis=2)  # float32, pairwise
+    d2 = (e - mf[..., 0:1]) ** 2 + (n - mf[..., 1:2]) ** 2 + (u - mf[..., 2:3]) ** 2
     kq = max(0, math.ceil(quantile * m) - 1)  # smallest distance with >= quantile*M at or below
-    spread_q = np.partition(d, kq, axis=2)[..., kq].astype(float)
+    spread_q = np.sqrt(np.partition(d2, kq, axis=2)[..., kq].astype(float))
+    spread_max = np.sqrt(d2.max(axis=2).astype(float))
+    mean = mf.astype(float)
     stride = max(1, m // max(1, n_keep))
     parts = np.stack([e[..., ::stride], n[..., ::stride], u[..., ::stride]], axis=3)
-    return (mean, d.max(axis=2).astype(float), spread_q, s.mean(axis=2, dtype=float), parts,
-            s, stride)
+    return mean, spread_max, spread_q, s.mean(axis=2).astype(float), parts, s, stride

@@ -207,27 +207,26 @@ class FleetPropagator:
             self.v_const = np.repeat(np.asarray(vals, dtype=F32), cnt)
             self.table = None
             return
-        # nearest-node lookup on a PROFILE_DS_M grid: error <= slope * PROFILE_DS_M / 2
-        tables, offs, nmax = [], [], []
+        # nearest-node lookup on a PROFILE_DS_M grid: error <= slope * PROFILE_DS_M / 2. The
+        # guidance clips s to [0, path length], so with one spare node at the end the index
+        # never leaves the vehicle's block and needs no clipping.
+        tables, offs = [], []
         off = 0
         for p, veh, lo, hi in zip(profiles, self.vehicles, vmin, vmax):
-            n = int(math.ceil(veh.geom.length_m / PROFILE_DS_M)) + 1
+            n = int(math.ceil(veh.geom.length_m / PROFILE_DS_M)) + 2
             grid = np.arange(n) * PROFILE_DS_M
             tables.append(np.clip(p.speed_at(grid), lo, hi))
-            offs.append(off)
-            nmax.append(n - 1)
+            offs.append(off + 0.5)
             off += n
         self.v_const = None
         self.table = np.concatenate(tables).astype(F32)
-        self.t_off = np.repeat(np.asarray(offs, dtype=np.int64), cnt)
-        self.t_max = np.repeat(np.asarray(nmax, dtype=np.int64), cnt)
+        self.t_off = np.repeat(np.asarray(offs, dtype=F32), cnt)
 
     def v_command(self, s: np.ndarray) -> np.ndarray:
-        """(N,) commanded airspeed (m/s), clipped to each vehicle's limits, at s (N,)."""
+        """(N,) commanded airspeed (m/s), clipped to each vehicle's limits, at s (N,) (m)."""
         if self.table is None:
             return self.v_const
-        idx = np.minimum((s * F32(1.0 / PROFILE_DS_M) + F32(0.5)).astype(np.int64), self.t_max)
-        return self.table[idx + self.t_off]
+        return self.table.take((s * F32(1.0 / PROFILE_DS_M) + self.t_off).astype(np.intp))
 
     def _vertical_closed_form(self, z_cmd, dz0, climb0, n_steps, rec_up, sample_every):
         """Height (and climb) under a constant command: (h - h_c, climb)(k h) = Phi(h)^k x0.
