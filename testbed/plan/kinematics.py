@@ -29,7 +29,7 @@ import numpy as np
 
 from testbed.profile import SpeedProfile
 
-SUBKNOTS = 8
+SUBKNOTS = 16
 """Knots of the flown profile per model segment (`model_to_profile`)."""
 
 

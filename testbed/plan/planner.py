@@ -179,7 +179,8 @@ def plan(
         max_nodes, max_time_s: search budget (tree nodes, wall seconds).
         current: the profiles being flown (returned unchanged on "clear"); default: constant v_ref.
         kw: passed to tree.build_problem (segments_per_interval, cost_unit_m) and, for "paper",
-            qp_solver (a QPSolver with its own cache).
+            qp_solver: a qp.QPSolver whose cache warm-starts the replans of one run (keep one per
+            run; without it every call solves cold, which keeps runs independent).
 
     Returns:
         PlanResult (statuses in the module docstring).

@@ -241,9 +241,12 @@ class QPSolver:
         return QPResult(True, status, p, schedule_cost(problem, p), int(res.info.iter), ms, warm)
 
 
-_DEFAULT = QPSolver()
-
-
 def solve_qp(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray], solver: QPSolver | None = None) -> QPResult:
-    """Solve the stay-time QP with the module's shared solver cache (or `solver`)."""
-    return (solver or _DEFAULT).solve(problem, orders, p_tree)
+    """Solve the stay-time QP with `solver` (its cache warm-starts replans of the same shape).
+
+    Without a solver a fresh one is used (a cold solve). There is deliberately no module-level
+    cache: a warm start changes the answer within the solver's tolerance, so sharing one between
+    runs would make a run's results depend on what ran before it in the same process. The loop
+    keeps one QPSolver per run.
+    """
+    return (solver or QPSolver()).solve(problem, orders, p_tree)
