@@ -19,7 +19,7 @@
     altitude: hdot_c   = clip(k_h (h_c - h), -descent limit(V), climb_rate_max)
     speed:    throttle = clip(dt_ff(V_c) + PI(V_c - V), 0, 1)
   Every integrator is reset while ap/enable is 0 and is held (anti-windup) while its loop is
-  far from its set-point or its output saturates.
+  far from its set-point, its output saturates, or (airspeed) its state reaches its clamp.
 -->
 <system name="aerosonde-autopilot">
 
@@ -166,17 +166,17 @@
         <table>
           <independentVar lookup="row"> ap/airspeed-mps </independentVar>
           <tableData>
-              18.00   0.211672
-              19.00   0.181946
-              20.00   0.156542
-              21.00   0.134619
-              22.00   0.115581
+              18.00   0.211673
+              19.00   0.181951
+              20.00   0.156546
+              21.00   0.134624
+              22.00   0.115582
               23.00   0.098941
               24.00   0.084318
-              25.00   0.071400
+              25.00   0.071401
               26.00   0.059935
-              27.00   0.049712
-              28.00   0.040560
+              27.00   0.049713
+              28.00   0.040561
               29.00   0.032335
               30.00   0.024915
               31.00   0.018200
@@ -219,10 +219,10 @@
         <table>
           <independentVar lookup="row"> ap/airspeed-mps </independentVar>
           <tableData>
-              18.00  -0.475884
-              19.00  -0.424105
-              20.00  -0.379853
-              21.00  -0.341668
+              18.00  -0.475886
+              19.00  -0.424113
+              20.00  -0.379861
+              21.00  -0.341674
               22.00  -0.308505
               23.00  -0.279519
               24.00  -0.254047
@@ -262,35 +262,40 @@
         <table>
           <independentVar lookup="row"> ap/airspeed-setpoint-mps </independentVar>
           <tableData>
-              18.00   0.113698
-              19.00   0.121659
-              20.00   0.131291
-              21.00   0.142554
-              22.00   0.155432
-              23.00   0.169934
-              24.00   0.186081
-              25.00   0.203904
+              18.00   0.113696
+              19.00   0.121657
+              20.00   0.131290
+              21.00   0.142552
+              22.00   0.155431
+              23.00   0.169933
+              24.00   0.186080
+              25.00   0.203903
               26.00   0.223440
-              27.00   0.244734
+              27.00   0.244733
               28.00   0.267831
               29.00   0.292782
               30.00   0.319640
-              31.00   0.348459
+              31.00   0.348458
               32.00   0.379293
           </tableData>
         </table>
       </function>
     </fcs_function>
     <fcs_function name="ap/airspeed-integrator-hold">
+      <!-- The integrator runs whenever the speed is near its set-point, saturated throttle
+           or not, so that the mean speed error is driven to zero even when gusts push the
+           throttle to idle (a saturation-based anti-windup would integrate only the
+           underspeeds then, and bias the mean speed upwards); its state is clamped to
+           +-0.15 instead, and it is held during large speed changes. -->
       <function>
         <ifthen> <lt> <property> ap/enable </property> <value> 0.5 </value> </lt>
           <value> -1 </value>
           <ifthen>
             <or>
-              <gt> <abs> <property> ap/airspeed-error-mps </property> </abs> <value> 2.0 </value> </gt>
-              <and> <gt> <property> ap/throttle-cmd-unclipped </property> <value> 1 </value> </gt>
+              <gt> <abs> <property> ap/airspeed-error-mps </property> </abs> <value> 4.0 </value> </gt>
+              <and> <gt> <property> ap/airspeed-integrator </property> <value> 0.15 </value> </gt>
                     <gt> <property> ap/airspeed-error-mps </property> <value> 0 </value> </gt> </and>
-              <and> <lt> <property> ap/throttle-cmd-unclipped </property> <value> 0 </value> </lt>
+              <and> <lt> <property> ap/airspeed-integrator </property> <value> -0.15 </value> </lt>
                     <lt> <property> ap/airspeed-error-mps </property> <value> 0 </value> </lt> </and>
             </or>
             <value> 1 </value> <value> 0 </value>
@@ -298,17 +303,22 @@
         </ifthen>
       </function>
     </fcs_function>
-    <pid name="ap/airspeed-pi">
+    <pid name="ap/airspeed-integrator">
       <input> ap/airspeed-error-mps </input>
-      <kp> 0.25 </kp>
-      <ki> 0.05 </ki>
+      <kp> 0.0 </kp>
+      <ki> 0.1 </ki>
       <kd> 0.0 </kd>
       <trigger> ap/airspeed-integrator-hold </trigger>
     </pid>
-    <summer name="ap/throttle-cmd-unclipped">
-      <input> ap/throttle-ff-norm </input>
-      <input> ap/airspeed-pi </input>
-    </summer>
+    <fcs_function name="ap/throttle-cmd-unclipped">
+      <function>
+        <sum>
+          <property> ap/throttle-ff-norm </property>
+          <product> <value> 0.25 </value> <property> ap/airspeed-error-mps </property> </product>
+          <property> ap/airspeed-integrator </property>
+        </sum>
+      </function>
+    </fcs_function>
     <fcs_function name="ap/throttle-cmd-norm">
       <function> <property> ap/throttle-cmd-unclipped </property> </function>
       <clipto> <min> 0 </min> <max> 1 </max> </clipto>

@@ -50,7 +50,7 @@ TEMPLATE = """<?xml version="1.0"?>
     altitude: hdot_c   = clip(k_h (h_c - h), -descent limit(V), climb_rate_max)
     speed:    throttle = clip(dt_ff(V_c) + PI(V_c - V), 0, 1)
   Every integrator is reset while ap/enable is 0 and is held (anti-windup) while its loop is
-  far from its set-point or its output saturates.
+  far from its set-point, its output saturates, or (airspeed) its state reaches its clamp.
 -->
 <system name="{name}-autopilot">
 
@@ -271,15 +271,20 @@ TEMPLATE = """<?xml version="1.0"?>
       </function>
     </fcs_function>
     <fcs_function name="ap/airspeed-integrator-hold">
+      <!-- The integrator runs whenever the speed is near its set-point, saturated throttle
+           or not, so that the mean speed error is driven to zero even when gusts push the
+           throttle to idle (a saturation-based anti-windup would integrate only the
+           underspeeds then, and bias the mean speed upwards); its state is clamped to
+           +-{v_int_max} instead, and it is held during large speed changes. -->
       <function>
         <ifthen> <lt> <property> ap/enable </property> <value> 0.5 </value> </lt>
           <value> -1 </value>
           <ifthen>
             <or>
               <gt> <abs> <property> ap/airspeed-error-mps </property> </abs> <value> {v_int_band} </value> </gt>
-              <and> <gt> <property> ap/throttle-cmd-unclipped </property> <value> 1 </value> </gt>
+              <and> <gt> <property> ap/airspeed-integrator </property> <value> {v_int_max} </value> </gt>
                     <gt> <property> ap/airspeed-error-mps </property> <value> 0 </value> </gt> </and>
-              <and> <lt> <property> ap/throttle-cmd-unclipped </property> <value> 0 </value> </lt>
+              <and> <lt> <property> ap/airspeed-integrator </property> <value> -{v_int_max} </value> </lt>
                     <lt> <property> ap/airspeed-error-mps </property> <value> 0 </value> </lt> </and>
             </or>
             <value> 1 </value> <value> 0 </value>
@@ -287,17 +292,22 @@ TEMPLATE = """<?xml version="1.0"?>
         </ifthen>
       </function>
     </fcs_function>
-    <pid name="ap/airspeed-pi">
+    <pid name="ap/airspeed-integrator">
       <input> ap/airspeed-error-mps </input>
-      <kp> {kp_v} </kp>
+      <kp> 0.0 </kp>
       <ki> {ki_v} </ki>
       <kd> 0.0 </kd>
       <trigger> ap/airspeed-integrator-hold </trigger>
     </pid>
-    <summer name="ap/throttle-cmd-unclipped">
-      <input> ap/throttle-ff-norm </input>
-      <input> ap/airspeed-pi </input>
-    </summer>
+    <fcs_function name="ap/throttle-cmd-unclipped">
+      <function>
+        <sum>
+          <property> ap/throttle-ff-norm </property>
+          <product> <value> {kp_v} </value> <property> ap/airspeed-error-mps </property> </product>
+          <property> ap/airspeed-integrator </property>
+        </sum>
+      </function>
+    </fcs_function>
     <fcs_function name="ap/throttle-cmd-norm">
       <function> <property> ap/throttle-cmd-unclipped </property> </function>
       <clipto> <min> 0 </min> <max> 1 </max> </clipto>
@@ -347,6 +357,7 @@ def write(name: str, gains: dict, trims: list[tuple[float, float, float, float]]
         kp_v=gains["kp_v"],
         ki_v=gains["ki_v"],
         v_int_band=gains["airspeed_integrator_band_mps"],
+        v_int_max=gains["airspeed_integrator_max"],
         theta_table=_table([(v, th) for v, _, th, _ in trims]),
         elevator_table=_table([(v, de) for v, _, _, de in trims]),
         throttle_table=_table([(v, t) for v, t, _, _ in trims]),

@@ -239,7 +239,7 @@ class UavFdm:
         f = self._fdm
         # The autopilot ran (disengaged) during the trim, so its feed-forward properties hold the
         # values at the trimmed state; the integrators take up what the tables miss.
-        f["ap/airspeed-pi/initial-integrator-value"] = f["fcs/throttle-cmd-norm"] - f["ap/throttle-ff-norm"]
+        f["ap/airspeed-integrator/initial-integrator-value"] = f["fcs/throttle-cmd-norm"] - f["ap/throttle-ff-norm"]
         f["ap/climb-pi-rad/initial-integrator-value"] = f["attitude/theta-rad"] - f["ap/pitch-ff-rad"]
         f["ap/roll-pi-norm/initial-integrator-value"] = f["fcs/aileron-cmd-norm"] + f["fcs/roll-trim-cmd-norm"]
 
