@@ -33,7 +33,8 @@ Constraints:
 
 The sparse problem is built once per problem shape (knot counts, order rows) and kept in a cache;
 a later problem of the same shape only updates the vectors and the matrix values and is
-warm-started (primal: the tree's schedule, which is feasible; dual: the previous solve).
+warm-started from the previous solution of that shape (primal and dual); a new shape starts from
+the tree's schedule, which is feasible.
 OSQP runs with eps_abs = eps_rel = 1e-6 and polishing; any status other than "solved" is
 reported as not solved and its x is never used.
 """
@@ -207,7 +208,10 @@ class QPSolver:
         if entry is not None and np.array_equal(entry["indices"], A.indices) and np.array_equal(entry["indptr"], A.indptr):
             solver = entry["solver"]
             solver.update(q=q, l=lo, u=hi, Px=Pm.data, Ax=A.data)
-            solver.warm_start(x=x0, y=entry["y"])
+            if entry["x"] is not None:
+                solver.warm_start(x=entry["x"], y=entry["y"])
+            else:
+                solver.warm_start(x=x0)
             warm = True
         else:
             solver = osqp.OSQP()
@@ -218,7 +222,7 @@ class QPSolver:
             solver.warm_start(x=x0)
             if len(self._cache) >= self._cache_size:
                 self._cache.pop(next(iter(self._cache)))
-            entry = {"solver": solver, "indices": A.indices.copy(), "indptr": A.indptr.copy(), "y": None}
+            entry = {"solver": solver, "indices": A.indices.copy(), "indptr": A.indptr.copy(), "x": None, "y": None}
             self._cache[key] = entry
         res = solver.solve(raise_error=False)
         self.last_info = res.info
@@ -227,6 +231,7 @@ class QPSolver:
         ms = (time.perf_counter() - t0) * 1e3
         if not solved:
             return QPResult(False, status, dict(p_tree), schedule_cost(problem, p_tree), int(res.info.iter), ms, warm)
+        entry["x"] = np.array(res.x, copy=True)
         entry["y"] = np.array(res.y, copy=True)
         x = np.asarray(res.x)
         p = {}
