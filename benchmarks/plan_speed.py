@@ -12,9 +12,13 @@ Cases:
   sigma_safe 2 cells, spread 15 m): UAV1 and UAV2 collide at the origin.
 - ring8 / ring16: N UAVs on a circle of radius 1000 m at 25 m/s (15..40 m/s) flying through the
   centre, start points 180/N degrees apart (scenarios/ring_8.toml), predicted at t = 10 s when
-  the 30 s horizon first reaches the centre; spread 5 m.
+  the 30 s horizon first reaches the centre; spread 5 m. The detector merges the centre into one
+  zone of N vehicles that no speed profile can pass one at a time: both are proved infeasible.
+- lanes8 / lanes16 (extra, feasible at scale): 4+4 or 8+8 perpendicular lanes 200 m apart at
+  25 m/s, predicted at t = 8 s over 60 s (every crossing in view); the diagonal ones collide.
 
-Goals on this machine: 20, 200 and 2000 ms. The last line is a JSON object.
+Goals on this machine: 20, 200 and 2000 ms (paper, ring8, ring16; the lanes cases borrow the
+ring goals). The last line is a JSON object.
 """
 
 from __future__ import annotations
@@ -72,6 +76,17 @@ def ring_case(n, radius_m=1000.0, v=25.0):
     return straight(specs, t_now, 30.0, 5.0) + (t_now,)
 
 
+def lanes_case(n, gap_m=200.0, v=25.0, lead_m=400.0, t_now=8.0):
+    """n eastbound and n northbound lanes gap_m apart: n^2 crossings, the n diagonal ones collide."""
+    specs = []
+    half = gap_m * (n - 1) / 2 + lead_m
+    for i in range(n):
+        c = -gap_m * (n - 1) / 2 + gap_m * i
+        specs.append(dict(id=f"E{i:02d}", start=(-half, c), goal=(half, c), v=v, v_min=15.0, v_max=40.0))
+        specs.append(dict(id=f"N{i:02d}", start=(c, -half), goal=(c, half), v=v, v_min=15.0, v_max=40.0))
+    return straight(specs, t_now, 60.0, 5.0) + (t_now,)
+
+
 def time_plan(det, states, t_now, repeats, warm=False):
     times, res = [], None
     shared = QPSolver()
@@ -88,8 +103,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=9)
     args = ap.parse_args()
     out = {}
-    goals = {"paper": 20.0, "ring8": 200.0, "ring16": 2000.0}
-    for name, case in (("paper", paper_case), ("ring8", lambda: ring_case(8)), ("ring16", lambda: ring_case(16))):
+    goals = {"paper": 20.0, "ring8": 200.0, "ring16": 2000.0, "lanes8": 200.0, "lanes16": 2000.0}
+    cases = (
+        ("paper", paper_case),
+        ("ring8", lambda: ring_case(8)),
+        ("ring16", lambda: ring_case(16)),
+        ("lanes8", lambda: lanes_case(4)),
+        ("lanes16", lambda: lanes_case(8)),
+    )
+    for name, case in cases:
         det, states, det_ms, t_now = case()
         ms, res = time_plan(det, states, t_now, args.repeats)
         warm_ms, _ = time_plan(det, states, t_now, args.repeats, warm=True)

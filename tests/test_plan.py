@@ -405,3 +405,83 @@ def test_intruder_needs_no_state_when_its_role_says_noncooperative():
     res = plan(det, st, 0.0)
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A"}
+
+
+def predict_with_profiles(specs, profiles, states, t_now, horizon_s=40.0, spread_m=15.0, wind=(0.0, 0.0)):
+    """Predictions that fly each cooperative vehicle's profile exactly (exact kinematics)."""
+    trajs = []
+    for sp in specs:
+        vid = sp["id"]
+        st = states[vid]
+        a = np.array(sp["start"], float)
+        b = np.array(sp["goal"], float)
+        L = float(np.linalg.norm(b - a))
+        u = (b - a) / L
+        prof = profiles.get(vid, SpeedProfile.constant(st.v_mps))
+        s_grid = np.linspace(st.s_m, L, 4001)
+        t_grid = t_now + profile_times(prof, st.s_m, s_grid, st.wind_along_mps)
+        t = t_now + np.arange(0.0, horizon_s + 1e-9, 1.0)
+        s = np.interp(t, t_grid, s_grid)
+        pos = np.column_stack((a[None, :] + s[:, None] * u[None, :], np.full(t.size, 100.0)))
+        trajs.append(Trajectory(vid, t, pos, s, np.full(t.size, spread_m), st.v_min, st.v_max, st.cooperative))
+    return trajs
+
+
+def test_table1_flying_the_plan_then_replanning_finds_no_collision():
+    det, st = table1()
+    res = plan(det, st, 3.0)
+    assert res.status == "ok", res.message
+    # fly the plan for one second exactly, then predict with the new profiles and detect again
+    t1 = 4.0
+    st1 = fly(res.profiles, st, 3.0, t1)
+    specs = [
+        dict(id="UAV1", start=(-500, 0), goal=(500, 0)),
+        dict(id="UAV2", start=(0, -500), goal=(0, 500)),
+        dict(id="UAV3", start=(-500, 300), goal=(500, 300)),
+    ]
+    trajs = predict_with_profiles(specs, res.profiles, st1, t1, horizon_s=50.0)
+    det1 = detect(trajs, 10.0, 2, mode="paper", time_margin_s=1.0)
+    assert not det1.has_collision, det1.collisions
+    res1 = plan(det1, st1, t1, current=res.profiles)
+    assert res1.status == "clear"
+    assert res1.profiles["UAV1"] is res.profiles["UAV1"]
+
+
+def fly(profiles, states, t0, t1):
+    """States after flying the profiles exactly from t0 to t1 (s)."""
+    out = {}
+    for vid, s in states.items():
+        prof = profiles.get(vid, SpeedProfile.constant(s.v_mps))
+        s_grid = np.linspace(s.s_m, s.path_m, 20001)
+        t_grid = t0 + profile_times(prof, s.s_m, s_grid, s.wind_along_mps)
+        s_new = float(np.interp(t1, t_grid, s_grid))
+        out[vid] = VehicleState(vid, s_new, float(prof.speed_at(s_new)), s.v_min, s.v_max, s.a_max, s.v_ref,
+                                s.path_m, s.cooperative, s.wind_along_mps)
+    return out
+
+
+def test_ring_4_closed_loop_replans_stay_resolved():
+    radius, v = 800.0, 25.0
+    specs = []
+    for i in range(4):
+        ang = -math.pi / 2 - math.pi * i / 4
+        a = (radius * math.cos(ang), radius * math.sin(ang))
+        specs.append(dict(id=f"R{i}", start=a, goal=(-a[0], -a[1])))
+    det, st = ring(4)
+    profiles = {vid: SpeedProfile.constant(v) for vid in st}
+    t = 0.0
+    statuses = []
+    for _ in range(6):
+        trajs = predict_with_profiles(specs, profiles, st, t, horizon_s=40.0, spread_m=5.0)
+        det = detect(trajs, 10.0, 2, mode="paper", time_margin_s=1.0)
+        res = plan(det, st, t, current=profiles)
+        statuses.append(res.status)
+        assert res.status in ("clear", "ok"), res.message
+        if res.status == "ok":
+            assert exact_order_violations(det, st, res, 1.0, t) == []
+        profiles = res.profiles
+        st = fly(profiles, st, t, t + 1.0)
+        t += 1.0
+    assert statuses[0] == "ok"
+    # once resolved, flying the plan keeps the predictions free of collisions
+    assert all(s == "clear" for s in statuses[1:]), statuses
