@@ -183,6 +183,10 @@ def show(file: Path = typer.Argument(..., help="A .rrd recording.")) -> None:
     _guarded(body)
 
 
+from testbed.cli_batch import register as _register_batch  # noqa: E402
+_register_batch(app)
+
+
 def main() -> None:
     """Console-script entry point."""
     app()
