@@ -292,7 +292,7 @@
           <value> -1 </value>
           <ifthen>
             <or>
-              <gt> <abs> <property> ap/airspeed-error-mps </property> </abs> <value> 4.0 </value> </gt>
+              <gt> <abs> <property> ap/airspeed-error-mps </property> </abs> <value> 3.0 </value> </gt>
               <and> <gt> <property> ap/airspeed-integrator </property> <value> 0.15 </value> </gt>
                     <gt> <property> ap/airspeed-error-mps </property> <value> 0 </value> </gt> </and>
               <and> <lt> <property> ap/airspeed-integrator </property> <value> -0.15 </value> </lt>
@@ -306,7 +306,7 @@
     <pid name="ap/airspeed-integrator">
       <input> ap/airspeed-error-mps </input>
       <kp> 0.0 </kp>
-      <ki> 0.1 </ki>
+      <ki> 0.05 </ki>
       <kd> 0.0 </kd>
       <trigger> ap/airspeed-integrator-hold </trigger>
     </pid>
