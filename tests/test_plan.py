@@ -485,3 +485,18 @@ def test_ring_4_closed_loop_replans_stay_resolved():
     assert statuses[0] == "ok"
     # once resolved, flying the plan keeps the predictions free of collisions
     assert all(s == "clear" for s in statuses[1:]), statuses
+
+
+@pytest.mark.parametrize("case", ["cross", "table1", "ring4"])
+def test_draft_chord_tangent_qp_is_verified_and_rejected_when_it_fails(case):
+    det, st, t = {"cross": lambda: two_crossing() + (0.0,), "table1": lambda: table1() + (3.0,),
+                  "ring4": lambda: ring(4) + (0.0,)}[case]()
+    res = plan(det, st, t, stay_model="chord_tangent")
+    assert res.status == "ok", res.message
+    # the draft's linearisation lets its stay times drift from the flown speeds: the answer is
+    # caught by the exact check and the tree's schedule is returned instead
+    assert "failed verification" in res.message and "by the tree profile" in res.message
+    assert exact_order_violations(det, st, res, 1.0, t) == []
+    exact = plan(det, st, t)
+    assert "by the qp profile" in exact.message
+    assert exact.cost <= res.cost

@@ -122,9 +122,14 @@ def resolve_paper(
     max_time_s: float = DEFAULT_MAX_TIME_S,
     current: dict[str, SpeedProfile] | None = None,
     qp_solver: QPSolver | None = None,
+    stay_model: str = "exact",
     **problem_kw,
 ) -> PlanResult:
-    """The draft's method: tree over arrival orders (step A), then the stay-time QP (step B)."""
+    """The draft's method: tree over arrival orders (step A), then the stay-time QP (step B).
+
+    stay_model: the QP's stay-time model, "exact" (default) or "chord_tangent" (the draft's
+    literal linearisation; see qp.py).
+    """
     if not detection.has_collision:
         return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "no collision", 0, "paper")
     problem = build_problem(detection, states, t_now, margin_s, **problem_kw)
@@ -134,7 +139,7 @@ def resolve_paper(
     if not tree.feasible:
         return infeasible_result(problem, states, current, tree.message, tree.nodes, "paper")
     tree_cost = schedule_cost(problem, tree.p)
-    qres = solve_qp(problem, tree.orders, tree.p, qp_solver)
+    qres = solve_qp(problem, tree.orders, tree.p, qp_solver, stay_model)
     candidates = []
     if qres.solved and qres.cost <= tree_cost * (1.0 + 1e-9) + 1e-12:
         candidates.append(("qp", qres.p, qres.cost))
@@ -180,7 +185,8 @@ def plan(
         current: the profiles being flown (returned unchanged on "clear"); default: constant v_ref.
         kw: passed to tree.build_problem (segments_per_interval, cost_unit_m) and, for "paper",
             qp_solver: a qp.QPSolver whose cache warm-starts the replans of one run (keep one per
-            run; without it every call solves cold, which keeps runs independent).
+            run; without it every call solves cold, which keeps runs independent), and
+            stay_model ("exact" or the draft's "chord_tangent").
 
     Returns:
         PlanResult (statuses in the module docstring).

@@ -37,6 +37,10 @@ warm-started from the previous solution of that shape (primal and dual); a new s
 the tree's schedule, which is feasible.
 OSQP runs with eps_abs = eps_rel = 1e-6 and polishing; any status other than "solved" is
 reported as not solved and its x is never used.
+
+`stay_model="chord_tangent"` builds the draft's literal QP instead (speeds and stay times as
+variables, chord and tangent of t = d / v, eq. 13 as |dv| <= a_max t), for comparison; the
+planner verifies its answers like any other and falls back to the tree's schedule when they fail.
 """
 
 from __future__ import annotations
@@ -192,6 +196,101 @@ def _build(problem: Problem, orders, p_tree):
     return lay, key, Pm, q, A, np.asarray(lo), np.asarray(hi), x0
 
 
+def _build_chord_tangent(problem: Problem, orders, p_tree):
+    """The draft's literal QP ("chord_tangent" stay model, for comparison).
+
+    Variables per vehicle: ground speeds g_j at the knots (scaled by 1 / P_SCALE) and the stay
+    times t_k of the segments. With u_k = (g_k + g_k+1) / 2 the segment's mean speed, eq. 12 is
+    linearised over [g_lo, g_hi] = [v_min + w, v_max + w]: the chord
+    t_k <= d/g_lo + d/g_hi - d u_k / (g_lo g_hi) and the tangent at the nominal speed g_ref,
+    t_k >= 2 d/g_ref - d u_k / g_ref^2. Eq. 13 as the draft words it: |g_k+1 - g_k| <= a_max t_k.
+    Ordering rows as in the exact model, on the t's. No trust region. Its answers are often
+    slower on paper than in flight, which is why the planner verifies them (docs/planner.md).
+    """
+    ids = sorted(problem.vehicles)
+    g_off, t_off = {}, {}
+    n = 0
+    for vid in ids:
+        K = problem.vehicles[vid].K
+        g_off[vid] = n
+        n += K + 1
+        t_off[vid] = n
+        n += K
+    G = 1.0 / P_SCALE
+    rr, cc, vv, lo, hi = [], [], [], [], []
+    pdiag = np.zeros(n)
+    q = np.zeros(n)
+    r = 0
+    for vid in ids:
+        m = problem.vehicles[vid]
+        go, to = g_off[vid], t_off[vid]
+        K = m.K
+        d = np.diff(m.s)
+        g_lo, g_hi, g_ref = 1.0 / m.p_hi, 1.0 / m.p_lo, 1.0 / m.p_ref
+        pdiag[to : to + K] = 2.0 * m.weight
+        q[to : to + K] = -2.0 * m.weight * m.t_ref
+        for j in range(K + 1):
+            rr.append(r)
+            cc.append(go + j)
+            vv.append(1.0)
+            if j == 0:
+                lo.append(1.0 / m.p0 / G)
+                hi.append(1.0 / m.p0 / G)
+            else:
+                lo.append(g_lo / G)
+                hi.append(g_hi / G)
+            r += 1
+        for k in range(K):
+            a_chord = 0.5 * d[k] / (g_lo * g_hi) * G
+            rr += [r, r, r]
+            cc += [to + k, go + k, go + k + 1]
+            vv += [1.0, a_chord, a_chord]
+            lo.append(-np.inf)
+            hi.append(d[k] / g_lo + d[k] / g_hi)
+            r += 1
+            a_tan = 0.5 * d[k] / g_ref**2 * G
+            rr += [r, r, r]
+            cc += [to + k, go + k, go + k + 1]
+            vv += [-1.0, -a_tan, -a_tan]
+            lo.append(-np.inf)
+            hi.append(-2.0 * d[k] / g_ref)
+            r += 1
+            amax = float(m.c[k] / d[k])
+            for sgn in (1.0, -1.0):
+                rr += [r, r, r]
+                cc += [go + k + 1, go + k, to + k]
+                vv += [sgn * G, -sgn * G, -amax]
+                lo.append(-np.inf)
+                hi.append(0.0)
+                r += 1
+    for a, b, pa, pb in _order_rows(problem, orders):
+        bound = -problem.plan_margin_s
+        for vid, J, sgn in ((a, pa.k_out, 1.0), (b, pb.k_in, -1.0)):
+            pas = pa if vid == a else pb
+            if not pas.cooperative:
+                bound += -pas.t_out if sgn > 0 else pas.t_in
+                continue
+            for k in range(J):
+                rr.append(r)
+                cc.append(t_off[vid] + k)
+                vv.append(sgn)
+        rr.append(r)
+        cc.append(0)
+        vv.append(0.0)
+        lo.append(-np.inf)
+        hi.append(bound)
+        r += 1
+    A = sp.csc_matrix((vv, (rr, cc)), shape=(r, n))
+    A.sum_duplicates()
+    Pm = sp.csc_matrix((pdiag, (np.arange(n), np.arange(n))), shape=(n, n))
+    x0 = np.zeros(n)
+    for vid in ids:
+        m = problem.vehicles[vid]
+        x0[g_off[vid] : g_off[vid] + m.K + 1] = 1.0 / p_tree[vid] / G
+        x0[t_off[vid] : t_off[vid] + m.K] = np.diff(m.s) * 0.5 * (p_tree[vid][:-1] + p_tree[vid][1:])
+    return g_off, Pm, q, A, np.asarray(lo), np.asarray(hi), x0
+
+
 class QPSolver:
     """The stay-time QP with a cache of OSQP solvers keyed by problem shape (see module docstring)."""
 
@@ -199,8 +298,22 @@ class QPSolver:
         self._cache: dict = {}
         self._cache_size = cache_size
 
-    def solve(self, problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray]) -> QPResult:
-        """Minimise J under the orders, starting from the tree's schedule p_tree (slowness per knot)."""
+    def solve(
+        self,
+        problem: Problem,
+        orders: dict[int, tuple[str, ...]],
+        p_tree: dict[str, np.ndarray],
+        stay_model: str = "exact",
+    ) -> QPResult:
+        """Minimise J under the orders, starting from the tree's schedule p_tree (slowness per knot).
+
+        stay_model: "exact" (the default, module docstring) or "chord_tangent" (the draft's
+        literal linearisation, `_build_chord_tangent`; solved cold, not cached).
+        """
+        if stay_model == "chord_tangent":
+            return self._solve_chord_tangent(problem, orders, p_tree)
+        if stay_model != "exact":
+            raise ValueError(f"stay_model must be 'exact' or 'chord_tangent', got {stay_model!r}")
         t0 = time.perf_counter()
         lay, key, Pm, q, A, lo, hi, x0 = _build(problem, orders, p_tree)
         entry = self._cache.get(key)
@@ -246,7 +359,36 @@ class QPSolver:
         return QPResult(True, status, p, schedule_cost(problem, p), int(res.info.iter), ms, warm)
 
 
-def solve_qp(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray], solver: QPSolver | None = None) -> QPResult:
+    def _solve_chord_tangent(self, problem, orders, p_tree) -> QPResult:
+        t0 = time.perf_counter()
+        g_off, Pm, q, A, lo, hi, x0 = _build_chord_tangent(problem, orders, p_tree)
+        solver = osqp.OSQP()
+        solver.setup(Pm, q, A, lo, hi, eps_abs=EPS, eps_rel=EPS, polishing=True, verbose=False, max_iter=MAX_ITER)
+        solver.warm_start(x=x0)
+        res = solver.solve(raise_error=False)
+        self.last_info = res.info
+        status = str(res.info.status)
+        solved = int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
+        ms = (time.perf_counter() - t0) * 1e3
+        if not solved:
+            return QPResult(False, status, dict(p_tree), schedule_cost(problem, p_tree), int(res.info.iter), ms, False)
+        x = np.asarray(res.x)
+        p = {}
+        for vid, m in problem.vehicles.items():
+            g = x[g_off[vid] : g_off[vid] + m.K + 1] / P_SCALE
+            pv = np.clip(1.0 / np.maximum(g, 1e-9), m.p_lo, m.p_hi)
+            pv[0] = m.p0
+            p[vid] = pv
+        return QPResult(True, status, p, schedule_cost(problem, p), int(res.info.iter), ms, False)
+
+
+def solve_qp(
+    problem: Problem,
+    orders: dict[int, tuple[str, ...]],
+    p_tree: dict[str, np.ndarray],
+    solver: QPSolver | None = None,
+    stay_model: str = "exact",
+) -> QPResult:
     """Solve the stay-time QP with `solver` (its cache warm-starts replans of the same shape).
 
     Without a solver a fresh one is used (a cold solve). There is deliberately no module-level
@@ -254,4 +396,4 @@ def solve_qp(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[
     runs would make a run's results depend on what ran before it in the same process. The loop
     keeps one QPSolver per run.
     """
-    return (solver or QPSolver()).solve(problem, orders, p_tree)
+    return (solver or QPSolver()).solve(problem, orders, p_tree, stay_model)
