@@ -25,6 +25,10 @@ Search (as in the draft):
 - non-cooperative vehicles keep their predicted times: orders that swap two of them are skipped,
   and an order in which a cooperative vehicle must leave a zone before a non-cooperative one
   arrives fails when even its fastest profile does not;
+- each zone's orders are enumerated by a depth-first search over order prefixes pruned by a
+  one-zone relaxation (a necessary condition: no feasible order is lost, and the first feasible
+  combination is the same as without pruning); a zone with no order passing it proves the
+  problem infeasible at once;
 - a budget of nodes (schedules evaluated) and wall time bounds the search; when it runs out the
   answer is infeasible, with a message naming the zone and vehicles of the last failure.
 """
