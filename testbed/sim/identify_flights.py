@@ -71,7 +71,8 @@ def fly_steps(aircraft: str, v0: float, steps: list[tuple[float, float, float, f
 
 
 def training_flights(aircraft: str, record_s: float = 0.1) -> list[StepResponse]:
-    """Speed, heading and altitude steps at three speeds across the airframe's range."""
+    """Speed (+-6 m/s), heading (+60 then -90 deg) and altitude (+-15 m) steps at three speeds
+    across the airframe's range (20, 50 and 80 % of it)."""
     lo, hi, speeds = _speeds(aircraft)
     out = []
     for v0 in speeds:
@@ -82,8 +83,11 @@ def training_flights(aircraft: str, record_s: float = 0.1) -> list[StepResponse]
                        record_s)["speed"]
         hd = fly_steps(aircraft, v0, [(25.0, math.radians(60.0), ALT_M, v0),
                                       (25.0, math.radians(-30.0), ALT_M, v0)], record_s)["heading"]
-        al = fly_steps(aircraft, v0, [(30.0, 0.0, ALT_M + 25.0, v0),
-                                      (30.0, 0.0, ALT_M - 10.0, v0)], record_s)["altitude"]
+        # +-15 m: larger steps saturate the autopilot's climb-rate (about 3 m/s) and descent
+        # (about 2 m/s) limits, which the draft's linear second-order model cannot represent;
+        # fitted on them it becomes too slow for the moderate climbs that paths command
+        al = fly_steps(aircraft, v0, [(30.0, 0.0, ALT_M + 15.0, v0),
+                                      (30.0, 0.0, ALT_M, v0)], record_s)["altitude"]
         out += [sp, hd, al]
     return out
 
