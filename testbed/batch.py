@@ -18,7 +18,8 @@ Backends:
 
 Every backend gives the same metrics for the same (scenario, seed, resolver, particles): a run
 depends only on those (all randomness derives from the seed), never on which worker flew it nor
-on the job count. Wall times and the planner/predictor timings (`*_ms`) naturally differ.
+on the job count. Wall-clock measures (keys with "wall" in their name, timings in `*_ms`)
+naturally differ.
 """
 
 from __future__ import annotations
@@ -283,6 +284,10 @@ def _worker_main(conn) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
+    # JSBSim prints its banner on C stdout in every process; the driver's output stays readable.
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
     import testbed.loop  # noqa: F401  (pays the import before the first run's clock starts)
 
     conn.send(("ready", None))

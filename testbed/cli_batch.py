@@ -45,6 +45,16 @@ def _float_flag(text: Optional[str], key: str) -> Optional[float]:
     return value
 
 
+def _print_table(console, table) -> None:
+    """Print the table; to a file or a pipe at 160 columns (rich would assume 80 and squeeze it)."""
+    if console.is_terminal:
+        console.print(table)
+    else:
+        from rich.console import Console
+
+        Console(file=console.file, width=160, color_system=None).print(table)
+
+
 def default_jobs() -> int:
     """The CPUs this process may use."""
     try:
@@ -119,7 +129,7 @@ def register(app: typer.Typer) -> None:
                                    address=address, retry_failed=retry_failed, on_start=on_start,
                                    on_result=on_result)
             rows = summary_rows(load_runs(out))
-            console.print(rich_table(group_stats(rows), title=f"batch {out}"))
+            _print_table(console, rich_table(group_stats(rows), title=f"batch {out}"))
             mine = {s.json_path for s in result.planned}
             batch_rows = [r for r in rows if r["file"] and Path(r["file"]) in mine]
             failed = [r for r in batch_rows if r["status"] == "failed"]
@@ -149,7 +159,7 @@ def register(app: typer.Typer) -> None:
             if not load_runs(out_dir):
                 raise InputError("no run results in runs/", file=str(out_dir))
             index = write_report(out_dir)
-            console.print(rich_table(group_stats(summary_rows(load_runs(out_dir))), title=f"batch {out_dir}"))
+            _print_table(console, rich_table(group_stats(summary_rows(load_runs(out_dir))), title=f"batch {out_dir}"))
             console.print(f"report: {index}", highlight=False)
             return EXIT_OK
 

@@ -58,7 +58,10 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     z2 = z * z
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # at k = 0 and k = n the bound is exactly 0 or 1; rounding would leave it a hair inside
+    lo = 0.0 if k == 0 else max(0.0, centre - half)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return lo, hi
 
 
 def load_runs(out_dir: str | Path) -> list[dict[str, Any]]:
@@ -186,9 +189,9 @@ def group_stats(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-TABLE_HEADERS = ("scenario", "resolver", "runs", "LoS runs", "P(LoS) [95% Wilson]", "min sep min (m)",
-                 "min sep median (m)", "mean delay (s)", "planner p50 (ms)", "planner p95 (ms)",
-                 "infeasible", "failed")
+TABLE_HEADERS = ("scenario", "resolver", "runs", "LoS", "P(LoS) [95% CI]", "sep min", "sep med",
+                 "delay s", "plan p50", "plan p95", "infeas", "failed")
+"""Columns: LoS = LoS runs / finished runs; sep min/med in m; plan p50/p95 in ms."""
 
 
 def _f(x: float | None, fmt: str = ".1f") -> str:
@@ -199,7 +202,7 @@ def table_cells(stats: Sequence[dict[str, Any]]) -> list[list[str]]:
     """The table's rows as strings, in the order of TABLE_HEADERS."""
     cells = []
     for g in stats:
-        p = "-" if g["p_los"] is None else f"{g['p_los']:.3f} [{g['p_los_low']:.3f}, {g['p_los_high']:.3f}]"
+        p = "-" if g["p_los"] is None else f"{g['p_los']:.2f} [{g['p_los_low']:.2f},{g['p_los_high']:.2f}]"
         cells.append([g["scenario"], g["resolver"], str(g["runs"]), f"{g['los_runs']}/{g['finished']}", p,
                       _f(g["min_sep_min_m"]), _f(g["min_sep_median_m"]), _f(g["mean_delay_s"]),
                       _f(g["planner_p50_ms"], ".2f"), _f(g["planner_p95_ms"], ".2f"),
@@ -213,7 +216,7 @@ def rich_table(stats: Sequence[dict[str, Any]], title: str = "batch summary"):
 
     table = Table(title=title)
     for i, h in enumerate(TABLE_HEADERS):
-        table.add_column(h, justify="left" if i < 2 else "right")
+        table.add_column(h, justify="left" if i < 2 else "right", no_wrap=True)
     for row in table_cells(stats):
         table.add_row(*row)
     return table
