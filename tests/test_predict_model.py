@@ -193,6 +193,26 @@ def test_coarse_step_follows_the_continuous_model():
     assert err.max() < 0.5, err.max()
 
 
+@pytest.mark.parametrize("wp, prof", [
+    ([[0, 0, 100], [0, 300, 100], [600, 300, 100]], SpeedProfile.constant(20.0)),
+    ([[0, 0, 100], [0, 250, 100], [-400, -100, 150]],
+     SpeedProfile(np.array([0.0, 200.0, 400.0]), np.array([20.0, 28.0, 16.0]))),
+])
+def test_coarse_step_follows_the_continuous_model_through_turns(wp, prof):
+    # 90 and 135 deg turns at waypoints (rate-limited), in wind: the leg switch falls inside
+    # a step and the step is split there
+    wind = (2.0, -1.0)
+    x0 = (0.0, 0.0, 100.0, 0.0, math.atan2(-2.0, 21.0), math.hypot(2.0, 21.0))
+    ref = reference_flight(wp, x0, prof, wind, 30.0)
+    f = quiet_filter(wp, profile=prof, wind=wind)
+    f.set_particles(ParticleState(*(np.array([x], np.float32) for x in
+                                    (*x0, wind[0], wind[1], 0.0, 0.0)), np.zeros(1, np.int64)), 0.0)
+    pred = f.predict_horizon(30.0, 1.0)
+    assert np.abs(pred.mean[-1, :2] - np.array(wp[-2][:2])).max() > 100  # it did turn
+    err = np.linalg.norm(pred.mean - ref, axis=1)
+    assert err.max() < 1.0, err.max()
+
+
 def test_zero_noise_particles_coincide_and_equal_the_deterministic_model():
     wp = [[0, 0, 100], [0, 300, 100], [500, 300, 130]]
     prof = SpeedProfile(np.array([0.0, 300.0]), np.array([18.0, 26.0]))

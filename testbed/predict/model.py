@@ -209,8 +209,9 @@ def heading_error_step(err: np.ndarray, a_psi: np.ndarray | float, rate_max: np.
     return err * heading_decay_factor(np.abs(err), a_psi, rate_max, h)
 
 
-def heading_decay_factor(ab: np.ndarray, a_psi, rate_max, h: float) -> np.ndarray:
-    """The factor r with e(h) = r e(0) of `heading_error_step`, from |e(0)| = ab (N,) (rad).
+def heading_decay_factor(ab: np.ndarray, a_psi, rate_max, h) -> np.ndarray:
+    """The factor r with e(h) = r e(0) of `heading_error_step`, from |e(0)| = ab (N,) (rad);
+    h (s) is a scalar or one step length per particle (N,).
 
     Written with min/max only (no sign, no clip: both are slow on float32 arrays).
     """

@@ -108,10 +108,9 @@ class StackedGuidance:
     def local_leg(self) -> np.ndarray:
         return self.gleg - self.first[self.vid]
 
-    def _advance(self, east: np.ndarray, north: np.ndarray, along: np.ndarray) -> None:
-        """Switch every particle past its leg's end plane to the next leg (repeatedly)."""
+    def _advance(self, idx: np.ndarray, east: np.ndarray, north: np.ndarray) -> None:
+        """Switch the particles idx to their next leg, and on while (east, north) is past it."""
         c = self.c
-        idx = np.nonzero(along >= c["Lsw"])[0]
         for _ in range(self.geom.n_legs):
             if idx.size == 0:
                 return
@@ -129,8 +128,30 @@ class StackedGuidance:
         along = (east - c["se"]) * c["ue"] + (north - c["sn"]) * c["un"]
         return c["s0"] + np.minimum(np.maximum(along, F32(0)), c["L"])
 
-    def __call__(self, east: np.ndarray, north: np.ndarray, v: np.ndarray):
+    def _heading(self, c: dict, rel_e, rel_n, v, west, wnest):
+        """The law's heading command from leg caches c and positions relative to the legs."""
+        cross = rel_e * c["un"] - rel_n * c["ue"]
+        course = c["chi"] - self.gain * np.arctan(self.k_path * cross)
+        if self.calm:
+            return course
+        w_right = west * np.cos(course) - wnest * np.sin(course)
+        if self.crab_clip:
+            r = np.minimum(np.maximum(w_right / np.maximum(v, F32(1e-3)), F32(-0.95)), F32(0.95))
+        else:
+            r = w_right / v
+        return course - np.arcsin(r)
+
+    def __call__(self, east: np.ndarray, north: np.ndarray, v: np.ndarray, step=None):
         """Commands for the particles at (east, north) (N,) flying at airspeed v (N,).
+
+        Args:
+            east, north, v: (N,) float32 positions (m) and airspeeds (m/s).
+            step: None (switch legs at this position, as `guide`), or (d_e, d_n, lead_h) when
+                (east, north) is the lead point of a model step whose displacement is about
+                (d_e, d_n) (N,) and which lies lead_h of the way through the step. Legs then
+                switch when the end of the step is past the end plane, and for those particles
+                `switched` holds (idx, fraction of the step at the crossing, heading command of
+                the old leg), so the step can be split at the crossing.
 
         Returns (heading_c, altitude_c, s): (N,) float32 commanded heading (rad, not wrapped),
         commanded height (m) and along-path distance (m), as `guide` gives them.
@@ -139,23 +160,32 @@ class StackedGuidance:
         rel_e = east - c["se"]
         rel_n = north - c["sn"]
         along = rel_e * c["ue"] + rel_n * c["un"]
-        if np.any(along >= c["Lsw"]):
-            self._advance(east, north, along)
+        self.switched = None
+        if step is None:
+            test = along
+        else:
+            d_e, d_n, lead_h = step
+            test = along + (d_e * c["ue"] + d_n * c["un"]) * F32(1.0 - lead_h)
+        if np.any(test >= c["Lsw"]):
+            idx = np.nonzero(test >= c["Lsw"])[0]
+            if step is None:
+                end_e, end_n = east, north
+            else:
+                a_lead, a_end = along[idx], test[idx]
+                a_start = a_lead - (a_end - a_lead) * F32(lead_h / (1.0 - lead_h))
+                frac = (c["L"][idx] - a_start) / np.maximum(a_end - a_start, F32(1e-6))
+                frac = np.minimum(np.maximum(frac, F32(0)), F32(1))
+                old = {k: c[k][idx] for k in ("un", "ue", "chi")}
+                head_old = self._heading(old, rel_e[idx], rel_n[idx], v[idx], self.west[idx],
+                                         self.wnest[idx])
+                self.switched = (idx, frac, head_old)
+                end_e = east + d_e * F32(1.0 - lead_h)
+                end_n = north + d_n * F32(1.0 - lead_h)
+            self._advance(idx, end_e, end_n)
             rel_e = east - c["se"]
             rel_n = north - c["sn"]
             along = rel_e * c["ue"] + rel_n * c["un"]
-        cross = rel_e * c["un"] - rel_n * c["ue"]
-        course = c["chi"] - self.gain * np.arctan(self.k_path * cross)
-        if self.calm:
-            heading = course
-        else:
-            w_right = self.west * np.cos(course) - self.wnest * np.sin(course)
-            if self.crab_clip:
-                r = np.minimum(np.maximum(w_right / np.maximum(v, F32(1e-3)), F32(-0.95)),
-                               F32(0.95))
-            else:
-                r = w_right / v
-            heading = course - np.arcsin(r)
+        heading = self._heading(c, rel_e, rel_n, v, self.west, self.wnest)
         clipped = np.minimum(np.maximum(along, F32(0)), c["L"])
         s = c["s0"] + clipped
         if self.flat:
@@ -328,8 +358,9 @@ class FleetPropagator:
         db_e = db_n = base_e = base_n = None
         k_a = 0
         for k in range(n_steps):
-            heading_c, alt_c, s_lead = g(e + de * lead_h, n + dn * lead_h, v)
             if rec is not None and k % sample_every == 0:
+                # before this step's guidance call, which may already switch legs for a
+                # crossing later in the step
                 j = k // sample_every
                 rec[0][j], rec[1][j] = e, n
                 rec[3][j] = g.s_at(e, n)
@@ -337,6 +368,7 @@ class FleetPropagator:
                     np.maximum(rec[3][j], rec[3][j - 1], out=rec[3][j])
                 if not level:
                     rec[2][j] = up
+            heading_c, alt_c, s_lead = g(e + de * lead_h, n + dn * lead_h, v, (de, dn, lead_h))
             v_c = self.v_command(s_lead)
             # heading: the linear lag for all, then the exact rate-limited solution for the
             # (few) particles whose error exceeds c / a_psi. Only those can need wrapping:
@@ -350,6 +382,19 @@ class FleetPropagator:
                 c_s = rate[idx] if isinstance(rate, np.ndarray) else rate
                 e_s = wrap_pi32(err[idx])
                 dpsi[idx] = e_s * (1.0 - heading_decay_factor(np.abs(e_s), a_s, c_s, h))
+            if g.switched is not None:
+                # a leg switch inside the step: the old leg's command up to the crossing, the
+                # new one after it, both phases exact
+                idx, frac, head_old = g.switched
+                a_s = a_psi[idx] if isinstance(a_psi, np.ndarray) else a_psi
+                c_s = rate[idx] if isinstance(rate, np.ndarray) else rate
+                h1 = frac * F32(h)
+                p_i = psi[idx]
+                e1 = wrap_pi32(head_old - p_i)
+                p_i = p_i + e1 * (1.0 - heading_decay_factor(np.abs(e1), a_s, c_s, h1))
+                e2 = wrap_pi32(heading_c[idx] - p_i)
+                p_i = p_i + e2 * (1.0 - heading_decay_factor(np.abs(e2), a_s, c_s, F32(h) - h1))
+                dpsi[idx] = p_i - psi[idx]
             psi = psi + dpsi
             # speed: exact end value, and its exact mean over the step for the distance flown
             dv = v - v_c
