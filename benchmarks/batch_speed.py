@@ -1,0 +1,53 @@
+"""Batch throughput: the same 8 runs on 1 and on 2 local jobs.
+
+    python benchmarks/batch_speed.py [--scenario NAME] [--runs 8] [--particles 200]
+
+Each configuration runs into a fresh temporary folder (so nothing is skipped as already done).
+Worker start-up (spawn, imports) is inside the timed span: it is part of what a batch costs.
+The last line is a JSON object with the wall times and speedup_2_jobs (goal: >= 1.7 on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper_three_uav", help="scenario file or library name")
+    ap.add_argument("--runs", type=int, default=8, help="runs per configuration (seeds 0..runs-1)")
+    ap.add_argument("--particles", type=int, default=200, help="particles per UAV")
+    args = ap.parse_args()
+
+    from testbed.batch import plan_batch, run_batch
+    from testbed.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    wall = {}
+    statuses = {}
+    for jobs in (1, 2):
+        with tempfile.TemporaryDirectory(prefix="batch_speed_") as tmp:
+            specs = plan_batch([sc], range(args.runs), ["paper"], out_dir=tmp, particles=args.particles,
+                               rrd=False)
+            t0 = time.perf_counter()
+            res = run_batch(specs, out_dir=tmp, backend="local", jobs=jobs)
+            wall[jobs] = time.perf_counter() - t0
+            statuses[jobs] = sorted(m["status"] for _, m in res.executed)
+            run_wall = sum(m["wall_time_s"] or 0.0 for _, m in res.executed)
+            print(f"{jobs} job(s): {len(res.executed)} runs in {wall[jobs]:.2f} s "
+                  f"(sum of run wall times {run_wall:.2f} s; statuses {statuses[jobs]})", flush=True)
+            if len(res.executed) != args.runs or any(s == "failed" for s in statuses[jobs]):
+                raise SystemExit(f"a run failed: {[m.get('error') for _, m in res.failed]}")
+    print(json.dumps({
+        "scenario": sc.name, "runs": args.runs, "particles": args.particles,
+        "wall_1_job_s": round(wall[1], 3), "wall_2_jobs_s": round(wall[2], 3),
+        "speedup_2_jobs": round(wall[1] / wall[2], 3), "goal_speedup_2_jobs": 1.7,
+    }))
+
+
+if __name__ == "__main__":
+    main()
