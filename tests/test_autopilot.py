@@ -155,3 +155,19 @@ def test_run_is_a_thin_loop_over_jsbsim():
     t0 = uav.state().t_s
     uav.run(250)
     assert uav.state().t_s == pytest.approx(t0 + 2.5, abs=1e-9)
+
+
+@pytest.mark.parametrize("level,severity,w20_kt", [("light", 3, 15.0), ("moderate", 4, 30.0),
+                                                   ("severe", 6, 45.0)])
+def test_turbulence_level_sets_milspec_properties(level, severity, w20_kt):
+    uav = UavFdm("rascal110", ORIGIN)
+    uav.initialise([0.0, 0.0, 100.0], 0.0, 25.0, wind_enu_mps=(2.0, -1.0, 0.5), turbulence=level, seed=42)
+    f = uav.fdm
+    assert f["atmosphere/turb-type"] == 3
+    assert f["atmosphere/turbulence/milspec/severity"] == severity
+    assert f["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] == pytest.approx(w20_kt * 1.68781, rel=1e-4)
+    assert f["atmosphere/randomseed"] == 42
+    ft = 1.0 / 0.3048
+    assert f["atmosphere/wind-east-fps"] == pytest.approx(2.0 * ft)
+    assert f["atmosphere/wind-north-fps"] == pytest.approx(-1.0 * ft)
+    assert f["atmosphere/wind-down-fps"] == pytest.approx(-0.5 * ft)

@@ -100,6 +100,7 @@ class UavFdm:
         self._root = root
         self._fdm = self._load()
         self._has_autopilot = self._fdm.get_property_manager().hasNode(AP_ENABLE)
+        self._bind()
         self._wind_ned_fps = (0.0, 0.0, 0.0)
         self._used = False  # True once the FDM has been stepped (initialise then reloads it)
         self._t0 = 0.0
@@ -113,6 +114,24 @@ class UavFdm:
         fdm.disable_output()
         fdm.set_dt(self.dt_s)
         return fdm
+
+    def _bind(self) -> None:
+        """Cache the property nodes read by state() and written by set_commands().
+
+        A node's get/set is ~10x cheaper than a lookup by name, which keeps the per-block
+        cost of the wrapper small next to JSBSim's own steps.
+        """
+        pm = self._fdm.get_property_manager()
+        names = ("position/ecef-x-ft", "position/ecef-y-ft", "position/ecef-z-ft",
+                 "position/h-sl-meters", "velocities/v-east-fps", "velocities/v-north-fps",
+                 "velocities/v-down-fps", "velocities/vt-fps", "attitude/psi-rad",
+                 "flight-path/psi-gt-rad", "attitude/phi-rad", "attitude/theta-rad",
+                 "fcs/throttle-pos-norm", "simulation/sim-time-sec")
+        self._read = tuple(pm.get_node(n).get_double_value for n in names)
+        if self._has_autopilot:
+            self._set_heading = pm.get_node(AP_HEADING).set_double_value
+            self._set_altitude = pm.get_node(AP_ALTITUDE).set_double_value
+            self._set_airspeed = pm.get_node(AP_AIRSPEED).set_double_value
 
     @property
     def fdm(self) -> jsbsim.FGFDMExec:
@@ -181,6 +200,7 @@ class UavFdm:
         if self._used:
             # a fresh FDM: run_ic keeps filter, turbulence and rotor states, a reload does not
             self._fdm = self._load()
+            self._bind()
             self._used = False
         f = self._fdm
         self._wind_ned_fps = (float(w[1]) * FT_PER_M, float(w[0]) * FT_PER_M, -float(w[2]) * FT_PER_M)
@@ -256,10 +276,9 @@ class UavFdm:
         if not self._has_autopilot:
             raise InputError(f"aircraft {self.aircraft} has no testbed autopilot (ap/* set-points)",
                              key="aircraft")
-        f = self._fdm
-        f[AP_HEADING] = heading_rad
-        f[AP_ALTITUDE] = self.frame.h0_m + altitude_m
-        f[AP_AIRSPEED] = airspeed_mps
+        self._set_heading(heading_rad)
+        self._set_altitude(self.frame.h0_m + altitude_m)
+        self._set_airspeed(airspeed_mps)
 
     def run(self, n_steps: int) -> None:
         """Step the FDM n_steps times (n_steps * dt_s seconds).
@@ -274,22 +293,17 @@ class UavFdm:
 
     def state(self) -> FdmState:
         """The current truth state (see FdmState)."""
-        f = self._fdm
-        h_sl = f["position/h-sl-meters"]
-        pos = np.array(self.frame.enu_from_ecef(f["position/ecef-x-ft"] * M_PER_FT,
-                                                f["position/ecef-y-ft"] * M_PER_FT,
-                                                f["position/ecef-z-ft"] * M_PER_FT))
-        vel = np.array([f["velocities/v-east-fps"], f["velocities/v-north-fps"],
-                        -f["velocities/v-down-fps"]]) * M_PER_FT
+        (x, y, z, h_sl, ve, vn, vd, vt, psi, chi, phi, theta, thr, t) = [r() for r in self._read]
+        pos = self.frame.enu_from_ecef(x * M_PER_FT, y * M_PER_FT, z * M_PER_FT)
         return FdmState(
-            t_s=f.get_sim_time() - self._t0,
-            pos_enu_m=pos,
-            vel_enu_mps=vel,
-            airspeed_mps=f["velocities/vt-fps"] * M_PER_FT,
-            heading_rad=f["attitude/psi-rad"] % _TWO_PI,
-            course_rad=f["flight-path/psi-gt-rad"],
-            bank_rad=f["attitude/phi-rad"],
-            pitch_rad=f["attitude/theta-rad"],
-            throttle=f["fcs/throttle-pos-norm"],
+            t_s=t - self._t0,
+            pos_enu_m=np.array(pos),
+            vel_enu_mps=np.array((ve * M_PER_FT, vn * M_PER_FT, -vd * M_PER_FT)),
+            airspeed_mps=vt * M_PER_FT,
+            heading_rad=psi % _TWO_PI,
+            course_rad=chi,
+            bank_rad=phi,
+            pitch_rad=theta,
+            throttle=thr,
             altitude_m=h_sl - self.frame.h0_m,
         )
