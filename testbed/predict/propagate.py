@@ -97,8 +97,17 @@ class StackedGuidance:
         self.crab_clip = any(math.hypot(*v.wind_estimate) >= 0.95 * v.v_min for v in vehicles)
         self.west = np.repeat(west, self.counts)
         self.wnest = np.repeat(wnest, self.counts)
+        # west cos(c) - wnest sin(c) = |w| cos(c + phi_w): one cosine instead of two trig calls
+        self.wmag = np.repeat(np.hypot(west, wnest), self.counts)
+        self.wphi = np.repeat(np.arctan2(wnest, west), self.counts)
+        self.set_lookahead(0.0)
         self.gleg = np.zeros(int(self.counts.sum()), dtype=np.int64)
         self.c = {}
+
+    def set_lookahead(self, reach_m: float) -> None:
+        """Bound (m) on how far past its lead point a particle gets within one step: legs are
+        only tested for a switch inside the step when a particle is that close to an end."""
+        self._tab["Lpre"] = (self._tab["Lsw"] - F32(reach_m)).astype(F32)
 
     def attach(self, local_leg: np.ndarray) -> None:
         """Set each particle's active leg from its local leg index (N,) and fill the caches."""
@@ -128,13 +137,13 @@ class StackedGuidance:
         along = (east - c["se"]) * c["ue"] + (north - c["sn"]) * c["un"]
         return c["s0"] + np.minimum(np.maximum(along, F32(0)), c["L"])
 
-    def _heading(self, c: dict, rel_e, rel_n, v, west, wnest):
+    def _heading(self, c: dict, rel_e, rel_n, v, wmag, wphi):
         """The law's heading command from leg caches c and positions relative to the legs."""
         cross = rel_e * c["un"] - rel_n * c["ue"]
         course = c["chi"] - self.gain * np.arctan(self.k_path * cross)
         if self.calm:
             return course
-        w_right = west * np.cos(course) - wnest * np.sin(course)
+        w_right = wmag * np.cos(course + wphi)
         if self.crab_clip:
             r = np.minimum(np.maximum(w_right / np.maximum(v, F32(1e-3)), F32(-0.95)), F32(0.95))
         else:
@@ -163,10 +172,12 @@ class StackedGuidance:
         self.switched = None
         if step is None:
             test = along
-        else:
+        elif np.any(along >= c["Lpre"]):
             d_e, d_n, lead_h = step
             test = along + (d_e * c["ue"] + d_n * c["un"]) * F32(1.0 - lead_h)
-        if np.any(test >= c["Lsw"]):
+        else:
+            test = None  # no particle within reach of its leg's end
+        if test is not None and np.any(test >= c["Lsw"]):
             idx = np.nonzero(test >= c["Lsw"])[0]
             if step is None:
                 end_e, end_n = east, north
@@ -176,8 +187,8 @@ class StackedGuidance:
                 frac = (c["L"][idx] - a_start) / np.maximum(a_end - a_start, F32(1e-6))
                 frac = np.minimum(np.maximum(frac, F32(0)), F32(1))
                 old = {k: c[k][idx] for k in ("un", "ue", "chi")}
-                head_old = self._heading(old, rel_e[idx], rel_n[idx], v[idx], self.west[idx],
-                                         self.wnest[idx])
+                head_old = self._heading(old, rel_e[idx], rel_n[idx], v[idx], self.wmag[idx],
+                                         self.wphi[idx])
                 self.switched = (idx, frac, head_old)
                 end_e = east + d_e * F32(1.0 - lead_h)
                 end_n = north + d_n * F32(1.0 - lead_h)
@@ -185,7 +196,7 @@ class StackedGuidance:
             rel_e = east - c["se"]
             rel_n = north - c["sn"]
             along = rel_e * c["ue"] + rel_n * c["un"]
-        heading = self._heading(c, rel_e, rel_n, v, self.west, self.wnest)
+        heading = self._heading(c, rel_e, rel_n, v, self.wmag, self.wphi)
         clipped = np.minimum(np.maximum(along, F32(0)), c["L"])
         s = c["s0"] + clipped
         if self.flat:
@@ -316,7 +327,6 @@ class FleetPropagator:
             T = n_steps // sample_every + 1; s is made non-decreasing over the samples.
         """
         g = self.guid
-        g.attach(st.leg)
         h = self.h
         dec_v, a_psi, rate = self.dec_v, self.a_psi, self.rate
         kap_v = self.kap_v
@@ -341,6 +351,13 @@ class FleetPropagator:
         # On level paths the altitude command is a constant per particle and the vertical
         # channel does not feed back into the horizontal one: solve it in closed form at the
         # recorded steps only, instead of stepping it.
+        # how far a particle can get past its lead point in one step (6 sigma of the gust)
+        gust_sig = max((v.noise.gust_sigma for v in self.vehicles if v.noise.gust_on), default=0.0)
+        speed_max = (max(v.v_max for v in self.vehicles)
+                     + float(np.hypot(st.wind_e, st.wind_n).max())
+                     + float(np.abs(st.gust_e).max() + np.abs(st.gust_n).max()) + 6.0 * gust_sig)
+        g.set_lookahead(speed_max * h * (1.0 - float(np.min(lead)) / h) * 1.5 + 1.0)
+        g.attach(st.leg)
         level = g.flat
         e, n, up, climb, psi, v = st.east, st.north, st.up, st.climb, st.psi, st.v
         if level:
