@@ -106,6 +106,9 @@ class UavFdm:
         self._t0 = 0.0
 
     def _load(self) -> jsbsim.FGFDMExec:
+        # JSBSim's console verbosity is process-wide (FGJSBBase::debug_lvl); 0 silences its
+        # banner and trim chatter, which would otherwise interleave with the CLI's output
+        jsbsim.FGJSBBase().debug_lvl = 0
         fdm = jsbsim.FGFDMExec(str(self._root))
         fdm.set_debug_level(0)
         if not fdm.load_model(self.aircraft):
