@@ -186,6 +186,10 @@ def test_arrival_stats_on_a_straight_leg():
     mu0, _ = p.arrival_stats(0.0)
     assert mu0 == pytest.approx(10.0)
     assert np.isnan(p.arrival_stats(5000.0)[0])  # beyond the path's end
+    assert p.arrived_fraction[-1] == 0.0  # 600 m of 1000 flown
+    f.set_particles(ParticleState.uniform(50, (300, 0, 100), psi=np.pi / 2, v=20.0), 10.0)
+    late = f.predict_horizon(30.0, 1.0)
+    np.testing.assert_allclose(late.arrived_fraction, (late.t >= 20.0 - 1e-9).astype(float))
     # with noise the arrival times spread, more at farther positions
     g = make_filter(m=800)
     q = g.predict_horizon(30.0, 1.0)

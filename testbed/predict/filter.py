@@ -75,6 +75,11 @@ class Prediction:
         """The draft's sigma_max,i: greatest particle distance from the mean over the horizon (m)."""
         return float(self.spread_max.max())
 
+    @property
+    def arrived_fraction(self) -> np.ndarray:
+        """(T,) fraction of the particles that have reached the path's end (within 1 cm)."""
+        return np.mean(self.s_particles >= self.path_m - 0.01, axis=1)
+
     def arrival_times(self, s_query: float) -> np.ndarray:
         """(M,) each particle's time of reaching along-path distance s_query (s).
 
