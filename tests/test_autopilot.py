@@ -165,7 +165,8 @@ def test_turbulence_level_sets_milspec_properties(level, severity, w20_kt):
     f = uav.fdm
     assert f["atmosphere/turb-type"] == 3
     assert f["atmosphere/turbulence/milspec/severity"] == severity
-    assert f["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] == pytest.approx(w20_kt * 1.68781, rel=1e-4)
+    w20_fps = f["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"]
+    assert w20_fps == pytest.approx(w20_kt * 1.68781, rel=1e-4)
     assert f["atmosphere/randomseed"] == 42
     ft = 1.0 / 0.3048
     assert f["atmosphere/wind-east-fps"] == pytest.approx(2.0 * ft)

@@ -262,9 +262,13 @@ class UavFdm:
         f = self._fdm
         # The autopilot ran (disengaged) during the trim, so its feed-forward properties hold the
         # values at the trimmed state; the integrators take up what the tables miss.
-        f["ap/airspeed-integrator/initial-integrator-value"] = f["fcs/throttle-cmd-norm"] - f["ap/throttle-ff-norm"]
-        f["ap/climb-pi-rad/initial-integrator-value"] = f["attitude/theta-rad"] - f["ap/pitch-ff-rad"]
-        f["ap/roll-pi-norm/initial-integrator-value"] = f["fcs/aileron-cmd-norm"] + f["fcs/roll-trim-cmd-norm"]
+        preset = {
+            "ap/airspeed-integrator": f["fcs/throttle-cmd-norm"] - f["ap/throttle-ff-norm"],
+            "ap/climb-pi-rad": f["attitude/theta-rad"] - f["ap/pitch-ff-rad"],
+            "ap/roll-pi-norm": f["fcs/aileron-cmd-norm"] + f["fcs/roll-trim-cmd-norm"],
+        }
+        for pid, value in preset.items():
+            f[f"{pid}/initial-integrator-value"] = value
 
     # --- flying --------------------------------------------------------------------------------
 
