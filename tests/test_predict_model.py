@@ -262,3 +262,25 @@ def test_noise_parameters_are_validated_and_scale_with_turbulence():
     sig = [ProcessNoise.for_turbulence(lv).gust_sigma for lv in ("none", "light", "moderate", "severe")]
     assert sig[0] == 0.0 and sig[1] < sig[2] < sig[3]
     assert not ProcessNoise.paper().gust_on and ProcessNoise().gust_on
+
+
+def test_gust_has_the_gauss_markov_statistics():
+    sigma, tau, m, t_end = 1.5, 8.0, 4000, 30.0
+    noise = ProcessNoise(wind_speed_sigma=0.0, wind_dir_sigma=0.0, gust_sigma=sigma, gust_tau=tau)
+    f = quiet_filter([[0, 0, 100], [5000, 0, 100]], m=m, noise=noise, seed=8)
+    st = ParticleState.uniform(m, (0, 0, 100), psi=np.pi / 2, v=20.0)
+    rng = np.random.default_rng(1)
+    st.gust_e = (sigma * rng.standard_normal(m)).astype(np.float32)  # stationary start
+    st.gust_n = (sigma * rng.standard_normal(m)).astype(np.float32)
+    f.set_particles(st, 0.0)
+    pred = f.predict_horizon(t_end, 1.0, n_keep=m)
+    x = t_end / tau
+    var_along = 2 * sigma ** 2 * tau ** 2 * (x - 1 + math.exp(-x))  # var of the integrated OU
+    assert np.var(pred.particles[-1, :, 0]) == pytest.approx(var_along, rel=0.1)
+    x10 = 10.0 / tau
+    assert np.var(pred.particles[10, :, 0]) == pytest.approx(
+        2 * sigma ** 2 * tau ** 2 * (x10 - 1 + math.exp(-x10)), rel=0.1)
+    # the gust itself stays stationary, and the guidance takes the cross-track part out
+    f.predict(t_end)
+    assert np.std(f.state.gust_e) == pytest.approx(sigma, rel=0.06)
+    assert np.std(pred.particles[-1, :, 1]) < 0.5 * math.sqrt(var_along)

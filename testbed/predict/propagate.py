@@ -337,7 +337,7 @@ class FleetPropagator:
         # Commands are held over a step. Evaluating the guidance at the position the particle
         # reaches `lead` seconds into the step, lead = h / (1 - exp(-a h)) - 1 / a (about h/2),
         # makes the held command give the exact lag response to a command that varies linearly
-        # in time, and makes leg switches happen on average at the right time.
+        # in time. (Leg switches inside a step split the step instead: see `switched`.)
         lead = h / lin - 1.0 / a_psi
         if per_a:
             lead = lead.astype(F32)
@@ -348,9 +348,6 @@ class FleetPropagator:
             n_rec = n_steps // sample_every + 1
             rec = tuple(np.empty((n_rec, len(st)), dtype=F32) for _ in range(4))
         plan = self._gust_plan(n_steps, rngs)
-        # On level paths the altitude command is a constant per particle and the vertical
-        # channel does not feed back into the horizontal one: solve it in closed form at the
-        # recorded steps only, instead of stepping it.
         # how far a particle can get past its lead point in one step (6 sigma of the gust)
         gust_sig = max((v.noise.gust_sigma for v in self.vehicles if v.noise.gust_on), default=0.0)
         speed_max = (max(v.v_max for v in self.vehicles)
@@ -358,6 +355,9 @@ class FleetPropagator:
                      + float(np.abs(st.gust_e).max() + np.abs(st.gust_n).max()) + 6.0 * gust_sig)
         g.set_lookahead(speed_max * h * (1.0 - float(np.min(lead)) / h) * 1.5 + 1.0)
         g.attach(st.leg)
+        # On level paths the altitude command is a constant per particle and the vertical
+        # channel does not feed back into the horizontal one: solve it in closed form at the
+        # recorded steps only, instead of stepping it.
         level = g.flat
         e, n, up, climb, psi, v = st.east, st.north, st.up, st.climb, st.psi, st.v
         if level:
@@ -372,8 +372,7 @@ class FleetPropagator:
         lead_h = lead / h
         half_h = 0.5 * h
         ki = 0
-        db_e = db_n = base_e = base_n = None
-        k_a = 0
+        db_e = db_n = gi_e = gi_n = None
         for k in range(n_steps):
             if rec is not None and k % sample_every == 0:
                 # before this step's guidance call, which may already switch legs for a
@@ -428,7 +427,8 @@ class FleetPropagator:
                 knots, xi, sig, tau = plan
                 if k == knots[ki]:
                     # exact OU transition to the next knot; in between the gust is linear, so
-                    # its integral over step k is h * (g_a + db * (k - k_a + 1/2))
+                    # the wind-plus-gust displacement of step k_a + j is
+                    # h (wind + g_a) + db (j + 1/2), db the gust's change per step times h
                     span = knots[ki + 1] - knots[ki]
                     dec = np.exp(-span * h / tau)
                     q = sig * np.sqrt(1.0 - dec * dec)
@@ -436,14 +436,14 @@ class FleetPropagator:
                     gb_n = (dec * gn + q * xi[ki, 1]).astype(F32)
                     db_e = (gb_e - ge) * F32(h / span)
                     db_n = (gb_n - gn) * F32(h / span)
-                    base_e = ge * F32(h) + h_we
-                    base_n = gn * F32(h) + h_wn
+                    gi_e = ge * F32(h) + h_we + db_e * F32(0.5)
+                    gi_n = gn * F32(h) + h_wn + db_n * F32(0.5)
                     ge, gn = gb_e, gb_n
-                    k_a = k
                     ki += 1
-                frac = F32(k - k_a + 0.5)
-                de = v_mean_hh * (sn + sn1) + (base_e + db_e * frac)
-                dn = v_mean_hh * (cs + cs1) + (base_n + db_n * frac)
+                de = v_mean_hh * (sn + sn1) + gi_e
+                dn = v_mean_hh * (cs + cs1) + gi_n
+                gi_e = gi_e + db_e
+                gi_n = gi_n + db_n
             else:
                 de = v_mean_hh * (sn + sn1) + h_we
                 dn = v_mean_hh * (cs + cs1) + h_wn
