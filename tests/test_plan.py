@@ -500,3 +500,18 @@ def test_draft_chord_tangent_qp_is_verified_and_rejected_when_it_fails(case):
     exact = plan(det, st, t)
     assert "by the qp profile" in exact.message
     assert exact.cost <= res.cost
+
+
+def test_head_on_seen_through_a_short_horizon_stays_infeasible():
+    # 35 s of prediction at 20 m/s show 700 m of each 1200 m path: the zone is cut by the horizon
+    specs = [dict(id="A", start=(-600, 0), goal=(600, 0), v=20.0), dict(id="B", start=(600, 0), goal=(-600, 0), v=20.0)]
+    det, st = straight_encounter(specs, horizon_s=35.0)
+    assert det.has_collision
+    res = plan(det, st, 0.0)
+    assert res.status == "infeasible"
+    assert "beyond its prediction horizon" in res.message or "relaxation" in res.message
+    # read literally, the horizon's edge looks like an exit and the head-on looks resolvable
+    lit = plan(det, st, 0.0, truncated="sequence_end")
+    prob = build_problem(det, st, 0.0, 1.0)
+    assert any(p.open_exit for z in prob.zones for p in z.passages)
+    assert lit.status == "ok"  # which is why "strict" is the default

@@ -12,11 +12,14 @@ Statuses:
   plan being flown), or the nominal constant v_ref for vehicles without one;
 - "ok": the collisions are resolved and the profiles verified;
 - "infeasible": no combination of arrival orders could be flown within the limits and the budget.
-  The message names the zone and the vehicles of the (last) failure. Fallback profiles: the
-  best-effort first-come-first-served schedule: every cooperative vehicle of the problem keeps
-  its nominal speed, and each one that must yield slows down as much as its limits allow ahead
-  of the zone it cannot clear (within speed and acceleration limits, verified). This leaves the
-  most room the limits allow to the conflict that cannot be resolved; the loop flags the run;
+  The message names the zone and the vehicles of the (last) failure. Fallback profiles (within
+  speed and acceleration limits, checked): the direct vehicles (of a collision) start from their
+  maximum speed as in the tree, the others keep the profile they fly (`current`, else v_ref);
+  zones are ordered by arrival under those speeds, and each vehicle that must yield slows down as
+  much as its limits allow where it cannot yield enough. This keeps the most room the limits
+  allow in the failing zone without disturbing the vehicles that are not in a collision, and does
+  not throw away the plan being flown (an infeasible period between two feasible ones, which the
+  prediction noise produces in the closed loop, would otherwise undo a resolved plan);
 - "unresolved": only from the "none" resolver: a collision exists and it, by design, does nothing.
 
 Decisions (docs/planner.md): the margin of eq. 14 is a time margin (default 1 s) between one
@@ -31,7 +34,16 @@ import numpy as np
 
 from testbed.plan.kinematics import check_limits, model_to_profile, profile_times
 from testbed.plan.qp import QPSolver, solve_qp
-from testbed.plan.tree import Problem, build_problem, estimated_arrivals, first_orders, schedule, schedule_cost, search
+from testbed.plan.tree import (
+    Problem,
+    build_problem,
+    estimated_arrivals,
+    first_orders,
+    floors_from_profiles,
+    schedule,
+    schedule_cost,
+    search,
+)
 from testbed.plan.types import Detection, PlanResult, VehicleState
 from testbed.profile import SpeedProfile
 
@@ -88,6 +100,9 @@ def verify(
         o = orders[zid]
         for a, b in zip(o[:-1], o[1:]):
             pa, pb = z.passage(a), z.passage(b)
+            if pa.open_exit:
+                out.append(f"zone {zid}: {a} leaves it beyond its prediction horizon and cannot pass before {b}")
+                continue
             t_out = float(exact[a][pa.k_out]) if pa.cooperative else pa.t_out
             t_in = float(exact[b][pb.k_in]) if pb.cooperative else pb.t_in
             if t_out + problem.margin_s > t_in + 1e-9:
@@ -98,15 +113,23 @@ def verify(
     return out
 
 
-def fallback(problem: Problem, states, current=None) -> tuple[dict[str, SpeedProfile], dict[int, tuple[str, ...]]]:
-    """The documented fallback of an infeasible answer (module docstring): best-effort FCFS at v_ref."""
-    orders = first_orders(problem, estimated_arrivals(problem, "nominal"))
-    sc = schedule(problem, orders, base="nominal", best_effort=True)
+def fallback(problem: Problem, detection: Detection, states, current=None) -> tuple[dict[str, SpeedProfile], dict[int, tuple[str, ...]]]:
+    """The documented fallback of an infeasible answer (module docstring).
+
+    The direct vehicles (those of a collision) start from their maximum speed, as in the tree,
+    every other planned vehicle from the profile it flies (`current`, else v_ref); zones are
+    ordered by the arrival under those speeds, and each vehicle that must yield slows down as
+    much as its limits allow where it cannot yield enough (best effort, within all limits).
+    """
+    direct = {c.a for c in detection.collisions} | {c.b for c in detection.collisions}
+    floors = floors_from_profiles(problem, current or {}, fast=direct)
+    orders = first_orders(problem, estimated_arrivals(problem, floors))
+    sc = schedule(problem, orders, base=floors, best_effort=True)
     return profiles_from_model(problem, sc.p, states, current), orders
 
 
-def infeasible_result(problem, states, current, message, nodes, resolver) -> PlanResult:
-    profiles, orders = fallback(problem, states, current)
+def infeasible_result(problem, detection, states, current, message, nodes, resolver) -> PlanResult:
+    profiles, orders = fallback(problem, detection, states, current)
     bad = verify(problem, profiles, orders, states, check_orders=False)
     if bad:  # the fallback is built within the limits; this would be a bug
         raise AssertionError(f"fallback profile violates its limits: {bad[0]}")
@@ -137,7 +160,7 @@ def resolve_paper(
         return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "every collision is behind the vehicles", 0, "paper")
     tree = search(problem, max_nodes=max_nodes, max_time_s=max_time_s, base="max")
     if not tree.feasible:
-        return infeasible_result(problem, states, current, tree.message, tree.nodes, "paper")
+        return infeasible_result(problem, detection, states, current, tree.message, tree.nodes, "paper")
     tree_cost = schedule_cost(problem, tree.p)
     qres = solve_qp(problem, tree.orders, tree.p, qp_solver, stay_model)
     candidates = []
@@ -157,7 +180,7 @@ def resolve_paper(
             return PlanResult("ok", profiles, dict(tree.orders), float(cost), msg, tree.nodes, "paper")
         failures.append(f"{name} ({bad[0]})")
     return infeasible_result(
-        problem, states, current, "verification failed: " + "; ".join(failures), tree.nodes, "paper"
+        problem, detection, states, current, "verification failed: " + "; ".join(failures), tree.nodes, "paper"
     )
 
 

@@ -66,11 +66,11 @@ def resolve_fcfs(detection: Detection, states: dict[str, VehicleState], t_now: f
     if sc.failure is not None:
         f = sc.failure
         msg = f"infeasible (fcfs): zone {f.zone_id}, vehicles {', '.join(f.vehicles)}: {f.reason}"
-        return infeasible_result(problem, states, current, msg, 1, "fcfs")
+        return infeasible_result(problem, detection, states, current, msg, 1, "fcfs")
     profiles = profiles_from_model(problem, sc.p, states, current)
     bad = verify(problem, profiles, orders, states)
     if bad:
-        return infeasible_result(problem, states, current, f"verification failed: {bad[0]}", 1, "fcfs")
+        return infeasible_result(problem, detection, states, current, f"verification failed: {bad[0]}", 1, "fcfs")
     cost = schedule_cost(problem, sc.p)
     return PlanResult("ok", profiles, dict(orders), cost, f"first come, first served, J = {cost:.4g} s^2", 1, "fcfs")
 

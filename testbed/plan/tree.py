@@ -91,6 +91,9 @@ class Passage:
     """One vehicle's passage of a zone: knot indices for a cooperative vehicle, fixed times otherwise.
 
     Times are relative to the problem's t_now (s). For cooperative vehicles t_in/t_out are NaN.
+    open_exit: the vehicle's predicted cell sequence ends inside the zone before its path ends,
+    so the zone's true exit lies beyond the horizon (`build_problem`, truncated="strict"): such a
+    vehicle can only pass the zone last.
     """
 
     vehicle: str
@@ -99,6 +102,7 @@ class Passage:
     k_out: int = -1
     t_in: float = math.nan
     t_out: float = math.nan
+    open_exit: bool = False
 
 
 @dataclass(frozen=True)
@@ -151,6 +155,7 @@ def build_problem(
     margin_s: float,
     segments_per_interval: int = SEGMENTS_PER_INTERVAL,
     cost_unit_m: float = 10.0,
+    truncated: str = "strict",
 ) -> Problem:
     """Turn a Detection and the vehicles' states into the planning problem.
 
@@ -163,6 +168,12 @@ def build_problem(
         detection: the detector's answer; states: VehicleState per vehicle id.
         t_now: absolute time (s) of the states. margin_s: time margin of eq. 14 (s).
         segments_per_interval: model segments between two breakpoints of a vehicle's path.
+        truncated: how a zone visit cut by the prediction horizon is read (the vehicle's cell
+            sequence ends inside the zone before its path does). "strict" (default): its exit is
+            unknown, so the vehicle may only pass that zone last (a head-on seen through a
+            horizon shorter than the encounter stays infeasible instead of being "resolved" by
+            the horizon's edge). "sequence_end": the end of the sequence counts as the exit (the
+            detector's numbers taken literally; the next periods' predictions see further).
         cost_unit_m: length (m) of the cost's unit segment: a segment of length d has weight
             cost_unit_m / d, which makes J independent of the segmentation (a cell of that
             length counts once, as in eq. 11).
@@ -225,6 +236,19 @@ def build_problem(
             v_now=v_now,
         )
 
+    if truncated not in ("strict", "sequence_end"):
+        raise ValueError(f"truncated must be 'strict' or 'sequence_end', got {truncated!r}")
+
+    def open_exit(v) -> bool:
+        if truncated != "strict":
+            return False
+        seq = detection.sequences.get(v.vehicle)
+        if seq is None or v.k_last < len(seq.cells) - 1:
+            return False
+        st = states.get(v.vehicle)
+        path_end = st.path_m if st is not None else math.inf
+        return float(seq.s_out[-1]) < path_end - 1e-6
+
     zones = []
     for z in detection.zones:
         ps = []
@@ -235,11 +259,12 @@ def build_problem(
                     continue
                 k_in = int(np.argmin(np.abs(m.s - max(v.s_in, m.s[0]))))
                 k_out = int(np.argmin(np.abs(m.s - min(v.s_out, m.s[-1]))))
-                ps.append(Passage(v.vehicle, True, k_in=k_in, k_out=max(k_out, k_in)))
+                ps.append(Passage(v.vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=open_exit(v)))
             else:
                 if v.t_out <= t_now:
                     continue
-                ps.append(Passage(v.vehicle, False, t_in=float(v.t_in - t_now), t_out=float(v.t_out - t_now)))
+                ps.append(Passage(v.vehicle, False, t_in=float(v.t_in - t_now), t_out=float(v.t_out - t_now),
+                                  open_exit=open_exit(v)))
         if len(ps) >= 2:
             zones.append(ZoneProblem(z.zone_id, tuple(ps), float(z.arrival_mean_s - z.arrival_std_s), bool(z.collision)))
     return Problem(float(t_now), float(margin_s), float(margin_s) + TIME_PAD_S, models, tuple(zones))
@@ -362,10 +387,30 @@ class Schedule:
     failure: Failure | None
 
 
-def base_floor(m: VehicleModel, base: str) -> np.ndarray:
-    """Initial speed caps: 'max' flies at v_max (the draft's tree), 'nominal' at v_ref (fcfs)."""
+def base_floor(m: VehicleModel, base) -> np.ndarray:
+    """Initial speed caps (slowness floor per knot) before any yielding.
+
+    base: 'max' flies at v_max (the draft's tree), 'nominal' at v_ref (fcfs), or a dict of
+    floors per vehicle id ((K+1,) slowness arrays, see `floors_from_profiles`).
+    """
+    if isinstance(base, dict):
+        return np.clip(np.asarray(base[m.vehicle], dtype=float), m.p_lo, m.p_hi)
     level = m.p_lo if base == "max" else m.p_ref
     return np.full(m.K + 1, level)
+
+
+def floors_from_profiles(problem: Problem, profiles: dict, fast: set[str] = frozenset()) -> dict[str, np.ndarray]:
+    """Floors per vehicle: v_max for the ids in `fast`, else the given SpeedProfile at the knots
+    (the nominal v_ref for a vehicle without one)."""
+    out = {}
+    for vid, m in problem.vehicles.items():
+        if vid in fast:
+            out[vid] = np.full(m.K + 1, m.p_lo)
+        elif vid in profiles:
+            out[vid] = np.clip(1.0 / (profiles[vid].speed_at(m.s) + m.wind), m.p_lo, m.p_hi)
+        else:
+            out[vid] = np.full(m.K + 1, m.p_ref)
+    return out
 
 
 def schedule(
@@ -397,6 +442,11 @@ def schedule(
             z = zones[zid]
             for a, b in zip(order[:-1], order[1:]):
                 pa, pb = z.passage(a), z.passage(b)
+                if pa.open_exit:
+                    first_fail = first_fail or Failure(zid, (a, b), f"{a} leaves the zone beyond its prediction horizon, so it cannot pass before {b}")
+                    if not best_effort:
+                        return Schedule({v: s.p for v, s in sch.items()}, first_fail)
+                    # best effort: yield at least to the end of what was predicted
                 out_a = float(sch[a].T[pa.k_out]) if pa.cooperative else pa.t_out
                 req = out_a + margin
                 if not pb.cooperative:
@@ -488,6 +538,8 @@ def zone_bounds(problem: Problem, base: str = "max") -> dict[int, dict[str, _Bou
                 b[p.vehicle] = _Bounds(float(T[p.k_in]), float(S[p.k_in]), float(T[p.k_out]), float(T[p.k_out] - T[p.k_in]))
             else:
                 b[p.vehicle] = _Bounds(p.t_in, p.t_in, p.t_out, p.t_out - p.t_in)
+            if p.open_exit:  # its exit is beyond the horizon: nobody can follow it
+                b[p.vehicle] = _Bounds(b[p.vehicle].e_min, b[p.vehicle].e_max, math.inf, math.inf)
         out[z.zone_id] = b
     return out
 
