@@ -234,3 +234,14 @@ def test_filter_tracks_a_vehicle_flying_its_leg():
     assert np.linalg.norm(f.mean() - truth) < 3.0
     with pytest.raises(RuntimeError):
         ParticleFilter(path_geometry(LEG), np.random.default_rng(0)).predict(1.0)
+
+
+def test_a_later_prediction_leaves_an_earlier_one_intact():
+    f = make_filter(path=TURN, m=300)
+    p1 = f.predict_horizon(30.0, 1.0, n_keep=300)
+    kept = {k: getattr(p1, k).copy() for k in ("mean", "particles", "spread_q", "s_particles")}
+    f.predict(1.0)
+    p2 = f.predict_horizon(30.0, 1.0, n_keep=300)
+    assert not np.array_equal(p2.mean, p1.mean)
+    for k, v in kept.items():
+        assert np.array_equal(getattr(p1, k), v), k

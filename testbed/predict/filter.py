@@ -413,8 +413,10 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
     counts = [f.m for f in filters]
     stacked = ParticleState.concat(copies)
     prop = _fleet_propagator([f.model for f in filters], counts, h, list(profiles))
+    # the position records are reused by the next prediction: everything kept from them below
+    # is a copy (means, spreads, the particle subsample); s_particles views the fresh s record
     east, north, up, s = prop.run(stacked, n_samples * per, [f.rng for f in filters],
-                                  sample_every=per)
+                                  sample_every=per, reuse_positions=True)
     t_rel = sample_s * np.arange(n_samples + 1)
     if len(set(counts)) == 1:
         # equal set sizes: every statistic in one call over (T, V, M)

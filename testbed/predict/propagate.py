@@ -238,6 +238,7 @@ class FleetPropagator:
         self.v_min = _spread([v.v_min for v in vehicles], cnt)
         self.v_max = _spread([v.v_max for v in vehicles], cnt)
         self._setup_profiles(profiles)
+        self._pos_buf = None
 
     def _setup_profiles(self, profiles: list[SpeedProfile]) -> None:
         cnt = self.counts
@@ -312,7 +313,7 @@ class FleetPropagator:
         return knots, xi, sig, tau
 
     def run(self, st: ParticleState, n_steps: int, rngs: list[np.random.Generator],
-            sample_every: int | None = None):
+            sample_every: int | None = None, reuse_positions: bool = False):
         """Advance `st` (stacked, modified in place) by n_steps model steps.
 
         Args:
@@ -321,6 +322,8 @@ class FleetPropagator:
             rngs: one Generator per vehicle (gust noise is drawn from the vehicle's own).
             sample_every: record the positions and along-path distance every so many steps
                 (including the start and the end); None records nothing.
+            reuse_positions: record the positions into buffers kept by the propagator and
+                overwritten by its next run (the s record is always a new array).
 
         Returns:
             None, or a tuple (east, north, up, s) of (T, N) float32 arrays,
@@ -346,7 +349,14 @@ class FleetPropagator:
             if n_steps % sample_every:
                 raise ValueError("n_steps must be a multiple of sample_every")
             n_rec = n_steps // sample_every + 1
-            rec = tuple(np.empty((n_rec, len(st)), dtype=F32) for _ in range(4))
+            shape = (n_rec, len(st))
+            if reuse_positions:
+                # fresh memory costs page faults on first touch (about 0.3 ms per array here)
+                if self._pos_buf is None or self._pos_buf[0].shape != shape:
+                    self._pos_buf = tuple(np.empty(shape, dtype=F32) for _ in range(3))
+                rec = self._pos_buf + (np.empty(shape, dtype=F32),)
+            else:
+                rec = tuple(np.empty(shape, dtype=F32) for _ in range(4))
         plan = self._gust_plan(n_steps, rngs)
         # how far a particle can get past its lead point in one step (6 sigma of the gust)
         gust_sig = max((v.noise.gust_sigma for v in self.vehicles if v.noise.gust_on), default=0.0)
