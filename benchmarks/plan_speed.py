@@ -8,8 +8,10 @@ each with a fresh QP cache except where noted, so the number includes building t
     python benchmarks/plan_speed.py [--repeats N]
 
 Cases:
-- paper: the draft's Table I at t = 3 s (15 m/s, wind (1, 1) m/s, 30 s horizon, cell 10 m,
-  sigma_safe 2 cells, spread 15 m): UAV1 and UAV2 collide at the origin.
+- paper: the draft's Table I (15 m/s, wind (1, 1) m/s, 30 s horizon, cell 10 m, sigma_safe 2
+  cells, spread 15 m): UAV1 and UAV2 collide at the origin. Predicted at t = 6 s, the first
+  period at which the zone is inside the horizon (at t = 3..5 s the horizon cuts it and the
+  planner answers infeasible, docs/planner.md "Zones cut by the horizon").
 - ring8 / ring16: N UAVs on a circle of radius 1000 m at 25 m/s (15..40 m/s) flying through the
   centre, start points 180/N degrees apart (scenarios/ring_8.toml), predicted at t = 10 s when
   the 30 s horizon first reaches the centre; spread 5 m. The detector merges the centre into one
@@ -63,7 +65,7 @@ def paper_case():
         dict(id="UAV2", start=(0, -500), goal=(0, 500), v=15.0, v_min=15.0, v_max=20.0),
         dict(id="UAV3", start=(-500, 300), goal=(500, 300), v=15.0, v_min=15.0, v_max=40.0),
     ]
-    return straight(specs, 3.0, 30.0, 15.0, wind=(1.0, 1.0)) + (3.0,)
+    return straight(specs, 6.0, 30.0, 15.0, wind=(1.0, 1.0)) + (6.0,)
 
 
 def ring_case(n, radius_m=1000.0, v=25.0):
