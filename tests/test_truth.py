@@ -54,19 +54,25 @@ def test_cross_track_in_moderate_turbulence(paper_moderate):
     assert max(rms.values()) <= 10.0, rms
 
 
-def test_paper_uavs_arrive_within_ten_percent_of_nominal(paper, paper_moderate):
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_paper_uavs_arrive_within_ten_percent_of_nominal(paper, seed):
+    # the scenario as defined (light turbulence, its 1 m/s wind); in moderate turbulence slow
+    # longitudinal gusts (scale length ~260 m at 100 m) move a 15 m/s UAV +-15 % along its path
+    fleet = _fly(paper, seed)
     for u in paper.uavs:
-        arrival = paper_moderate.arrival_s[u.id]
+        arrival = fleet.arrival_s[u.id]
         assert arrival is not None, f"{u.id} did not arrive"
         nominal = u.start_s + u.nominal_duration_s
         assert abs(arrival - nominal) <= 0.1 * nominal, (u.id, arrival, nominal)
 
 
 def test_airspeed_follows_the_nominal_speed(paper_moderate):
+    # at 15 m/s the Rascal flies near idle and sheds gusts only through drag: docs/autopilot.md
     for uid, tr in paper_moderate.tracks.items():
         a = tr.arrays()
         keep = a["t"] > 10.0
         assert abs(np.mean(a["airspeed"][keep]) - 15.0) < 1.0, uid
+        assert np.all(np.abs(a["airspeed_cmd"] - 15.0) < 1e-12)
 
 
 def test_same_seed_same_truth_other_seed_other_truth(paper):
@@ -94,8 +100,15 @@ def test_late_start_and_leaving_the_airspace():
 
 
 def test_fly_command_writes_metrics_and_a_valid_recording(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "testbed.cli", "fly", "crossing_two", "--seed", "2",
-                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    # crossing_two in calm air: both reach the crossing at t = 30 s, a certain loss of separation
+    from testbed.resources import scenarios_dir
+
+    text = (scenarios_dir() / "crossing_two.toml").read_text().replace('turbulence = "moderate"',
+                                                                       'turbulence = "none"')
+    assert 'turbulence = "none"' in text
+    (tmp_path / "crossing_two.toml").write_text(text)
+    res = subprocess.run([sys.executable, "-m", "testbed.cli", "fly", str(tmp_path / "crossing_two.toml"),
+                          "--seed", "2", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert res.returncode in (0, 1), res.stderr
     metrics = json.loads((tmp_path / "crossing_two-s2.json").read_text())
     assert metrics["resolver"] == "none" and metrics["avoidance"] is False
