@@ -427,14 +427,14 @@ def _run_ray(todo: list[RunSpec], jobs: int, timeout_s: float | None, address: s
             ray.init(num_cpus=jobs, include_dashboard=False, runtime_env={"env_vars": dict(_WORKER_ENV)},
                      log_to_driver=False)
         started_here = True
+    inflight: dict[Any, tuple[RunSpec, float]] = {}
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(execute)
-        # Submit at most a few tasks per CPU at a time so that the timeout clock of a task starts
-        # about when it starts running, not when it is queued.
+        # Submit about one task per CPU at a time so that a task's timeout clock starts about when
+        # it starts running, not when it is queued.
         cpus = max(1, int(ray.cluster_resources().get("CPU", jobs)))
         window = max(1, cpus)
         queue = list(todo)
-        inflight: dict[Any, tuple[RunSpec, float]] = {}
         while queue or inflight:
             while queue and len(inflight) < window:
                 spec = queue.pop(0)
@@ -462,7 +462,7 @@ def _run_ray(todo: list[RunSpec], jobs: int, timeout_s: float | None, address: s
                         record(spec, failed_metrics(spec, f"timeout: the run passed {timeout_s:g} s and was cancelled",
                                                     now - t0))
     except KeyboardInterrupt:
-        for ref in list(locals().get("inflight", {})):
+        for ref in list(inflight):
             try:
                 ray.cancel(ref, force=True)
             except Exception:  # pragma: no cover

@@ -208,14 +208,18 @@ def test_ray_and_local_give_the_same_metrics(tiny, tmp_path):
     ray = pytest.importorskip("ray")
     specs_l = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "l", rrd=False)
     run_batch(specs_l, out_dir=tmp_path / "l", backend="local", jobs=2)
+    slow = load_scenario(_scenario(tmp_path, "slow", 3000.0, 25000.0))
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        specs_r = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
-        res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2)
+        specs_r = (plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
+                   + plan_batch([slow], [0], ["paper"], out_dir=tmp_path / "r", rrd=False))
+        res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2, timeout_s=12.0)
     finally:
         ray.shutdown()
-    assert len(res.executed) == 2
+    assert len(res.executed) == 3
     local, remote = _jsons(tmp_path / "l"), _jsons(tmp_path / "r")
+    # the Ray task past the timeout is cancelled and recorded as failed
+    assert remote.pop("slow-s0-paper")["error"].startswith("timeout")
     assert set(local) == set(remote) == {"tiny-s0-paper", "tiny-s1-paper"}
     for stem in local:
         assert remote[stem]["status"] != "failed", remote[stem]["error"]
