@@ -7,7 +7,8 @@ The guidance law is `testbed.guidance.guide`, restated here in float32 with each
 active-leg data cached between steps (`StackedGuidance`): the float64 `guide` costs about
 1.4 ms per call for 10 000 particles, more than the whole step budget. tests/test_predict_model.py
 checks that both give the same commands (to float32 rounding) across leg switches, arrival
-and crab-angle correction.
+and crab-angle correction. A model step in which a particle crosses its leg's end plane is
+split at the crossing (see `StackedGuidance.__call__` and `FleetPropagator.run`).
 """
 
 from __future__ import annotations
