@@ -9,7 +9,7 @@ import pytest
 
 from testbed.errors import InputError
 from testbed.guidance import guide, path_geometry, wrap_pi
-from testbed.predict.filter import ParticleFilter, SensorModel
+from testbed.predict.filter import ParticleFilter
 from testbed.predict.model import (
     ModelParams,
     ParticleState,
