@@ -28,6 +28,7 @@ from testbed.errors import InputError
 from testbed.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.plan.detect import detect
 from testbed.plan.planner import plan
+from testbed.plan.qp import QPSolver
 from testbed.plan.resolvers import get_resolver
 from testbed.plan.types import Detection, PlanResult, VehicleState
 from testbed.predict.filter import ParticleFilter, SensorModel, predict_horizon_batch
@@ -40,6 +41,13 @@ from testbed.sim.sensors import Gps
 
 PHASES = ("truth", "filter", "prediction", "detection", "planning", "recording")
 """The parts of a run whose wall time is measured (metrics["phase_wall_s"])."""
+
+IMMINENT_S = 2.0
+"""An infeasible answer marks the run "infeasible" when the collision it could not resolve is
+predicted to start within this many seconds after the next planning period: no later plan can
+remove it any more. Earlier infeasible answers (a conflict seen at the edge of the horizon, with
+the spreads of 30 s ahead) are counted in metrics["infeasible_periods"] and flown with the
+planner's fallback; the loop keeps planning as the encounter comes closer and the spreads shrink."""
 
 PARTICLES_LOGGED = 100
 """About how many particles per UAV the recording keeps per period (the stride is logged)."""
@@ -54,6 +62,7 @@ class LoopLog:
     planner_calls: int = 0
     replans: int = 0
     infeasible: bool = False
+    infeasible_periods: int = 0
     first_collision_s: float | None = None
     events: list[tuple[float, str, str]] = field(default_factory=list)
     plan_statuses: list[tuple[float, str]] = field(default_factory=list)
@@ -151,6 +160,7 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
     sep = scenario.separation
     next_plan_s = 0.0
     colliding_before: set[tuple[str, str]] = set()
+    qp_solver = QPSolver()  # one per run: its cache warm-starts the replans of this run only
     error = None
     try:
         while fleet.t_s < scenario.duration_s - 1e-9 and not fleet.finished:
@@ -200,7 +210,8 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
                     colliding_before = pairs_now
                     result = None
                     if avoidance and detection.has_collision:
-                        result = _replan(scenario, fleet, filters, by_id, detection, tracked, t, resolver, log)
+                        result = _replan(scenario, fleet, filters, by_id, detection, tracked, t, resolver, log,
+                                         qp_solver)
                     for i, a in enumerate(tracked):
                         for b in tracked[i + 1:]:
                             key = tuple(sorted((a, b)))
@@ -242,7 +253,8 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
         tracks=tracks, arrival_s=fleet.arrival_s, sim_time_s=fleet.t_s, wall_time_s=wall, error=error,
         infeasible=log.infeasible, planner_calls=log.planner_calls, replans=log.replans,
         planner_ms=log.planner_ms, predictor_ms=log.predictor_ms, rrd=rrd_path,
-        extra={"particles": n_particles, "first_collision_predicted_s": log.first_collision_s,
+        extra={"particles": n_particles, "infeasible_periods": log.infeasible_periods,
+               "first_collision_predicted_s": log.first_collision_s,
                "plan_events": [{"t_s": round(t, 3), "status": s} for t, s in log.plan_statuses],
                "phase_wall_s": {k: round(v, 4) for k, v in log.phase_s.items()}})
     if write:
@@ -251,22 +263,30 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
 
 
 def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter], by_id: dict,
-            detection: Detection, tracked: list[str], t: float, resolver: str, log: LoopLog) -> PlanResult:
+            detection: Detection, tracked: list[str], t: float, resolver: str, log: LoopLog,
+            qp_solver: QPSolver) -> PlanResult:
     """Call the planner and apply its profiles to the truth and to the filters."""
     states = _vehicle_states(scenario, fleet, filters, by_id, tracked)
     current = {uid: fleet.profiles[uid] for uid in tracked if scenario.uav(uid).cooperative}
     c0 = time.perf_counter()
     result = plan(detection, states, t, margin_s=scenario.planner.margin_s, resolver=resolver,
                   max_nodes=scenario.planner.max_nodes, max_time_s=scenario.planner.max_time_s,
-                  current=current)
+                  current=current, qp_solver=qp_solver)
     log.planner_ms.append((time.perf_counter() - c0) * 1e3)
     log.phase_s["planning"] += time.perf_counter() - c0
     log.planner_calls += 1
     log.plan_statuses.append((t, result.status))
     if result.status == "infeasible":
-        if not log.infeasible:
-            log.event(t, f"planner: no solution: {result.message}", "ERROR")
-        log.infeasible = True
+        log.infeasible_periods += 1
+        soonest = min((c.t_start for c in detection.collisions), default=float("inf"))
+        imminent = soonest - t <= scenario.predictor.period_s + IMMINENT_S
+        if imminent and not log.infeasible:
+            log.event(t, f"planner: no solution for the collision predicted at {soonest:.1f} s: "
+                         f"{result.message}", "ERROR")
+            log.infeasible = True
+        elif log.infeasible_periods == 1:
+            log.event(t, f"planner: no solution yet (collision predicted at {soonest:.1f} s, flying the "
+                         f"fallback): {result.message}", "WARN")
     changed = [uid for uid, prof in result.profiles.items()
                if uid in fleet.profiles and not _same_profile(prof, fleet.profiles[uid])]
     if changed and result.status in ("ok", "infeasible"):
