@@ -1,0 +1,81 @@
+"""Separation regression: closed loop in moderate turbulence, in the JSBSim truth.
+
+For every library scenario with a solvable conflict: among seeds 0..SCAN-1 the unavoided flight
+(the same truth as `testbed run --no-avoidance`) must lose separation on some seeds, so these
+tests can fail; on those seeds, with avoidance, no pair ever comes closer than the scenario's
+minimum. `head_on` cannot be solved by speed changes: it must be reported infeasible, never ok.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from testbed.loop import run
+from testbed.metrics import all_pairs
+from testbed.scenario import load_scenario
+from testbed.sim.fleet import Fleet
+
+SCAN = 10  # seeds scanned for an unavoided loss of separation
+CHECKED = 3  # of those, how many are flown closed loop with avoidance
+PARTICLES = 200  # fewer than the scenarios' 1000, for CI time; the spread statistics hold
+SOLVABLE = ("paper_three_uav", "crossing_two", "overtake", "noncoop_intruder", "ring_4")
+
+
+def moderate(name: str):
+    sc = load_scenario(name)
+    return dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence="moderate"))
+
+
+def unavoided_min_separation(sc, seed: int) -> float:
+    fleet = Fleet(sc, seed)
+    fleet.run_until(sc.duration_s)
+    tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
+    return min(p.min_m for p in all_pairs(tracks))
+
+
+@pytest.mark.parametrize("name", SOLVABLE)
+def test_avoidance_keeps_the_separation_the_unavoided_flight_loses(name, tmp_path):
+    sc = moderate(name)
+    threshold = sc.separation.minimum_m
+    lost = [s for s in range(SCAN) if unavoided_min_separation(sc, s) < threshold]
+    assert len(lost) >= 2, f"{name}: the unavoided flight lost separation on only {lost} of {SCAN} seeds"
+    for seed in lost[:CHECKED]:
+        m = run(sc, seed, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+        assert m["error"] is None, m["error"]
+        assert m["los_events"] == 0 and m["min_separation_m"] >= threshold, (
+            f"{name} seed {seed}: min separation {m['min_separation_m']} m < {threshold} m with avoidance")
+        assert m["status"] in ("ok", "infeasible")
+        assert m["planner"]["calls"] >= 1
+        assert all(u["arrival_s"] is not None for u in m["uavs"]), f"{name} seed {seed}: a UAV did not arrive"
+
+
+def test_no_avoidance_flies_the_same_truth_and_loses_separation(tmp_path):
+    sc = moderate("crossing_two")
+    seed = next(s for s in range(SCAN) if unavoided_min_separation(sc, s) < sc.separation.minimum_m)
+    m = run(sc, seed, avoidance=False, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+    assert m["avoidance"] is False and m["resolver"] == "none"
+    assert m["status"] == "los" and m["los_events"] >= 1
+    assert m["planner"]["calls"] == 0
+    assert m["min_separation_m"] == pytest.approx(unavoided_min_separation(sc, seed), abs=1e-3)
+    assert m["first_collision_predicted_s"] is not None  # prediction and detection still ran
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_head_on_is_reported_infeasible_never_ok(seed, tmp_path):
+    sc = moderate("head_on")
+    m = run(sc, seed, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+    assert m["status"] == "infeasible"
+    assert m["infeasible_periods"] >= 1
+    assert all(e["status"] != "ok" for e in m["plan_events"])
+
+
+def test_same_seed_same_run(tmp_path):
+    sc = moderate("crossing_two")
+    a = run(sc, 4, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+    b = run(sc, 4, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+    for m in (a, b):
+        for k in ("wall_time_s", "planner", "predictor", "phase_wall_s"):
+            m.pop(k)
+    assert a == b
