@@ -12,7 +12,8 @@ Backends:
   loaded, and nothing here loads it in the driver before starting workers). Workers are reused
   from run to run; a worker whose run passes the timeout is killed and replaced.
 - "ray": the same runs as Ray tasks, on a local Ray instance (`num_cpus=jobs`) or on the cluster
-  at `address`. A task past the timeout is cancelled (force) and recorded as failed.
+  at `address`. The worker stops a run past the timeout (an alarm started when the run starts)
+  and returns it as failed; a task that does not answer long after is cancelled (force).
 - "inline": the runs in the driver process, one after the other, without a timeout (debugging;
   the tests use it to inject failures).
 
@@ -188,6 +189,42 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     # loop.run reports "none" whenever avoidance is off; keep the batch's name of the run.
     metrics["resolver"] = spec.resolver
     return metrics
+
+
+class _RunTimeout(BaseException):
+    """Raised by the alarm of `execute_timed`; a BaseException so that no `except Exception` in
+    the loop mistakes it for a failure of the run's own."""
+
+
+def execute_timed(spec: RunSpec, timeout_s: float | None) -> dict[str, Any]:
+    """`execute` with the timeout enforced inside the worker (SIGALRM; Ray tasks).
+
+    The clock starts after the loop's imports, when the run itself starts, so that a worker's
+    start-up and a queue wait never count against the run. Where no alarm can be set (not the
+    main thread, no SIGALRM), the run goes untimed and the driver's cancel is the only limit.
+    """
+    import signal
+    import threading
+
+    import testbed.loop  # noqa: F401  (before the clock)
+
+    if timeout_s is None or not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
+        return execute(spec)
+
+    def on_alarm(signum, frame):
+        raise _RunTimeout()
+
+    t0 = time.perf_counter()
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, float(timeout_s))
+    try:
+        return execute(spec)
+    except _RunTimeout:
+        return failed_metrics(spec, f"timeout: the run passed {timeout_s:g} s and was stopped",
+                              time.perf_counter() - t0)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def pending(specs: Sequence[RunSpec], *, retry_failed: bool = False) -> tuple[list[RunSpec], list[RunSpec]]:
@@ -429,22 +466,21 @@ def _run_ray(todo: list[RunSpec], jobs: int, timeout_s: float | None, address: s
         started_here = True
     inflight: dict[Any, tuple[RunSpec, float]] = {}
     try:
-        remote = ray.remote(num_cpus=1, max_retries=0)(execute)
-        # Submit about one task per CPU at a time so that a task's timeout clock starts about when
-        # it starts running, not when it is queued.
+        remote = ray.remote(num_cpus=1, max_retries=0)(execute_timed)
+        # The worker enforces the timeout from the moment the run starts (execute_timed). The
+        # driver cancels (force) only a task that has not answered long after that: a run stuck
+        # in native code, or a task starved of a CPU.
+        hard_s = None if timeout_s is None else 2.0 * timeout_s + 120.0
+        # About one task per CPU in flight, so that submission time is about start time.
         cpus = max(1, int(ray.cluster_resources().get("CPU", jobs)))
         window = max(1, cpus)
         queue = list(todo)
         while queue or inflight:
             while queue and len(inflight) < window:
                 spec = queue.pop(0)
-                inflight[remote.remote(spec)] = (spec, time.monotonic())
+                inflight[remote.remote(spec, timeout_s)] = (spec, time.monotonic())
             refs = list(inflight)
-            wait_s = 1.0
-            if timeout_s is not None:
-                first = min(t for _, t in inflight.values())
-                wait_s = min(1.0, max(0.0, first + timeout_s - time.monotonic()))
-            done, _ = ray.wait(refs, num_returns=1, timeout=wait_s)
+            done, _ = ray.wait(refs, num_returns=1, timeout=1.0)
             for ref in done:
                 spec, t0 = inflight.pop(ref)
                 try:
@@ -453,13 +489,14 @@ def _run_ray(todo: list[RunSpec], jobs: int, timeout_s: float | None, address: s
                     metrics = failed_metrics(spec, f"ray task failed: {type(exc).__name__}: {exc}",
                                              time.monotonic() - t0)
                 record(spec, metrics)
-            if timeout_s is not None:
+            if hard_s is not None:
                 now = time.monotonic()
                 for ref, (spec, t0) in list(inflight.items()):
-                    if now - t0 > timeout_s:
+                    if now - t0 > hard_s:
                         ray.cancel(ref, force=True)
                         inflight.pop(ref)
-                        record(spec, failed_metrics(spec, f"timeout: the run passed {timeout_s:g} s and was cancelled",
+                        record(spec, failed_metrics(spec, f"timeout: no answer {hard_s:g} s after submission "
+                                                          f"(limit {timeout_s:g} s); the task was cancelled",
                                                     now - t0))
     except KeyboardInterrupt:
         for ref in list(inflight):

@@ -213,12 +213,12 @@ def test_ray_and_local_give_the_same_metrics(tiny, tmp_path):
     try:
         specs_r = (plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
                    + plan_batch([slow], [0], ["paper"], out_dir=tmp_path / "r", rrd=False))
-        res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2, timeout_s=12.0)
+        res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2, timeout_s=6.0)
     finally:
         ray.shutdown()
     assert len(res.executed) == 3
     local, remote = _jsons(tmp_path / "l"), _jsons(tmp_path / "r")
-    # the Ray task past the timeout is cancelled and recorded as failed
+    # the Ray task past the timeout is stopped and recorded as failed
     assert remote.pop("slow-s0-paper")["error"].startswith("timeout")
     assert set(local) == set(remote) == {"tiny-s0-paper", "tiny-s1-paper"}
     for stem in local:
