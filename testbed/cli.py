@@ -120,9 +120,11 @@ def run(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="Scenario file or 
                                           help="Same truth (same seed, same turbulence), planner off."),
         particles: Optional[int] = typer.Option(None, "--particles", help="Particles per UAV."),
         resolver: Optional[str] = typer.Option(None, "--resolver", help="paper (default), fcfs or none."),
-        no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write a Rerun recording.")) -> None:
+        no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write a Rerun recording."),
+        plots: bool = typer.Option(False, "--plots", help="Also write PNG figures (top view, separation, airspeed).")
+        ) -> None:
     """Fly one scenario closed loop: truth, prediction, detection, planning, speed commands."""
-    from testbed.loop import run as run_loop
+    from testbed.loop import simulate
 
     def body() -> int:
         sc, s = _load(scenario, seed)
@@ -130,9 +132,18 @@ def run(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="Scenario file or 
             raise InputError(f"expected a particle count > 0, got {particles}", key="--particles")
         progress, update = _progress_bar(f"running {sc.name}", sc.duration_s)
         with progress:
-            metrics = run_loop(sc, s, resolver=resolver, avoidance=not no_avoidance, particles=particles,
+            outcome = simulate(sc, s, resolver=resolver, avoidance=not no_avoidance, particles=particles,
                                out_dir=out, rrd=not no_rrd, progress=update)
+        metrics = outcome.metrics
         _print_summary(metrics)
+        if plots:
+            from testbed import plots as figures
+
+            stem = out / f"{sc.name}-s{s}"
+            written = [figures.top_view(sc, outcome, f"{stem}-top.png"),
+                       figures.separation_over_time(sc, {"this run": outcome}, f"{stem}-separation.png"),
+                       figures.airspeeds(sc, outcome, f"{stem}-airspeed.png")]
+            console.print("figures: " + ", ".join(str(p) for p in written), highlight=False)
         pl = metrics["planner"]
         console.print(f"resolver {metrics['resolver']}, planner calls {pl['calls']}, replans {pl['replans']}, "
                       f"p95 {pl['p95_ms']} ms; first collision predicted at "

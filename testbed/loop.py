@@ -69,8 +69,26 @@ class LoopLog:
     required_sep_m: dict[tuple[str, str], list[tuple[float, float]]] = field(default_factory=dict)
     phase_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
 
+    zone_snapshots: list[tuple[float, Detection]] = field(default_factory=list)
+
     def event(self, t: float, text: str, level: str = "INFO") -> None:
         self.events.append((t, text, level))
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """Everything one run produced.
+
+    Attributes:
+        metrics: the metrics dict of interfaces.md.
+        tracks: truth per UAV id ({"t": (T,), "pos": (T, 3), "airspeed": (T,), ...}).
+        log: the loop's log (events, timings, required separations, detections at the times a
+            new collision was predicted).
+    """
+
+    metrics: dict[str, Any]
+    tracks: dict[str, dict[str, np.ndarray]]
+    log: LoopLog
 
 
 def _make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Generator,
@@ -112,11 +130,16 @@ def _required_separation_m(pred_a, pred_b, scenario: Scenario) -> float:
     return float(pred_a.sigma_max + pred_b.sigma_max + sep.safety_cells * sep.cell_m)
 
 
-def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance: bool = True,
-        particles: int | None = None, out_dir: str | Path = "runs", rrd: bool = True,
-        stem: str | None = None, progress: Callable[[float], None] | None = None,
-        write: bool = True) -> dict[str, Any]:
-    """Fly one scenario closed loop and return (and write) its metrics.
+def run(scenario: Scenario, seed: int, **kwargs) -> dict[str, Any]:
+    """Fly one scenario closed loop and return (and write) its metrics: see `simulate`."""
+    return simulate(scenario, seed, **kwargs).metrics
+
+
+def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance: bool = True,
+             particles: int | None = None, out_dir: str | Path = "runs", rrd: bool = True,
+             stem: str | None = None, progress: Callable[[float], None] | None = None,
+             write: bool = True) -> RunOutcome:
+    """Fly one scenario closed loop; write its metrics (and recording) and return everything.
 
     Args:
         scenario: the validated scenario.
@@ -132,7 +155,8 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
         write: write the metrics JSON.
 
     Returns:
-        The metrics dict of interfaces.md (plus "first_collision_s" and "plan_events").
+        A RunOutcome; its metrics dict follows interfaces.md, plus "particles",
+        "infeasible_periods", "first_collision_predicted_s", "plan_events" and "phase_wall_s".
     """
     resolver = resolver or scenario.planner.resolver
     get_resolver(resolver)  # an unknown name is an InputError before anything runs
@@ -207,6 +231,8 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
                         log.event(t, f"collision predicted {a}-{b}", "WARN")
                         if log.first_collision_s is None:
                             log.first_collision_s = t
+                    if pairs_now - colliding_before:
+                        log.zone_snapshots.append((t, detection))
                     colliding_before = pairs_now
                     result = None
                     if avoidance and detection.has_collision:
@@ -259,7 +285,7 @@ def run(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance
                "phase_wall_s": {k: round(v, 4) for k, v in log.phase_s.items()}})
     if write:
         write_json_atomic(out / f"{stem}.json", metrics)
-    return metrics
+    return RunOutcome(metrics, tracks, log)
 
 
 def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter], by_id: dict,
