@@ -401,11 +401,14 @@ def _parse_uav(file: str, index: int, table: dict[str, Any], check_aircraft: boo
 
 def _check_airframe(r: _Reader, aircraft: str, v_min: float, v_max: float) -> None:
     """The airframe must exist, and the UAV's speed range must lie in its flight envelope."""
-    from testbed.sim.airframes import airframe_limits, airframe_exists, available_aircraft
+    from testbed.sim.airframes import airframe_exists, airframe_limits, available_aircraft, has_testbed_autopilot
 
     if not airframe_exists(aircraft):
         raise r.error("aircraft", f"no airframe {aircraft!r}; expected one of {', '.join(available_aircraft())} "
                                   "or a stock JSBSim model")
+    if not has_testbed_autopilot(aircraft):
+        raise r.error("aircraft", f"airframe {aircraft!r} has no testbed autopilot (ap/* set-points) and cannot "
+                                  f"follow waypoints; expected one of {', '.join(available_aircraft())}")
     limits = airframe_limits(aircraft)
     if limits is None:
         return

@@ -107,6 +107,8 @@ BAD_CASES = {
                          "uav[0].aircraft", "no airframe"),
     "speed the airframe cannot fly": (lambda s: s.replace("max_speed_mps = 30.0", "max_speed_mps = 90.0", 1),
                                       "uav[0].max_speed_mps", "cannot fly"),
+    "stock model without autopilot": (lambda s: s.replace('aircraft = "rascal110"', 'aircraft = "c172x"', 1),
+                                     "uav[0].aircraft", "no testbed autopilot"),
     "duplicate ids": (lambda s: s.replace('id = "B"', 'id = "A"'), "uav[1].id", "duplicate"),
     "bool for number": (lambda s: s.replace("duration_s = 30.0", "duration_s = true"), "duration_s", "number"),
 }

@@ -63,6 +63,25 @@ def airframe_exists(name: str) -> bool:
 
 
 @lru_cache(maxsize=None)
+def has_testbed_autopilot(name: str) -> bool:
+    """True when the airframe defines the testbed autopilot's set-points (ap/enable, ...).
+
+    Stock JSBSim models do not: they cannot follow the testbed's waypoint guidance. Loading a
+    model to find out takes tens of milliseconds; the answer is cached.
+    """
+    import jsbsim
+
+    fdm = jsbsim.FGFDMExec(str(jsbsim_root(name)))
+    fdm.set_debug_level(0)
+    try:
+        if not fdm.load_model(name):
+            return False
+        return bool(fdm.get_property_manager().hasNode("ap/enable"))
+    finally:
+        del fdm
+
+
+@lru_cache(maxsize=None)
 def airframe_limits(name: str) -> AirframeLimits | None:
     """The envelope from aircraft/<name>/limits.toml; None for stock models (not checked)."""
     path = aircraft_dir() / name / "limits.toml"
