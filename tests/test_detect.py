@@ -352,6 +352,23 @@ def check_zone_coverage(det, trs, mode, exact):
             assert any(a in z.vehicles and b in z.vehicles
                        and z.visit(a).k_first <= ka <= z.visit(a).k_last
                        and z.visit(b).k_first <= kb <= z.visit(b).k_last for z in det.zones)
+            # ... and inside the ranges of the pair (a, b) of exactly one zone
+            hits = [z for z in det.zones if (a, b) in z.pairs
+                    and z.pair_visits[z.pairs.index((a, b))][0].k_first <= ka <= z.pair_visits[z.pairs.index((a, b))][0].k_last
+                    and z.pair_visits[z.pairs.index((a, b))][1].k_first <= kb <= z.pair_visits[z.pairs.index((a, b))][1].k_last]
+            assert len(hits) == 1
+    # a pair is listed only where its cells conflict, and its ranges start and end on conflicts
+    for z in det.zones:
+        assert list(z.pairs) == sorted(z.pairs) and len(z.pairs) == len(z.pair_visits) >= 1
+        for (a, b), (va, vb) in zip(z.pairs, z.pair_visits):
+            assert a < b and va.vehicle == a and vb.vehicle == b
+            assert z.visit(a).k_first <= va.k_first <= va.k_last <= z.visit(a).k_last
+            assert z.visit(b).k_first <= vb.k_first <= vb.k_last <= z.visit(b).k_last
+            inside = {(ka, kb) for ka, kb in ref[(a, b)]
+                      if va.k_first <= ka <= va.k_last and vb.k_first <= kb <= vb.k_last}
+            assert inside
+            assert {k for k, _ in inside} >= {va.k_first, va.k_last}
+            assert {k for _, k in inside} >= {vb.k_first, vb.k_last}
         if exact:
             kas = {p[0] for p in pairs}
             kbs = {p[1] for p in pairs}
@@ -435,11 +452,15 @@ def test_separation_guarantee_on_random_turning_fleets(mode):
     linearly, as the detector assumes)."""
     rng = np.random.default_rng(5 if mode == "paper" else 6)
     checked = 0
+    unlinked_in_zone = 0  # pairs that share a merged zone without conflicting: never ordered
     for _ in range(12):
         trs = [wandering(f"V{i}", rng) for i in range(6)]
         det = detect(trs, CELL, SAFE, mode=mode)
         colliding = {frozenset((c.a, c.b)) for c in det.collisions}
         tf = np.linspace(0.0, 30.0, 3001)
+        for z in det.zones:
+            for a, b in itertools.combinations(z.vehicles, 2):
+                unlinked_in_zone += (a, b) not in z.pairs and frozenset((a, b)) not in colliding
         for a, b in itertools.combinations(trs, 2):
             if frozenset((a.vehicle, b.vehicle)) in colliding:
                 continue
@@ -451,3 +472,4 @@ def test_separation_guarantee_on_random_turning_fleets(mode):
             assert np.all(np.linalg.norm(pa - pb, axis=1) >= need - 1e-6)
             checked += 1
     assert checked > 50
+    assert unlinked_in_zone > 0

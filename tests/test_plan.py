@@ -88,8 +88,23 @@ def exact_order_violations(detection, states, res, margin_s, t_now=0.0):
         return profile_times(res.profiles[vid], st.s_m, np.maximum(s_pts, st.s_m), st.wind_along_mps)
     for zid, order in res.orders.items():
         z = zones[zid]
-        for a, b in zip(order[:-1], order[1:]):
-            va, vb = z.visit(a), z.visit(b)
+        # the detector's guarantee is pairwise: every directly conflicting pair, over its own
+        # ranges, the earlier of the order leaving before the later enters (all pairs and whole
+        # visits for a zone without pairs)
+        if z.pairs:
+            pv = z.pair_visits or tuple((z.visit(a), z.visit(b)) for a, b in z.pairs)
+        else:
+            pv = tuple((z.visits[i], z.visits[j]) for i in range(len(z.visits)) for j in range(i + 1, len(z.visits)))
+        pos = {v: i for i, v in enumerate(order)}
+        for p, q in pv:
+            if p.vehicle not in pos or q.vehicle not in pos:
+                continue
+            a, b = (p.vehicle, q.vehicle) if pos[p.vehicle] < pos[q.vehicle] else (q.vehicle, p.vehicle)
+            va, vb = (p, q) if a == p.vehicle else (q, p)
+            if states[a].cooperative and va.s_out <= states[a].s_m:
+                continue  # a has left its part of this pair's zone
+            if states[b].cooperative and vb.s_out <= states[b].s_m:
+                continue
             ta = times(a, [va.s_out])[0] + t_now if states[a].cooperative else va.t_out
             tb = times(b, [vb.s_in])[0] + t_now if states[b].cooperative else vb.t_in
             if ta + margin_s > tb + 1e-9:
@@ -515,3 +530,41 @@ def test_head_on_seen_through_a_short_horizon_stays_infeasible():
     prob = build_problem(det, st, 0.0, 1.0)
     assert any(p.open_exit for z in prob.zones for p in z.passages)
     assert lit.status == "ok"  # which is why "strict" is the default
+
+
+def intruder_across_parallel_lanes(v=25.0, spread_m=35.0):
+    """scenarios/noncoop_intruder.toml: A and B on parallel paths 150 m apart, a non-cooperative
+    intruder at 22 m/s crossing both. With 35 m spreads the intruder's two conflicts overlap, so
+    the detector merges them into one zone of three vehicles; A and B never conflict."""
+    specs = [
+        dict(id="A", start=(-600, 0), goal=(600, 0), v=v, v_ref=v, v_max=35.0),
+        dict(id="B", start=(-736, 150), goal=(600, 150), v=v, v_ref=v, v_max=35.0),
+        dict(id="INTRUDER", start=(0, -660), goal=(0, 900), v=22.0, v_min=22.0, v_max=22.0, coop=False),
+    ]
+    det, st = straight_encounter(specs, horizon_s=70.0, spread_m=spread_m)
+    return specs, det, st
+
+
+def test_only_directly_conflicting_pairs_are_ordered():
+    from dataclasses import replace
+
+    specs, det, st = intruder_across_parallel_lanes()
+    (z,) = det.zones
+    assert z.vehicles == ("A", "B", "INTRUDER")
+    assert z.pairs == (("A", "INTRUDER"), ("B", "INTRUDER"))
+    assert {(c.a, c.b) for c in det.collisions} == {("A", "INTRUDER"), ("B", "INTRUDER")}
+    res = plan(det, st, 0.0)
+    assert res.status == "ok", res.message
+    assert exact_order_violations(det, st, res, 1.0) == []
+    # the draft's reading (every vehicle of a merged zone passes it alone) has no answer here
+    merged = Detection(det.sequences, tuple(replace(zz, pairs=(), pair_visits=()) for zz in det.zones),
+                       det.collisions, det.roles)
+    assert plan(merged, st, 0.0).status == "infeasible"
+    # flying the plan: no collision is predicted any more, and the predicted means keep every
+    # pair apart by the spreads plus sigma_safe (the pairwise guarantee, in metres)
+    trajs = predict_with_profiles(specs, res.profiles, st, 0.0, horizon_s=70.0, spread_m=35.0)
+    det1 = detect(trajs, 10.0, 2, mode="paper", time_margin_s=1.0)
+    assert not det1.has_collision, det1.collisions
+    from testbed.plan.detect import min_distance_check
+    for pair, (d, _) in min_distance_check(trajs).items():
+        assert d >= 35.0 + 35.0 + 20.0, (pair, d)

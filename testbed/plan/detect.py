@@ -381,32 +381,41 @@ def detect(
     pz_rng = list(zip(zip(ka0.tolist(), ka1.tolist()), zip(kb0.tolist(), kb1.tolist())))
     groups = _merge(pz_veh, pz_rng)
 
+    def visit_of(v: int, k0: int, k1: int) -> ZoneVisit:
+        sq = seqs[v]
+        return ZoneVisit(ids[v], int(k0), int(k1), float(sq.t_in[k0]), float(sq.t_out[k1]),
+                         float(sq.s_in[k0]), float(sq.s_out[k1]))
+
     drafts = []
     for members, hull in groups:
-        visits = []
-        for v in sorted(hull):
-            k0, k1 = hull[v]
-            sq = seqs[v]
-            visits.append(ZoneVisit(ids[v], int(k0), int(k1), float(sq.t_in[k0]),
-                                    float(sq.t_out[k1]), float(sq.s_in[k0]), float(sq.s_out[k1])))
+        visits = [visit_of(v, *hull[v]) for v in sorted(hull)]
+        # each directly conflicting pair's own ranges: the hull of its pair zones in the group
+        prange: dict[tuple[int, int], list[int]] = {}
+        for i in members:
+            (va_, vb_), ((a0, a1), (b0, b1)) = pz_veh[i], pz_rng[i]
+            r = prange.setdefault((va_, vb_), [a0, a1, b0, b1])
+            r[0], r[1], r[2], r[3] = min(r[0], a0), max(r[1], a1), min(r[2], b0), max(r[3], b1)
+        pkeys = sorted(prange)  # vehicle numbers follow the sorted ids, so this sorts by ids
+        pairs = tuple((ids[va_], ids[vb_]) for va_, vb_ in pkeys)
+        pvis = tuple((visit_of(va_, prange[(va_, vb_)][0], prange[(va_, vb_)][1]),
+                      visit_of(vb_, prange[(va_, vb_)][2], prange[(va_, vb_)][3])) for va_, vb_ in pkeys)
         zcells = _unique_rows(np.concatenate([seqs[v].cells[hull[v][0]:hull[v][1] + 1]
                                               for v in sorted(hull)]))
         t_in = np.array([vi.t_in for vi in visits])
         drafts.append((float(t_in.min()), tuple(vi.vehicle for vi in visits), visits, zcells,
-                       float(t_in.mean()), float(t_in.std()), float(psig[members].max())))
+                       float(t_in.mean()), float(t_in.std()), float(psig[members].max()), pairs, pvis))
     drafts.sort(key=lambda d: (d[0], d[1]))
 
     zones, collisions = [], []
-    for zid, (_, _, visits, zcells, mu, sd, zsig) in enumerate(drafts):
+    for zid, (_, _, visits, zcells, mu, sd, zsig, pairs, pvis) in enumerate(drafts):
         hit_any = False
-        for i in range(len(visits)):
-            for j in range(i + 1, len(visits)):
-                p, q = visits[i], visits[j]
-                hit, t0, t1 = _overlap(p.t_in, p.t_out, q.t_in, q.t_out, time_margin_s)
-                if hit:
-                    hit_any = True
-                    collisions.append(Collision(zid, p.vehicle, q.vehicle, t0, t1))
-        zones.append(ConflictZone(zid, tuple(visits), zcells, mu, sd, zsig, hit_any))
+        # only the pairs whose cells conflict directly can collide (module docstring)
+        for p, q in pvis:
+            hit, t0, t1 = _overlap(p.t_in, p.t_out, q.t_in, q.t_out, time_margin_s)
+            if hit:
+                hit_any = True
+                collisions.append(Collision(zid, p.vehicle, q.vehicle, t0, t1))
+        zones.append(ConflictZone(zid, tuple(visits), zcells, mu, sd, zsig, hit_any, pairs, pvis))
 
     coop = {tr.vehicle: tr.cooperative for tr in trajs}
     direct = {c.a for c in collisions if coop[c.a]} | {c.b for c in collisions if coop[c.b]}

@@ -96,10 +96,7 @@ def verify(
         return out
     zones = {z.zone_id: z for z in problem.zones}
     for zid in sorted(orders):
-        z = zones[zid]
-        o = orders[zid]
-        for a, b in zip(o[:-1], o[1:]):
-            pa, pb = z.passage(a), z.passage(b)
+        for a, b, pa, pb in zones[zid].constraints(orders[zid]):
             if pa.open_exit:
                 out.append(f"zone {zid}: {a} leaves it beyond its prediction horizon and cannot pass before {b}")
                 continue
@@ -158,7 +155,7 @@ def resolve_paper(
     problem = build_problem(detection, states, t_now, margin_s, **problem_kw)
     if not problem.zones:
         return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "every collision is behind the vehicles", 0, "paper")
-    tree = search(problem, max_nodes=max_nodes, max_time_s=max_time_s, base="max")
+    tree = search(problem, max_nodes=max_nodes, max_time_s=max_time_s, base="max", best_effort=False)
     if not tree.feasible:
         return infeasible_result(problem, detection, states, current, tree.message, tree.nodes, "paper")
     tree_cost = schedule_cost(problem, tree.p)

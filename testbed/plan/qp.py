@@ -96,10 +96,7 @@ def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]):
     zones = {z.zone_id: z for z in problem.zones}
     rows = []
     for zid in sorted(orders):
-        z = zones[zid]
-        o = orders[zid]
-        for a, b in zip(o[:-1], o[1:]):
-            pa, pb = z.passage(a), z.passage(b)
+        for a, b, pa, pb in zones[zid].constraints(orders[zid]):
             if pa.cooperative or pb.cooperative:
                 rows.append((a, b, pa, pb))
     return rows

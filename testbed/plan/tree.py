@@ -47,6 +47,11 @@ from testbed.plan.types import Detection, VehicleState
 
 SEGMENTS_PER_INTERVAL = 8
 """Model segments between two consecutive breakpoints of a vehicle (see module docstring)."""
+MAX_SEGMENTS_PER_VEHICLE = 64
+"""When a vehicle has many breakpoints (one entry and one exit per directly conflicting pair of
+each zone), its intervals get fewer segments, so that it has about this many in all; the
+schedule's cost grows with the segment count (step A evaluates profiles knot by knot)."""
+MIN_SEGMENTS_PER_INTERVAL = 2
 TIME_PAD_S = 0.02
 """Extra margin (s) the tree and the QP keep above the requested one, for the difference between
 the planning model and the flown profile (kinematics.py); the verification uses the requested
@@ -106,17 +111,72 @@ class Passage:
 
 
 @dataclass(frozen=True)
+class Link:
+    """A pair of a zone's vehicles whose cells conflict directly (ConflictZone.pairs, a < b), with
+    each one's passage of its part of the zone for that pair (ConflictZone.pair_visits)."""
+
+    a: str
+    b: str
+    pa: Passage
+    pb: Passage
+
+
+@dataclass(frozen=True)
 class ZoneProblem:
+    """One zone of the problem.
+
+    Attributes:
+        passages: one per vehicle still ahead of the zone (its whole visit, the hull of its pairs'
+            ranges): used for estimated arrivals and the first order.
+        priority: T = mu - sigma (eq. 10). collision: the detector's flag.
+        links: the directly conflicting pairs among `passages`; only they are ordered (eq. 14
+            holds between the two vehicles of a link, over the link's own ranges).
+    """
+
     zone_id: int
     passages: tuple[Passage, ...]
     priority: float
     collision: bool
+    links: tuple[Link, ...] = ()
 
     def passage(self, vehicle: str) -> Passage:
         for p in self.passages:
             if p.vehicle == vehicle:
                 return p
         raise KeyError(vehicle)
+
+    def linked(self, a: str, b: str) -> bool:
+        """Whether vehicles a and b conflict directly in this zone."""
+        key = (a, b) if a < b else (b, a)
+        return key in self._link_map
+
+    @property
+    def _link_map(self) -> dict[tuple[str, str], Link]:
+        m = self.__dict__.get("_lm")
+        if m is None:
+            m = {(lk.a, lk.b): lk for lk in self.links}
+            object.__setattr__(self, "_lm", m)
+        return m
+
+    def constraints(self, order: tuple[str, ...]) -> list[tuple[str, str, Passage, Passage]]:
+        """The ordering constraints of eq. 14 that an arrival order imposes in this zone.
+
+        For every i < j with (order[i], order[j]) a link: (first, second, passage of the first,
+        passage of the second) over the link's ranges; the first must leave before the second
+        enters. Pairs that do not conflict directly are not constrained: the detector's guarantee
+        is pairwise (docs/detector.md), so the order among them does not matter.
+        """
+        lm = self._link_map
+        out = []
+        for i in range(len(order)):
+            for j in range(i + 1, len(order)):
+                x, y = order[i], order[j]
+                lk = lm.get((x, y)) or lm.get((y, x))
+                if lk is None:
+                    continue
+                px, py = (lk.pa, lk.pb) if lk.a == x else (lk.pb, lk.pa)
+                out.append((x, y, px, py))
+        return out
 
 
 @dataclass(frozen=True)
@@ -137,12 +197,16 @@ class Problem:
     zones: tuple[ZoneProblem, ...]
 
 
-def _knots(breaks: list[float], n_per: int) -> np.ndarray:
+def _knots(breaks: list[float], n_per: int, max_segments: int | None = None) -> np.ndarray:
+    """Knots: the unique breakpoints, each interval cut into n_per equal segments (fewer, but at
+    least MIN_SEGMENTS_PER_INTERVAL, when the intervals are many: at most max_segments in all)."""
     b = np.unique(np.asarray(breaks, dtype=float))
     keep = np.concatenate(([True], np.diff(b) > 1e-6))
     b = b[keep]
     if b.size == 1:
         return b
+    if max_segments is not None:
+        n_per = min(n_per, max(MIN_SEGMENTS_PER_INTERVAL, max_segments // (b.size - 1)))
     frac = np.arange(n_per) / n_per
     s = (b[:-1, None] + np.diff(b)[:, None] * frac[None, :]).ravel()
     return np.concatenate((s, b[-1:]))
@@ -183,9 +247,13 @@ def build_problem(
             "noncooperative" needs none).
     """
     visits: dict[str, list] = {}
+    pair_visits: dict[str, list] = {}
     for z in detection.zones:
         for v in z.visits:
             visits.setdefault(v.vehicle, []).append(v)
+        for pv in z.pair_visits:
+            for v in pv:
+                pair_visits.setdefault(v.vehicle, []).append(v)
     coop_ids = []
     is_coop: dict[str, bool] = {}
     for vid in sorted(visits):
@@ -209,10 +277,14 @@ def build_problem(
             for x in (v.s_in, v.s_out):
                 if x > s0:
                     breaks.append(min(float(x), st.path_m))
+        for v in pair_visits.get(vid, ()):
+            for x in (v.s_in, v.s_out):
+                if x > s0:
+                    breaks.append(min(float(x), st.path_m))
         seq = detection.sequences.get(vid)
         if seq is not None and len(seq.s_out):
             breaks.append(min(float(seq.s_out[-1]), st.path_m))
-        s = _knots(breaks, segments_per_interval)
+        s = _knots(breaks, segments_per_interval, MAX_SEGMENTS_PER_VEHICLE)
         if s.size < 2:
             continue
         w = float(st.wind_along_mps)
@@ -249,24 +321,40 @@ def build_problem(
         path_end = st.path_m if st is not None else math.inf
         return float(seq.s_out[-1]) < path_end - 1e-6
 
+    def passage_of(v) -> Passage | None:
+        """The passage of a visit, None when it is behind the vehicle."""
+        if is_coop[v.vehicle]:
+            m = models.get(v.vehicle)
+            if m is None or v.s_out <= m.s[0]:
+                return None
+            k_in = int(np.argmin(np.abs(m.s - max(v.s_in, m.s[0]))))
+            k_out = int(np.argmin(np.abs(m.s - min(v.s_out, m.s[-1]))))
+            return Passage(v.vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=open_exit(v))
+        if v.t_out <= t_now:
+            return None
+        return Passage(v.vehicle, False, t_in=float(v.t_in - t_now), t_out=float(v.t_out - t_now),
+                       open_exit=open_exit(v))
+
     zones = []
     for z in detection.zones:
-        ps = []
-        for v in z.visits:
-            if is_coop[v.vehicle]:
-                m = models.get(v.vehicle)
-                if m is None or v.s_out <= m.s[0]:
-                    continue
-                k_in = int(np.argmin(np.abs(m.s - max(v.s_in, m.s[0]))))
-                k_out = int(np.argmin(np.abs(m.s - min(v.s_out, m.s[-1]))))
-                ps.append(Passage(v.vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=open_exit(v)))
-            else:
-                if v.t_out <= t_now:
-                    continue
-                ps.append(Passage(v.vehicle, False, t_in=float(v.t_in - t_now), t_out=float(v.t_out - t_now),
-                                  open_exit=open_exit(v)))
-        if len(ps) >= 2:
-            zones.append(ZoneProblem(z.zone_id, tuple(ps), float(z.arrival_mean_s - z.arrival_std_s), bool(z.collision)))
+        ps = [p for p in (passage_of(v) for v in z.visits) if p is not None]
+        ahead = {p.vehicle for p in ps}
+        if z.pairs:
+            pvis = z.pair_visits if z.pair_visits else tuple((z.visit(a), z.visit(b)) for a, b in z.pairs)
+        else:  # a zone without pairs (built by hand): every pair conflicts, over the whole visits
+            vs = sorted(z.visits, key=lambda v: v.vehicle)
+            pvis = tuple((vs[i], vs[j]) for i in range(len(vs)) for j in range(i + 1, len(vs)))
+        links = []
+        for va, vb in pvis:
+            if va.vehicle not in ahead or vb.vehicle not in ahead:
+                continue
+            pa, pb = passage_of(va), passage_of(vb)
+            if pa is None or pb is None:  # one of them has left its part of this pair's zone
+                continue
+            links.append(Link(va.vehicle, vb.vehicle, pa, pb))
+        if len(ps) >= 2 and links:
+            zones.append(ZoneProblem(z.zone_id, tuple(ps), float(z.arrival_mean_s - z.arrival_std_s),
+                                     bool(z.collision), tuple(links)))
     return Problem(float(t_now), float(margin_s), float(margin_s) + TIME_PAD_S, models, tuple(zones))
 
 
@@ -432,16 +520,14 @@ def schedule(
     sch = {vid: _VehicleSchedule(m, reach(m), base_floor(m, base)) for vid, m in problem.vehicles.items()}
     margin = problem.plan_margin_s
     zones = {z.zone_id: z for z in problem.zones}
-    n_pairs = sum(len(o) - 1 for o in orders.values())
+    cons = {zid: zones[zid].constraints(o) for zid, o in orders.items()}
+    n_pairs = sum(len(c) for c in cons.values())
     sweeps = max_sweeps if max_sweeps is not None else 4 * (n_pairs + 2)
     first_fail: Failure | None = None
     for _ in range(sweeps):
         changed = False
         for zid in sorted(orders):
-            order = orders[zid]
-            z = zones[zid]
-            for a, b in zip(order[:-1], order[1:]):
-                pa, pb = z.passage(a), z.passage(b)
+            for a, b, pa, pb in cons[zid]:
                 if pa.open_exit:
                     first_fail = first_fail or Failure(zid, (a, b), f"{a} leaves the zone beyond its prediction horizon, so it cannot pass before {b}")
                     if not best_effort:
@@ -507,22 +593,29 @@ class TreeResult:
     message: str
 
 
-@dataclass(frozen=True)
-class _Bounds:
-    """Per vehicle and zone: earliest entry, latest possible entry, earliest exit, least occupancy (s)."""
+@dataclass
+class _ZoneRelax:
+    """What the relaxation of one zone needs (zone_bounds).
 
-    e_min: float
-    e_max: float
-    x_min: float
-    occ_min: float
+    T, S: per cooperative vehicle, (K+1,) arrival times at its knots under the fastest profile of
+    the base speed and under braking at once to v_min (the earliest and the latest possible
+    arrival at every knot). vlinks: per vehicle, (link index, other vehicle, own passage, other's
+    passage) for every link of the zone that it is part of.
+    """
+
+    coop: dict[str, bool]
+    T: dict[str, np.ndarray]
+    S: dict[str, np.ndarray]
+    vlinks: dict[str, list[tuple[int, str, Passage, Passage]]]
 
 
-def zone_bounds(problem: Problem, base: str = "max") -> dict[int, dict[str, _Bounds]]:
+def zone_bounds(problem: Problem, base: str = "max") -> dict[int, _ZoneRelax]:
     """Bounds used by the relaxation that prunes the tree (_ZoneOrders).
 
-    Cooperative vehicles: earliest entry and exit and the least occupancy come from the fastest
-    profile of the base speed (pointwise fastest, so its occupancy is the least), the latest entry
-    from braking at once to v_min. Non-cooperative vehicles: their fixed predicted times.
+    Cooperative vehicles: the fastest profile of the base speed is pointwise fastest, so its
+    arrival at a knot is the earliest possible and its time between two knots the least; braking
+    at once to v_min gives the latest possible arrival. Non-cooperative vehicles: their fixed
+    predicted times.
     """
     fast, slow = {}, {}
     for vid, m in problem.vehicles.items():
@@ -531,73 +624,135 @@ def zone_bounds(problem: Problem, base: str = "max") -> dict[int, dict[str, _Bou
         slow[vid] = _VehicleSchedule(m, r, np.full(m.K + 1, m.p_hi)).T
     out = {}
     for z in problem.zones:
-        b = {}
-        for p in z.passages:
-            if p.cooperative:
-                T, S = fast[p.vehicle], slow[p.vehicle]
-                b[p.vehicle] = _Bounds(float(T[p.k_in]), float(S[p.k_in]), float(T[p.k_out]), float(T[p.k_out] - T[p.k_in]))
-            else:
-                b[p.vehicle] = _Bounds(p.t_in, p.t_in, p.t_out, p.t_out - p.t_in)
-            if p.open_exit:  # its exit is beyond the horizon: nobody can follow it
-                b[p.vehicle] = _Bounds(b[p.vehicle].e_min, b[p.vehicle].e_max, math.inf, math.inf)
-        out[z.zone_id] = b
+        coop = {p.vehicle: p.cooperative for p in z.passages}
+        vl: dict[str, list] = {v: [] for v in coop}
+        for i, lk in enumerate(z.links):
+            vl[lk.a].append((i, lk.b, lk.pa, lk.pb))
+            vl[lk.b].append((i, lk.a, lk.pb, lk.pa))
+        out[z.zone_id] = _ZoneRelax(coop, {v: fast[v] for v in coop if coop[v]}, {v: slow[v] for v in coop if coop[v]}, vl)
     return out
 
 
-# The relaxation that prunes the tree (_ZoneOrders): in one zone, the k-th vehicle of an order
-# cannot enter before the (k-1)-th has left plus the margin, nor leave before its entry plus its
-# least occupancy (or its earliest exit); these lower bounds must stay below each vehicle's
-# latest possible entry (the fixed entry of a non-cooperative one). Adding vehicles or zones only
+# The relaxation that prunes the tree (_ZoneOrders), in one zone: a vehicle v placed after a
+# vehicle u it is linked to cannot enter the link's range before u has left it plus the margin
+# (u's exit bounded below as follows); that entry must not be later than v's latest possible
+# entry (the fixed entry of a non-cooperative one). A cooperative v that enters range L no earlier
+# than r_L is, at any later knot k, no earlier than r_L + T(k) - T(k_in of L) (T the fastest
+# profile: no profile covers the stretch faster), so its exit of each of its other ranges is
+# bounded below by its fastest exit plus the largest such delay. Adding vehicles or zones only
 # delays, so a prefix that fails here fails in every completion and every combination.
+_MEMO_CAP = 8
+"""Failed interface states remembered per set of placed vehicles (_ZoneOrders)."""
 
 
 class _ZoneOrders:
     """The orders of one zone that pass the relaxation, in lexicographic order of the first order
     (so the later vehicles are reordered first), generated lazily by a depth-first search.
 
-    The search carries the relaxed exit time of the prefix (the relaxation above) and prunes a prefix
-    when a remaining vehicle can no longer enter in time, or when the same set of vehicles has
-    already been placed with an earlier or equal exit and had no completion (the relaxation of a
-    completion depends on the prefix only through its set and its exit time). Non-cooperative
-    vehicles are placed in their predicted order.
+    Only the relative order of linked vehicles (pairs that conflict directly) constrains anything,
+    so two orders that differ by swapping adjacent unlinked vehicles are the same answer. Only one
+    order of each such class is generated: the lexicographically least in the rank of `first`
+    (a vehicle is not placed right after a run of vehicles it is not linked to if one of them
+    ranks after it; that word is not the least of its class: the Anisimov-Knuth normal form of a
+    trace). For a zone where every pair is linked nothing is skipped.
+
+    With pruning, the search carries the relaxed exit times of the placed vehicles' ranges that
+    link to unplaced ones (the relaxation above) and prunes a prefix when a remaining vehicle can no
+    longer enter in time, or when the same set of vehicles has already been placed with earlier or
+    equal such exits and had no completion passing the relaxation (a completion's relaxation
+    depends on the prefix only through that set and those exits; a subtree in which a class
+    representative was skipped is never remembered as failed).
     """
 
-    def __init__(self, z: ZoneProblem, first: tuple[str, ...], bounds: dict[str, _Bounds], margin: float, prune: bool = True):
+    def __init__(self, z: ZoneProblem, first: tuple[str, ...], relax: _ZoneRelax, margin: float, prune: bool = True):
         self.items: list[tuple[str, ...]] = []
         self._prune = prune
         self.done = False
-        self._b = bounds
+        self._r = relax
         self._m = margin
-        self._coop = {p.vehicle: p.cooperative for p in z.passages}
-        self._failed: dict[frozenset, float] = {}
-        self._gen = self._dfs(tuple(first), (), -np.inf)
+        self._z = z
+        self._rank = {v: i for i, v in enumerate(first)}
+        self._failed: dict[frozenset, list[tuple[float, ...]]] = {}
+        self._gen = self._dfs(tuple(first), (), {})
 
-    def _dfs(self, rest, prefix, exit_prev):
+    def _entry(self, v: str, pv: Passage, req: float) -> float | None:
+        """v's earliest entry of range pv when it must be at least req; None when impossible."""
+        if not self._r.coop[v]:
+            return pv.t_in if pv.t_in >= req - 1e-9 else None
+        e = max(float(self._r.T[v][pv.k_in]), req)
+        return e if e <= float(self._r.S[v][pv.k_in]) + 1e-9 else None
+
+    def _place(self, v: str, placed, X: dict) -> dict | None:
+        """X extended with v's relaxed exits of its links to unplaced vehicles; None if v cannot enter."""
+        r, m = self._r, self._m
+        delays = []
+        for li, u, pv, pu in r.vlinks[v]:
+            if u in placed:
+                e = self._entry(v, pv, X[(u, li)] + m)
+                if e is None:
+                    return None
+                if r.coop[v]:
+                    delays.append((pv.k_in, e - float(r.T[v][pv.k_in])))
+        X2 = dict(X)
+        for li, u, pv, pu in r.vlinks[v]:
+            if u in placed:
+                continue
+            if pv.open_exit:
+                X2[(v, li)] = math.inf
+            elif not r.coop[v]:
+                X2[(v, li)] = pv.t_out
+            else:
+                d = max((dl for k, dl in delays if k <= pv.k_out), default=0.0)
+                X2[(v, li)] = float(r.T[v][pv.k_out]) + max(d, 0.0)
+        return X2
+
+    def _state(self, placed, X: dict) -> tuple[float, ...]:
+        r = self._r
+        return tuple(X[(u, li)] for u in sorted(placed) for li, w, _, _ in r.vlinks[u] if w not in placed)
+
+    def _dfs(self, rest, prefix, X):
+        """Yield the orders completing prefix; return True when the subtree is not a proven failure."""
         if not rest:
             yield prefix
-            return
-        b, m, coop = self._b, self._m, self._coop
-        key = frozenset(prefix)
+            return True
+        placed = frozenset(prefix)
+        state = None
         if self._prune:
-            if exit_prev >= self._failed.get(key, np.inf):
-                return
+            state = self._state(placed, X)
+            for old in self._failed.get(placed, ()):
+                if all(a <= b for a, b in zip(old, state)):
+                    return False
             for v in rest:
-                if max(b[v].e_min, exit_prev + m) > b[v].e_max + 1e-9:
-                    self._failed[key] = min(self._failed.get(key, np.inf), exit_prev)
-                    return
-        found = False
-        nc_next = min((b[v].e_min for v in rest if not coop[v]), default=np.inf)
+                for li, u, pv, pu in self._r.vlinks[v]:
+                    if u in placed and self._entry(v, pv, X[(u, li)] + self._m) is None:
+                        self._remember(placed, state)
+                        return False
+        alive = False
+        rank, z = self._rank, self._z
         for i, v in enumerate(rest):
-            bv = b[v]
-            if not coop[v] and bv.e_min > nc_next:
+            skip = False
+            for w in reversed(prefix):
+                if z.linked(v, w):
+                    break
+                if rank[w] > rank[v]:
+                    skip = True
+                    break
+            if skip:  # not the representative of its class; the subtree is not a proven failure
+                alive = True
                 continue
-            entry = max(bv.e_min, exit_prev + m)
-            ex = bv.x_min if not coop[v] else max(bv.x_min, entry + bv.occ_min)
-            for order in self._dfs(rest[:i] + rest[i + 1 :], prefix + (v,), ex):
-                found = True
-                yield order
-        if not found and self._prune:
-            self._failed[key] = min(self._failed.get(key, np.inf), exit_prev)
+            X2 = self._place(v, placed, X) if self._prune else X
+            if X2 is None:
+                continue
+            sub = yield from self._dfs(rest[:i] + rest[i + 1 :], prefix + (v,), X2)
+            alive = alive or sub
+        if not alive and self._prune:
+            self._remember(placed, state)
+        return alive
+
+    def _remember(self, placed, state) -> None:
+        lst = self._failed.setdefault(placed, [])
+        if len(lst) < _MEMO_CAP:
+            lst.append(state)
 
     def get(self, i: int) -> tuple[str, ...] | None:
         while len(self.items) <= i and not self.done:
@@ -608,7 +763,8 @@ class _ZoneOrders:
         return self.items[i] if i < len(self.items) else None
 
 
-def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, base: str = "max", prune: bool = True) -> TreeResult:
+def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, base: str = "max", prune: bool = True,
+           best_effort: bool = True) -> TreeResult:
     """Explore combinations of arrival orders (see module docstring) until one is feasible.
 
     Each zone's orders are enumerated by a depth-first search over order prefixes, pruned by a
@@ -622,6 +778,8 @@ def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, bas
         max_time_s: wall-time budget (s).
         base: 'max' (the draft) or 'nominal'.
         prune: use the relaxation (False: every order is a node; for tests and comparisons).
+        best_effort: on failure, TreeResult.p is the best-effort schedule of the first
+            combination; False leaves it empty (the planner builds its own fallback).
     """
     t0 = time.perf_counter()
     arrivals = estimated_arrivals(problem, base)
@@ -636,13 +794,13 @@ def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, bas
     for z, lst in zip(digits, lists):
         if lst.get(0) is None:
             f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages), "no order of this zone fits the speed limits (relaxation)")
-            return _infeasible(problem, first, base, 0, f, False)
+            return _infeasible(problem, first, base, 0, f, False, best_effort)
     index = [0] * len(digits)
     nodes = 0
     last_fail: Failure | None = None
     while True:
         if nodes >= max_nodes or time.perf_counter() - t0 > max_time_s:
-            return _infeasible(problem, first, base, nodes, last_fail, True)
+            return _infeasible(problem, first, base, nodes, last_fail, True, best_effort)
         orders = {z.zone_id: lst.get(i) for z, lst, i in zip(digits, lists, index)}
         nodes += 1
         sc = schedule(problem, orders, base)
@@ -658,11 +816,11 @@ def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, bas
             index[k] = 0
             k += 1
         if k == len(digits):
-            return _infeasible(problem, first, base, nodes, last_fail, False)
+            return _infeasible(problem, first, base, nodes, last_fail, False, best_effort)
 
 
-def _infeasible(problem, first, base, nodes, last_fail, exhausted) -> TreeResult:
-    fb = schedule(problem, first, base, best_effort=True)
+def _infeasible(problem, first, base, nodes, last_fail, exhausted, best_effort=True) -> TreeResult:
+    fb = schedule(problem, first, base, best_effort=True) if best_effort or last_fail is None else Schedule({}, None)
     f = last_fail or fb.failure or Failure(-1, (), "no allowed order")
     why = "search budget exhausted" if exhausted else "every arrival order fails"
     msg = f"infeasible ({why}, {nodes} node(s)): zone {f.zone_id}, vehicles {', '.join(f.vehicles)}: {f.reason}"

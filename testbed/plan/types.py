@@ -94,7 +94,14 @@ class ConflictZone:
         arrival_mean_s, arrival_std_s: mean and standard deviation of the vehicles' predicted
             arrival (entry) times: mu_i and sigma_i of the draft's eq. 10.
         sigma_req_cells: the required separation used for this zone (cells).
-        collision: True when two vehicles' occupancy times of the zone overlap.
+        collision: True when two vehicles' occupancy times of the zone overlap (with `pairs`:
+            two vehicles of a pair, over their `pair_visits`).
+        pairs: the pairs of vehicle ids (a < b, sorted) whose cells conflict directly inside this
+            zone. Empty (the default, for zones built by hand): every pair of the zone counts as
+            conflicting, each with its whole visit.
+        pair_visits: aligned with `pairs`: (visit of a, visit of b), each vehicle's part of the
+            zone that holds its conflicts with the other (a sub-range of its entry in `visits`).
+            Empty: the entries of `visits` are used.
     """
 
     zone_id: int
@@ -104,6 +111,8 @@ class ConflictZone:
     arrival_std_s: float
     sigma_req_cells: float
     collision: bool
+    pairs: tuple[tuple[str, str], ...] = ()
+    pair_visits: tuple[tuple[ZoneVisit, ZoneVisit], ...] = ()
 
     @property
     def vehicles(self) -> tuple[str, ...]:
