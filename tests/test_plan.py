@@ -568,3 +568,32 @@ def test_only_directly_conflicting_pairs_are_ordered():
     from testbed.plan.detect import min_distance_check
     for pair, (d, _) in min_distance_check(trajs).items():
         assert d >= 35.0 + 35.0 + 20.0, (pair, d)
+
+
+def test_a_plan_that_still_verifies_is_kept_unchanged():
+    det, st = table1()
+    res = plan(det, st, 3.0)
+    assert res.status == "ok" and "kept" not in res.message
+    # the same problem again, the plan being flown: it verifies, so it comes back unchanged
+    again = plan(det, st, 3.0, current=res.profiles)
+    assert again.status == "ok" and "kept unchanged" in again.message, again.message
+    assert all(again.profiles[v] is res.profiles[v] for v in res.profiles)
+    assert again.orders == res.orders
+    assert exact_order_violations(det, st, again, 1.0) == []
+    # flown from a speed 1 m/s off the plan, the join to the plan is what is checked
+    st_off = {v: VehicleState(s.vehicle, s.s_m, s.v_mps + 0.5, s.v_min, s.v_max, s.a_max, s.v_ref, s.path_m,
+                              s.cooperative, s.wind_along_mps) for v, s in st.items()}
+    off = plan(det, st_off, 3.0, current=res.profiles)
+    assert off.status == "ok" and "kept unchanged" in off.message, off.message
+    from testbed.plan.planner import joined_profile, verify
+    prob = build_problem(det, st_off, 3.0, 1.0)
+    joined = {v: joined_profile(res.profiles[v], st_off[v].s_m, st_off[v].v_mps, st_off[v].a_max,
+                                st_off[v].wind_along_mps) for v in prob.vehicles}
+    assert all(abs(float(joined[v].speed_at(st_off[v].s_m)) - st_off[v].v_mps) < 1e-9 for v in joined)
+    assert verify(prob, joined, off.orders, st_off) == []
+    assert verify(prob, res.profiles, off.orders, st_off) != []  # unjoined, it starts 0.5 m/s off
+    # a plan that no longer resolves the collision (the nominal speeds) is replaced
+    nominal = {v: SpeedProfile.constant(15.0) for v in res.profiles}
+    new = plan(det, st, 3.0, current=nominal)
+    assert new.status == "ok" and "kept" not in new.message
+    assert plan(det, st, 3.0, current=res.profiles, keep=False).message == res.message

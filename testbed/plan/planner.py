@@ -30,6 +30,8 @@ profiles of the chosen orders) is returned if it passes, and "infeasible" if not
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from testbed.plan.kinematics import check_limits, model_to_profile, profile_times
@@ -110,6 +112,91 @@ def verify(
     return out
 
 
+def joined_profile(profile: SpeedProfile, s0: float, v_now: float, a_max: float, wind_along_mps: float = 0.0) -> SpeedProfile:
+    """The profile as flown from the current speed: a linear ramp (speed linear in s) from v_now at
+    s0 to the profile's speed at s0 + d, then the profile itself.
+
+    d is the shortest join with a peak acceleration g |dv/ds| <= 0.999 a_max (a few fixed-point
+    steps; whatever they give is checked by `verify` like any answer). When v_now already equals
+    the profile's speed at s0, the profile is returned unchanged.
+    """
+    v0 = float(profile.speed_at(s0))
+    if abs(v0 - v_now) <= 1e-9:
+        return profile
+    d = 0.0
+    for _ in range(30):
+        vt = float(profile.speed_at(s0 + d))
+        need = (max(v_now, vt) + wind_along_mps) * abs(vt - v_now) / (0.999 * a_max)
+        if need <= d * (1.0 + 1e-9):
+            break
+        d = need
+    d = max(d, 1e-3)
+    vt = float(profile.speed_at(s0 + d))
+    later = profile.s_m > s0 + d
+    return SpeedProfile(np.concatenate(([s0, s0 + d], profile.s_m[later])),
+                        np.concatenate(([v_now, vt], profile.v_mps[later])))
+
+
+def orders_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile]) -> dict[int, tuple[str, ...]] | None:
+    """The arrival order per zone that the given profiles fly, or None when they fly none.
+
+    For every link (directly conflicting pair) of every zone, the vehicle whose exact exit time
+    plus margin is not after the other's entry passes first; a link that neither way round keeps
+    the margin, or a cycle of such precedences, means the profiles fly no order. Each zone's order
+    is a topological order of the precedences (ties by entry time, then id).
+    """
+    exact = {vid: profile_times(profiles[vid], float(m.s[0]), m.s, m.wind) for vid, m in problem.vehicles.items()}
+
+    def t_in(p):
+        return float(exact[p.vehicle][p.k_in]) if p.cooperative else p.t_in
+
+    def t_out(p):
+        return math.inf if p.open_exit else (float(exact[p.vehicle][p.k_out]) if p.cooperative else p.t_out)
+
+    out = {}
+    for z in problem.zones:
+        before: dict[str, set[str]] = {p.vehicle: set() for p in z.passages}
+        for lk in z.links:
+            if t_out(lk.pa) + problem.margin_s <= t_in(lk.pb) + 1e-9:
+                before[lk.b].add(lk.a)
+            elif t_out(lk.pb) + problem.margin_s <= t_in(lk.pa) + 1e-9:
+                before[lk.a].add(lk.b)
+            else:
+                return None
+        entry = {p.vehicle: t_in(p) for p in z.passages}
+        order: list[str] = []
+        left = set(before)
+        while left:
+            ready = sorted((v for v in left if not (before[v] & left)), key=lambda v: (entry[v], v))
+            if not ready:
+                return None
+            order.append(ready[0])
+            left.remove(ready[0])
+        out[z.zone_id] = tuple(order)
+    return out
+
+
+def keep_current(problem: Problem, states: dict[str, VehicleState], current: dict[str, SpeedProfile] | None):
+    """The plan being flown, if it still resolves the new problem: (orders, message) or None.
+
+    Every planned vehicle must have a current profile; each is joined to its current speed
+    (`joined_profile`) and the joined profiles must pass `verify` (limits, start at the current
+    speed, every ordering constraint with the margin) under the order they fly. The profiles
+    returned are then the current ones, unchanged: the join is what the autopilot's speed loop
+    does anyway, and it is the join that was checked.
+    """
+    if not current or any(vid not in current for vid in problem.vehicles):
+        return None
+    joined = {vid: joined_profile(current[vid], float(m.s[0]), m.v_now, states[vid].a_max, m.wind)
+              for vid, m in problem.vehicles.items()}
+    orders = orders_from_profiles(problem, joined)
+    if orders is None:
+        return None
+    if verify(problem, joined, orders, states):
+        return None
+    return orders
+
+
 def fallback(problem: Problem, detection: Detection, states, current=None) -> tuple[dict[str, SpeedProfile], dict[int, tuple[str, ...]]]:
     """The documented fallback of an infeasible answer (module docstring).
 
@@ -143,18 +230,26 @@ def resolve_paper(
     current: dict[str, SpeedProfile] | None = None,
     qp_solver: QPSolver | None = None,
     stay_model: str = "exact",
+    keep: bool = True,
     **problem_kw,
 ) -> PlanResult:
     """The draft's method: tree over arrival orders (step A), then the stay-time QP (step B).
 
     stay_model: the QP's stay-time model, "exact" (default) or "chord_tangent" (the draft's
     literal linearisation; see qp.py).
+    keep: when the profiles in `current` still pass `verify` on the new problem (`keep_current`),
+    return them unchanged with status "ok" (cost NaN, 0 nodes) instead of planning anew.
     """
     if not detection.has_collision:
         return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "no collision", 0, "paper")
     problem = build_problem(detection, states, t_now, margin_s, **problem_kw)
     if not problem.zones:
         return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "every collision is behind the vehicles", 0, "paper")
+    if keep:
+        kept = keep_current(problem, states, current)
+        if kept is not None:
+            return PlanResult("ok", nominal_profiles(states, current), kept, float("nan"),
+                              "the plan being flown still resolves every zone (verified); kept unchanged", 0, "paper")
     tree = search(problem, max_nodes=max_nodes, max_time_s=max_time_s, base="max", best_effort=False)
     if not tree.feasible:
         return infeasible_result(problem, detection, states, current, tree.message, tree.nodes, "paper")
