@@ -597,3 +597,82 @@ def test_a_plan_that_still_verifies_is_kept_unchanged():
     new = plan(det, st, 3.0, current=nominal)
     assert new.status == "ok" and "kept" not in new.message
     assert plan(det, st, 3.0, current=res.profiles, keep=False).message == res.message
+
+
+def test_fallback_yields_to_an_obstacle_it_cannot_beat():
+    # A reaches the zone first even at 20 m/s, but cannot leave it before N enters (20 s), not
+    # even at 30 m/s, nor wait until N has left (40 s): infeasible. Racing N would be the worst
+    # best effort; the fallback puts A behind N and slows it down as much as it can.
+    z = hand_zone(0, [("A", 450, 550, 22.5, 27.5), ("N", 100, 900, 20.0, 40.0)])
+    det = hand_detection([z])
+    st = {
+        "A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
+        "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
+    }
+    res = plan(det, st, 0.0)
+    assert res.status == "infeasible"
+    assert res.orders[0] == ("N", "A")
+    assert float(res.profiles["A"].speed_at(450.0)) == pytest.approx(15.0, abs=1e-6)
+    assert check_limits(res.profiles["A"], 0.0, 1000.0, 15.0, 30.0, 2.0, v_now=20.0) == []
+
+
+def test_zones_without_any_order_leave_the_others_resolved():
+    # zone 1 (A and an obstacle occupying it from 5 s to 120 s) has no order at all; zone 0 (A and
+    # B crossing) does: the answer is "infeasible", with profiles that resolve zone 0
+    za = hand_zone(0, [("A", 450, 550, 22.5, 27.5), ("B", 450, 550, 22.5, 27.5)])
+    zn = hand_zone(1, [("A", 800, 900, 40.0, 45.0), ("N", 100, 900, 5.0, 120.0)])
+    det = hand_detection([za, zn])
+    st = {vid: VehicleState(vid, 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0) for vid in "AB"}
+    st["N"] = VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False)
+    res = plan(det, st, 0.0)
+    assert res.status == "infeasible"
+    assert "zone(s) 1 cannot be ordered" in res.message, res.message
+    assert set(res.orders) == {0}
+    assert exact_order_violations(det, st, res, 1.0) == []
+    # without it, the fallback: zone 0 is not resolved
+    fb = plan(det, st, 0.0, partial=False)
+    assert fb.status == "infeasible" and "cannot be ordered" not in fb.message
+    from dataclasses import replace
+    assert exact_order_violations(det, st, replace(fb, orders={0: fb.orders[0]}), 1.0) != []
+
+
+def test_extended_trajectory_follows_the_path_to_its_end():
+    from testbed.guidance import path_geometry
+    from testbed.plan.detect import extend_trajectory
+
+    geom = path_geometry(np.array([[0.0, 0.0, 100.0], [600.0, 0.0, 100.0], [600.0, 400.0, 100.0]]))
+    t = np.arange(0.0, 10.0 + 1e-9, 1.0)
+    s = 20.0 * t
+    tr = Trajectory("A", t, geom.point_at(s), s, 5.0 + t, 15.0, 30.0)
+    ex = extend_trajectory(tr, geom.point_at, geom.length_m)
+    assert np.array_equal(ex.t[: t.size], t) and np.array_equal(ex.pos[: t.size], tr.pos)
+    assert ex.s[-1] == pytest.approx(1000.0) and ex.t[-1] == pytest.approx(10.0 + 800.0 / 20.0)
+    assert np.allclose(np.diff(ex.s[t.size - 1:]), 20.0 * np.diff(ex.t[t.size - 1:]))
+    assert np.allclose(ex.pos[t.size:], geom.point_at(ex.s[t.size:]))  # on the path, round the corner
+    assert np.all(ex.spread_m[t.size:] == 15.0)
+    short = extend_trajectory(tr, geom.point_at, geom.length_m, max_extra_s=5.0)
+    assert short.t[-1] == pytest.approx(15.0) and short.s[-1] == pytest.approx(300.0)
+    assert extend_trajectory(ex, geom.point_at, geom.length_m) is ex
+
+
+def test_head_on_extended_along_the_paths_has_no_open_exit():
+    # the short-horizon head-on again, continued along the known paths: the zone has a known exit
+    # for both, and it is infeasible because no order fits, not because of the horizon
+    from testbed.guidance import path_geometry
+    from testbed.plan.detect import extend_trajectory
+
+    specs = [dict(id="A", start=(-600, 0), goal=(600, 0), v=20.0), dict(id="B", start=(600, 0), goal=(-600, 0), v=20.0)]
+    det, st = straight_encounter(specs, horizon_s=35.0)
+    trajs = []
+    for sp in specs:
+        geom = path_geometry(np.array([[*sp["start"], 100.0], [*sp["goal"], 100.0]]))
+        seq = det.sequences[sp["id"]]
+        t = np.arange(0.0, 35.0 + 1e-9, 1.0)
+        s = 20.0 * t
+        tr = Trajectory(sp["id"], t, geom.point_at(s), s, np.full(t.size, 10.0), 15.0, 40.0)
+        trajs.append(extend_trajectory(tr, geom.point_at, geom.length_m))
+    det_x = detect(trajs, 10.0, 2, mode="paper", time_margin_s=1.0)
+    prob = build_problem(det_x, st, 0.0, 1.0)
+    assert prob.zones and not any(p.open_exit for z in prob.zones for p in z.passages)
+    res = plan(det_x, st, 0.0)
+    assert res.status == "infeasible" and "relaxation" in res.message

@@ -38,7 +38,7 @@ both stay within their predicted spreads.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -427,6 +427,76 @@ def detect(
                 if roles[v] == "free":
                     roles[v] = "indirect"
     return Detection(sequences, tuple(zones), tuple(collisions), roles)
+
+
+def extend_trajectory(
+    traj: Trajectory,
+    path_points: Callable[[np.ndarray], np.ndarray],
+    path_m: float,
+    sample_s: float | None = None,
+    max_extra_s: float | None = None,
+) -> Trajectory:
+    """The trajectory continued beyond its horizon along the vehicle's known path, to the path's end.
+
+    Paths are fixed and known in full, so only the times beyond the horizon are unknown. The
+    continuation flies the rest of the path at the last predicted along-path ground speed
+    (s[-1] - s[-2]) / (t[-1] - t[-2]) with the last spread, sampled every `sample_s` (default:
+    the last sample interval), the last sample exactly at the path's end. The first added segment
+    goes from the last predicted mean to the path itself. With it, a zone that the horizon would
+    cut has a known exit, so the planner's strict rule (a vehicle whose exit lies beyond the
+    horizon may only pass last, tree.build_problem) is left for trajectories that are truly
+    unknown beyond their horizon.
+
+    What this assumes: beyond the horizon, the vehicle keeps its last predicted speed and stays
+    within its last predicted spread. The detector's guarantee (docs/detector.md) holds beyond
+    the horizon only under that assumption; the next periods' predictions replace the
+    continuation as the horizon moves on.
+
+    Args:
+        traj: the predicted trajectory (T >= 2 samples, s non-decreasing, m).
+        path_points: maps along-path distances (n,) m to ENU points (n, 3) m on the path
+            (e.g. `testbed.guidance.PathGeometry.point_at`).
+        path_m: the path's total length (m).
+        sample_s: time between added samples (s), > 0.
+        max_extra_s: continue at most this long beyond the horizon (s); None: to the path's end.
+
+    Returns:
+        A new Trajectory (same vehicle, limits and cooperative flag); `traj` itself when it
+        already reaches the path's end, has fewer than two samples or no forward speed.
+    """
+    t, s = np.asarray(traj.t, dtype=float), np.asarray(traj.s, dtype=float)
+    if t.size < 2 or s[-1] >= path_m - 1e-6:
+        return traj
+    dt_last = float(t[-1] - t[-2])
+    g = float(s[-1] - s[-2]) / dt_last if dt_last > 0 else 0.0
+    if not g > 0.0:
+        return traj
+    step = float(sample_s) if sample_s is not None else dt_last
+    if not step > 0.0:
+        raise ValueError(f"sample_s must be > 0, got {sample_s}")
+    t_end = (path_m - float(s[-1])) / g
+    if max_extra_s is not None:
+        t_end = min(t_end, float(max_extra_s))
+    if not t_end > 0.0:
+        return traj
+    dts = np.arange(1, int(np.ceil(t_end / step - 1e-9)) + 1) * step
+    dts[-1] = min(dts[-1], t_end)
+    if dts.size > 1 and dts[-1] - dts[-2] <= 1e-9:
+        dts = dts[:-1]
+        dts[-1] = t_end
+    s_new = np.minimum(float(s[-1]) + g * dts, path_m)
+    pos_new = np.asarray(path_points(s_new), dtype=float).reshape(s_new.size, 3)
+    spread = np.asarray(traj.spread_m, dtype=float)
+    return Trajectory(
+        traj.vehicle,
+        np.concatenate((t, t[-1] + dts)),
+        np.concatenate((np.asarray(traj.pos, dtype=float), pos_new)),
+        np.concatenate((s, s_new)),
+        np.concatenate((spread, np.full(s_new.size, float(spread[-1])))),
+        traj.v_min,
+        traj.v_max,
+        traj.cooperative,
+    )
 
 
 def min_distance(a: Trajectory, b: Trajectory) -> tuple[float, float]:

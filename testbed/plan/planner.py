@@ -38,6 +38,9 @@ from testbed.plan.kinematics import check_limits, model_to_profile, profile_time
 from testbed.plan.qp import QPSolver, solve_qp
 from testbed.plan.tree import (
     Problem,
+    _VehicleSchedule,
+    base_floor,
+    reach,
     build_problem,
     estimated_arrivals,
     first_orders,
@@ -207,9 +210,34 @@ def fallback(problem: Problem, detection: Detection, states, current=None) -> tu
     """
     direct = {c.a for c in detection.collisions} | {c.b for c in detection.collisions}
     floors = floors_from_profiles(problem, current or {}, fast=direct)
-    orders = first_orders(problem, estimated_arrivals(problem, floors))
+    orders = _yield_to_obstacles(problem, first_orders(problem, estimated_arrivals(problem, floors)))
     sc = schedule(problem, orders, base=floors, best_effort=True)
     return profiles_from_model(problem, sc.p, states, current), orders
+
+
+def _yield_to_obstacles(problem: Problem, orders: dict[int, tuple[str, ...]]) -> dict[int, tuple[str, ...]]:
+    """The fallback's orders, with every cooperative vehicle that cannot clear a linked
+    non-cooperative one even at its fastest (exit + margin after the obstacle's entry) moved to
+    just behind it: racing an obstacle it cannot beat is the worst best effort, yielding to it
+    (slowing down as much as the limits allow) leaves the most room."""
+    fast = {vid: _VehicleSchedule(m, reach(m), base_floor(m, "max")).T for vid, m in problem.vehicles.items()}
+    out = dict(orders)
+    for z in problem.zones:
+        o = list(out[z.zone_id])
+        for _ in range(len(o) * len(o)):
+            moved = False
+            for a, b, pa, pb in z.constraints(tuple(o)):
+                if pa.cooperative and not pb.cooperative:
+                    ex = math.inf if pa.open_exit else float(fast[a][pa.k_out])
+                    if ex + problem.plan_margin_s > pb.t_in + 1e-9:
+                        o.remove(a)
+                        o.insert(o.index(b) + 1, a)
+                        moved = True
+                        break
+            if not moved:
+                break
+        out[z.zone_id] = tuple(o)
+    return out
 
 
 def infeasible_result(problem, detection, states, current, message, nodes, resolver) -> PlanResult:
@@ -231,6 +259,7 @@ def resolve_paper(
     qp_solver: QPSolver | None = None,
     stay_model: str = "exact",
     keep: bool = True,
+    partial: bool = True,
     **problem_kw,
 ) -> PlanResult:
     """The draft's method: tree over arrival orders (step A), then the stay-time QP (step B).
@@ -239,6 +268,8 @@ def resolve_paper(
     literal linearisation; see qp.py).
     keep: when the profiles in `current` still pass `verify` on the new problem (`keep_current`),
     return them unchanged with status "ok" (cost NaN, 0 nodes) instead of planning anew.
+    partial: when some zones have no order of their own, answer "infeasible" with profiles that
+    resolve (verified) all the other zones (`_resolve_partial`), rather than the fallback.
     """
     if not detection.has_collision:
         return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "no collision", 0, "paper")
@@ -252,7 +283,21 @@ def resolve_paper(
                               "the plan being flown still resolves every zone (verified); kept unchanged", 0, "paper")
     tree = search(problem, max_nodes=max_nodes, max_time_s=max_time_s, base="max", best_effort=False)
     if not tree.feasible:
+        if partial and tree.unorderable and len(tree.unorderable) < len(problem.zones):
+            part = _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_nodes, max_time_s)
+            if part is not None:
+                return part
         return infeasible_result(problem, detection, states, current, tree.message, tree.nodes, "paper")
+    found = _qp_and_verify(problem, tree, states, current, qp_solver, stay_model)
+    if isinstance(found, str):
+        return infeasible_result(problem, detection, states, current, found, tree.nodes, "paper")
+    profiles, cost, msg = found
+    return PlanResult("ok", profiles, dict(tree.orders), float(cost), msg, tree.nodes, "paper")
+
+
+def _qp_and_verify(problem, tree, states, current, qp_solver, stay_model):
+    """Step B on a feasible tree answer, then the exact check: (profiles, cost, message) of the
+    first candidate (QP, then the tree's schedule) that verifies, or the failure message."""
     tree_cost = schedule_cost(problem, tree.p)
     qres = solve_qp(problem, tree.orders, tree.p, qp_solver, stay_model)
     candidates = []
@@ -269,11 +314,34 @@ def resolve_paper(
         if not bad:
             why = "".join(f"{f} failed verification; " for f in failures)
             msg = f"{note}{why}resolved by the {name} profile after {tree.nodes} tree node(s), J = {cost:.4g} s^2"
-            return PlanResult("ok", profiles, dict(tree.orders), float(cost), msg, tree.nodes, "paper")
+            return profiles, cost, msg
         failures.append(f"{name} ({bad[0]})")
-    return infeasible_result(
-        problem, detection, states, current, "verification failed: " + "; ".join(failures), tree.nodes, "paper"
-    )
+    return "verification failed: " + "; ".join(failures)
+
+
+def _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_nodes, max_time_s):
+    """When some zones have no order of their own (tree.unorderable), resolve all the others.
+
+    Returns an "infeasible" PlanResult whose profiles resolve (verified) every other zone, or None
+    when those cannot be resolved either. Typical unorderable zones lie at the edge of the
+    horizon, where every vehicle's visit is cut by it (strict rule) or the spreads are the largest;
+    the next periods see them again, closer. The answer stays "infeasible": nothing is claimed
+    for the unorderable zones, whose vehicles keep the profiles that resolve the rest.
+    """
+    dead = set(tree.unorderable)
+    rest = Problem(problem.t_now, problem.margin_s, problem.plan_margin_s, problem.vehicles,
+                   tuple(z for z in problem.zones if z.zone_id not in dead))
+    sub = search(rest, max_nodes=max(max_nodes - tree.nodes, 1), max_time_s=max_time_s, base="max", best_effort=False)
+    if not sub.feasible:
+        return None
+    found = _qp_and_verify(rest, sub, states, current, qp_solver, stay_model)
+    if isinstance(found, str):
+        return None
+    profiles, cost, msg = found
+    zs = ", ".join(str(z) for z in sorted(dead))
+    message = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}); "
+               f"the other {len(rest.zones)} zone(s) {msg}")
+    return PlanResult("infeasible", profiles, dict(sub.orders), float(cost), message, tree.nodes + sub.nodes, "paper")
 
 
 def plan(

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -582,6 +582,8 @@ class TreeResult:
         tried, when infeasible). p: slowness per knot per vehicle of its schedule (on failure:
         the best-effort schedule of the first combination). nodes: schedules evaluated.
         failure: the last failure met (None when feasible). exhausted: the budget ran out.
+        unorderable: ids of the zones that no order of their own passes (the relaxation proves
+        each of them infeasible by itself; then no combination is tried).
     """
 
     feasible: bool
@@ -591,6 +593,7 @@ class TreeResult:
     failure: Failure | None
     exhausted: bool
     message: str
+    unorderable: tuple[int, ...] = ()
 
 
 @dataclass
@@ -791,10 +794,12 @@ def search(problem: Problem, max_nodes: int = 2000, max_time_s: float = 1.0, bas
     # zones with the highest T = mu - sigma are permuted first: they are the fastest digits
     digits = sorted(problem.zones, key=lambda z: (-z.priority, z.zone_id))
     lists = [_ZoneOrders(z, first[z.zone_id], bounds[z.zone_id], problem.plan_margin_s, prune) for z in digits]
-    for z, lst in zip(digits, lists):
-        if lst.get(0) is None:
-            f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages), "no order of this zone fits the speed limits (relaxation)")
-            return _infeasible(problem, first, base, 0, f, False, best_effort)
+    dead = [z for z, lst in zip(digits, lists) if lst.get(0) is None]
+    if dead:
+        z = dead[0]
+        f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages), "no order of this zone fits the speed limits (relaxation)")
+        res = _infeasible(problem, first, base, 0, f, False, best_effort)
+        return replace(res, unorderable=tuple(sorted(zz.zone_id for zz in dead)))
     index = [0] * len(digits)
     nodes = 0
     last_fail: Failure | None = None
