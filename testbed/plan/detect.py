@@ -20,20 +20,40 @@ Definitions (method.md section 3; the decisions the draft leaves open are marked
   (*gaps inside a component are included, so the range covers every conflicting cell). Zones of
   different pairs whose ranges overlap for a shared vehicle merge into one zone of three or more
   vehicles; merging repeats until no ranges overlap.
-- collision: two vehicles of one zone whose occupancy intervals [t_in, t_out] of the zone
-  overlap; *with time_margin_s = m, intervals closer than m also collide. *As the draft ("a
-  vehicle may not enter a conflict zone while another vehicle is in it"), any two vehicles of a
-  merged zone are checked, not only the pairs whose cells conflict.
+- pairs (ConflictZone.pairs, pair_visits): *the pairs of vehicles of a zone whose cells conflict
+  directly, each with its own ranges: the hull, per vehicle, of the pair zones of that pair that
+  went into the zone (a sub-range of the vehicle's visit). Two vehicles that reach a merged zone
+  only through a third one (parallel paths both crossed by an intruder) are not a pair.
+- collision: the two vehicles of a pair whose occupancy intervals [t_in, t_out] of the pair's
+  ranges overlap; *with time_margin_s = m, intervals closer than m also collide. *Only pairs are
+  checked (the draft reads "a vehicle may not enter a conflict zone while another vehicle is in
+  it" for every vehicle of a zone; the guarantee is pairwise, so that reading only adds
+  constraints between vehicles that can never be neighbours, see the proof below).
 - roles: "noncooperative" for cooperative=False; else "direct" when in a collision; else
   "indirect" when it shares a zone with a direct vehicle (its path is cut by a direct one, so a
   new profile of the direct one can create a collision with it); else "free".
 
-Guarantee (docs/detector.md): if no collision is reported, then at every time both vehicles of
-every pair occupy non-neighbouring cells or are outside each other's zone, so the distance
-between their predicted means is >= sigma_req * cell_m, and the distance between any two points
-within the spreads is >= sigma_safe * cell_m. Its premise for the planner: a vehicle A that
-leaves a zone (s_out) before B enters it (s_in) keeps that guarantee for that pair, whenever
-both stay within their predicted spreads.
+Guarantee (docs/detector.md): if no collision is reported between vehicles A and B, then at
+every time of their common horizon they occupy non-neighbouring cells, so the distance between
+their predicted means is >= sigma_req * cell_m, and the distance between any two points within
+the spreads is >= sigma_safe * cell_m.
+
+Proof that checking pairs (over their own ranges) suffices. Take a time t, not a cell-boundary
+instant, at which A is inside cell ca (index i of its sequence) and B inside cell cb (index j),
+and suppose ca and cb are neighbours. Then (i, j) is a conflicting cell pair of (A, B), so it lies
+in one pair zone of (A, B): in A's run component and B's, whose ranges contain i and j. That pair
+zone went into exactly one zone Z (merging only unites groups), so (A, B) is in Z.pairs and the
+pair's ranges in Z, hulls over its pair zones in Z, contain i and j. Hence t lies in both
+occupancy intervals of the pair's ranges, which overlap: a collision of (A, B) in Z is reported.
+So when none is reported, ca and cb are not neighbours at any such t, and the box-gap lemma
+(docs/detector.md section 3) gives the distance; the boundary instants follow by continuity.
+Vehicles of a zone that are not a pair never come into neighbouring cells inside it, and any
+conflict they have elsewhere is a pair of another zone, checked there. Nothing of the guarantee is
+lost by not checking them. Its premise for the planner: for every pair of every zone, the vehicle
+that passes first leaves its range of the pair (s_out) before the other enters its own (s_in).
+Tests: tests/test_detect.py (zone coverage by pairs against a brute force, the separation
+guarantee on random turning fleets, which holds merged zones with unlinked pairs),
+tests/test_plan.py::test_only_directly_conflicting_pairs_are_ordered.
 """
 
 from __future__ import annotations

@@ -22,6 +22,14 @@ Statuses:
   prediction noise produces in the closed loop, would otherwise undo a resolved plan);
 - "unresolved": only from the "none" resolver: a collision exists and it, by design, does nothing.
 
+Before planning, a plan being flown (`current`) that still passes `verify` on the new problem,
+joined to each vehicle's current speed (`keep_current`), is returned unchanged with status "ok":
+the loop sees no replan when nothing that matters changed. When some zones have no order of
+their own (proved by the relaxation) but the others can be resolved, the answer is "infeasible"
+with profiles that resolve (verified) all the others (`_resolve_partial`), instead of the
+fallback. The fallback puts a vehicle that cannot clear a non-cooperative one even at its fastest
+behind it (yield as much as possible rather than race it).
+
 Decisions (docs/planner.md): the margin of eq. 14 is a time margin (default 1 s) between one
 vehicle's exit of a zone and the next one's entry; the QP is kept only when it is solved, its cost
 is not above the tree's and it passes verification, otherwise the tree's schedule (fastest
@@ -85,9 +93,10 @@ def verify(
     """Check profiles with the exact kinematics; one line per violation, empty when all hold.
 
     Checks, for every planned vehicle, its speed and acceleration limits over its planned span and
-    its start at the current speed; with check_orders, for every zone and consecutive pair (m, l)
-    of its order, exit time of m + problem.margin_s <= entry time of l (exact times; predicted
-    fixed times for non-cooperative vehicles).
+    its start at the current speed; with check_orders, for every zone and linked pair (m, l) with m
+    before l in its order (ZoneProblem.constraints), exit time of m over the pair's range +
+    problem.margin_s <= entry time of l (exact times; predicted fixed times for non-cooperative
+    vehicles).
     """
     out: list[str] = []
     exact: dict[str, np.ndarray] = {}

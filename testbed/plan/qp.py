@@ -27,7 +27,7 @@ Constraints:
   |p_a - p_b| <= a_max d (P^3 + 3 P^2 (p_j - P)) for j = a and j = b. x^3 lies above its
   tangent and p >= P in the trust region, so these rows imply the exact limit, and the tree's
   schedule satisfies them;
-- ordering (eq. 14): for every zone and consecutive pair (m, l) of its order,
+- ordering (eq. 14): for every zone and linked pair (m, l), m before l in its order (tree.ZoneProblem.constraints),
   sum_{k < exit knot of m} t_mk + margin <= sum_{k < entry knot of l} t_lk, with fixed predicted
   times in place of a non-cooperative vehicle's sum.
 
@@ -92,7 +92,7 @@ class _Layout:
 
 
 def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]):
-    """(a, b, passage_a, passage_b) for every consecutive pair of every ordered zone."""
+    """(a, b, passage_a, passage_b) for every ordering constraint (ZoneProblem.constraints) of every ordered zone."""
     zones = {z.zone_id: z for z in problem.zones}
     rows = []
     for zid in sorted(orders):

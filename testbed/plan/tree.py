@@ -22,13 +22,20 @@ Search (as in the draft):
   (`_yield`); the slowdown shifts its later zones, and the constraints are iterated to a fixed
   point, so a new profile cannot create an unresolved conflict in any zone of the problem (all
   zones of the detection, with or without a collision, take part);
-- non-cooperative vehicles keep their predicted times: orders that swap two of them are skipped,
-  and an order in which a cooperative vehicle must leave a zone before a non-cooperative one
-  arrives fails when even its fastest profile does not;
+- non-cooperative vehicles keep their predicted times: an order of two linked ones other than
+  their predicted one fails the relaxation, and an order in which a cooperative vehicle must
+  leave a zone before a non-cooperative one arrives fails when even its fastest profile does not;
+- ordering constraints (eq. 14) apply only between the vehicles of a zone that conflict
+  directly (ConflictZone.pairs, `Link`), each over its own ranges of that pair: for every i < j of
+  an order with (order[i], order[j]) a link, order[i] leaves before order[j] enters
+  (`ZoneProblem.constraints`). The detector's guarantee is pairwise, so nothing is lost
+  (detect.py's docstring has the proof); two vehicles of a merged zone that never conflict are
+  free to pass it together. Orders that differ only by swapping adjacent unlinked vehicles impose
+  the same constraints: one order per class is enumerated (`_ZoneOrders`);
 - each zone's orders are enumerated by a depth-first search over order prefixes pruned by a
   one-zone relaxation (a necessary condition: no feasible order is lost, and the first feasible
   combination is the same as without pruning); a zone with no order passing it proves the
-  problem infeasible at once;
+  problem infeasible at once (TreeResult.unorderable lists every such zone);
 - a budget of nodes (schedules evaluated) and wall time bounds the search; when it runs out the
   answer is infeasible, with a message naming the zone and vehicles of the last failure.
 """
@@ -510,7 +517,7 @@ def schedule(
 ) -> Schedule:
     """Evaluate one combination of arrival orders: the fastest profiles that respect them.
 
-    For every zone and every consecutive pair (m, l) of its order, l must reach its entry knot at
+    For every zone and every linked pair (m, l), m before l in its order, l must reach its entry knot at
     least plan_margin_s after m reaches its exit knot (eq. 14). Yielding only ever slows a
     vehicle down, so sweeping the constraints until none changes is a monotone fixed point; a
     cyclic combination ends with a vehicle that cannot slow down enough.
