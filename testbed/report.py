@@ -160,7 +160,7 @@ def group_stats(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     """Statistics per (scenario, resolver) of flattened rows (see the module docstring).
 
     Returns:
-        Dicts sorted by (scenario, resolver) with keys scenario, resolver, runs, finished,
+        Dicts sorted by scenario, then resolver (paper, fcfs, none, others by name), with keys scenario, resolver, runs, finished,
         los_runs, p_los, p_los_low, p_los_high, min_sep_min_m, min_sep_median_m, mean_delay_s,
         planner_p50_ms, planner_p95_ms, infeasible, failed (None where there is no data).
     """
@@ -168,7 +168,8 @@ def group_stats(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     for r in rows:
         groups.setdefault((str(r["scenario"]), str(r["resolver"])), []).append(r)
     out = []
-    for (scenario, resolver), rs in sorted(groups.items()):
+    rank = {"paper": 0, "fcfs": 1, "none": 2}
+    for (scenario, resolver), rs in sorted(groups.items(), key=lambda kv: (kv[0][0], rank.get(kv[0][1], 9), kv[0][1])):
         done = [r for r in rs if r["status"] != "failed"]
         los = sum(1 for r in done if (r["los_events"] or 0) > 0)
         n = len(done)
@@ -248,6 +249,7 @@ def write_figures(rows: Sequence[dict[str, Any]], fig_dir: str | Path) -> list[P
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     fig_dir = Path(fig_dir)
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -271,6 +273,8 @@ def write_figures(rows: Sequence[dict[str, Any]], fig_dir: str | Path) -> list[P
         for t in sorted(thr):
             ax.axhline(t, color="red", lw=1, ls="--", label=f"threshold {t:g} m")
         ax.set_title(sc)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_ylim(bottom=0.0)
         ax.set_xlabel("seed")
         ax.set_ylabel("min separation (m)")
         if rs:
@@ -337,6 +341,7 @@ def write_figures(rows: Sequence[dict[str, Any]], fig_dir: str | Path) -> list[P
                 off = (k - (len(resolvers) - 1) / 2) * 0.12
                 ax.scatter([x + off for x in xs], ys, s=14, marker=marker, color=colours[res],
                            alpha=0.7, label=f"{res} {key.split('_')[1]}")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("UAVs in the scenario")
     ax.set_ylabel("planner time per call (ms)")
     ax.set_title("planner time (per-run p50 and p95)")
