@@ -4,13 +4,16 @@
 
 Each configuration runs into a fresh temporary folder (so nothing is skipped as already done).
 Worker start-up (spawn, imports) is inside the timed span: it is part of what a batch costs.
-The last line is a JSON object with the wall times and speedup_2_jobs (goal: >= 1.7 on 2 cores).
+The last line is a JSON object with the wall times and speedup_2_jobs (goal: >= 1.7 on 2 cores),
+and the load average around the measurement: on a shared machine other work takes cores from the
+2-job run, so read the speedup together with the load.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -27,6 +30,7 @@ def main() -> None:
     from testbed.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
+    load_before = os.getloadavg()[0]
     wall = {}
     statuses = {}
     for jobs in (1, 2):
@@ -46,6 +50,9 @@ def main() -> None:
         "scenario": sc.name, "runs": args.runs, "particles": args.particles,
         "wall_1_job_s": round(wall[1], 3), "wall_2_jobs_s": round(wall[2], 3),
         "speedup_2_jobs": round(wall[1] / wall[2], 3), "goal_speedup_2_jobs": 1.7,
+        # other work on the machine takes cores from the 2-job run: the load says how much
+        "loadavg_1min_before": round(load_before, 2), "loadavg_1min_after": round(os.getloadavg()[0], 2),
+        "cpus": os.cpu_count(),
     }))
 
 
