@@ -629,6 +629,10 @@ def test_zones_without_any_order_leave_the_others_resolved():
     assert "zone(s) 1 cannot be ordered" in res.message, res.message
     assert set(res.orders) == {0}
     assert exact_order_violations(det, st, res, 1.0) == []
+    # flying that answer, the next call keeps it unchanged (still infeasible: zone 1 stands)
+    again = plan(det, st, 0.0, current=res.profiles)
+    assert again.status == "infeasible" and "kept unchanged" in again.message, again.message
+    assert all(again.profiles[v] is res.profiles[v] for v in res.profiles)
     # without it, the fallback: zone 0 is not resolved
     fb = plan(det, st, 0.0, partial=False)
     assert fb.status == "infeasible" and "cannot be ordered" not in fb.message

@@ -293,7 +293,7 @@ def resolve_paper(
     tree = search(problem, max_nodes=max_nodes, max_time_s=max_time_s, base="max", best_effort=False)
     if not tree.feasible:
         if partial and tree.unorderable and len(tree.unorderable) < len(problem.zones):
-            part = _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_nodes, max_time_s)
+            part = _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_nodes, max_time_s, keep)
             if part is not None:
                 return part
         return infeasible_result(problem, detection, states, current, tree.message, tree.nodes, "paper")
@@ -328,18 +328,27 @@ def _qp_and_verify(problem, tree, states, current, qp_solver, stay_model):
     return "verification failed: " + "; ".join(failures)
 
 
-def _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_nodes, max_time_s):
+def _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_nodes, max_time_s, keep=True):
     """When some zones have no order of their own (tree.unorderable), resolve all the others.
 
     Returns an "infeasible" PlanResult whose profiles resolve (verified) every other zone, or None
     when those cannot be resolved either. Typical unorderable zones lie at the edge of the
     horizon, where every vehicle's visit is cut by it (strict rule) or the spreads are the largest;
     the next periods see them again, closer. The answer stays "infeasible": nothing is claimed
-    for the unorderable zones, whose vehicles keep the profiles that resolve the rest.
+    for the unorderable zones, whose vehicles keep the profiles that resolve the rest. With keep,
+    a plan being flown that still resolves the other zones (`keep_current` on them) is returned
+    unchanged.
     """
     dead = set(tree.unorderable)
     rest = Problem(problem.t_now, problem.margin_s, problem.plan_margin_s, problem.vehicles,
                    tuple(z for z in problem.zones if z.zone_id not in dead))
+    zs = ", ".join(str(z) for z in sorted(dead))
+    if keep:
+        kept = keep_current(rest, states, current)
+        if kept is not None:
+            message = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}); the plan being flown "
+                       f"still resolves the other {len(rest.zones)} zone(s) (verified); kept unchanged")
+            return PlanResult("infeasible", nominal_profiles(states, current), kept, float("nan"), message, tree.nodes, "paper")
     sub = search(rest, max_nodes=max(max_nodes - tree.nodes, 1), max_time_s=max_time_s, base="max", best_effort=False)
     if not sub.feasible:
         return None
@@ -347,7 +356,6 @@ def _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_
     if isinstance(found, str):
         return None
     profiles, cost, msg = found
-    zs = ", ".join(str(z) for z in sorted(dead))
     message = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}); "
                f"the other {len(rest.zones)} zone(s) {msg}")
     return PlanResult("infeasible", profiles, dict(sub.orders), float(cost), message, tree.nodes + sub.nodes, "paper")
