@@ -312,6 +312,8 @@ class QPSolver:
         if stay_model != "exact":
             raise ValueError(f"stay_model must be 'exact' or 'chord_tangent', got {stay_model!r}")
         t0 = time.perf_counter()
+        if not problem.vehicles:  # only non-cooperative vehicles: nothing to choose
+            return QPResult(True, "no variables", {}, 0.0, 0, 0.0, False)
         lay, key, Pm, q, A, lo, hi, x0 = _build(problem, orders, p_tree)
         entry = self._cache.get(key)
         warm = False

@@ -378,12 +378,21 @@ def envelope(m: VehicleModel, floor: np.ndarray) -> np.ndarray:
     p = np.empty(K + 1)
     p[0] = m.p0
     c = m.c
+    # accel_step(x, c) <= x, so where the floor (forwards) or the current value (backwards) is
+    # already at least the neighbour's slowness the step cannot bind and is not computed
+    fl = floor.tolist()
+    cl = c.tolist()
+    pl = [float(m.p0)] + [0.0] * K
     for j in range(1, K + 1):
-        p[j] = max(floor[j], accel_step(p[j - 1], c[j - 1]))
+        prev = pl[j - 1]
+        pl[j] = fl[j] if fl[j] >= prev else max(fl[j], accel_step(prev, cl[j - 1]))
     for j in range(K - 1, 0, -1):
-        q = accel_step(p[j + 1], c[j])
-        if q > p[j]:
-            p[j] = q
+        nxt = pl[j + 1]
+        if pl[j] < nxt:
+            q = accel_step(nxt, cl[j])
+            if q > pl[j]:
+                pl[j] = q
+    p[:] = pl
     return p
 
 
