@@ -680,3 +680,16 @@ def test_head_on_extended_along_the_paths_has_no_open_exit():
     assert prob.zones and not any(p.open_exit for z in prob.zones for p in z.passages)
     res = plan(det_x, st, 0.0)
     assert res.status == "infeasible" and "relaxation" in res.message
+
+
+def test_obstacles_colliding_with_each_other_are_reported_not_planned():
+    # two obstacles collide (nothing can be done), two others pass one zone in turn: no
+    # cooperative vehicle is involved at all; the answer names the colliding zone
+    z0 = hand_zone(0, [("N1", 100, 300, 5.0, 15.0), ("N2", 100, 300, 6.0, 16.0)])
+    z1 = hand_zone(1, [("N3", 400, 500, 20.0, 25.0), ("N4", 400, 500, 30.0, 35.0)], collision=False)
+    det = hand_detection([z0, z1])
+    det = Detection(det.sequences, det.zones, det.collisions, {v: "noncooperative" for v in ("N1", "N2", "N3", "N4")})
+    st = {"A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0)}
+    res = plan(det, st, 0.0)
+    assert res.status == "infeasible" and "zone(s) 0 cannot be ordered" in res.message, res.message
+    assert set(res.profiles) == {"A"}
