@@ -245,3 +245,18 @@ def test_a_later_prediction_leaves_an_earlier_one_intact():
     assert not np.array_equal(p2.mean, p1.mean)
     for k, v in kept.items():
         assert np.array_equal(getattr(p1, k), v), k
+
+
+def test_batch_with_different_airframes_matches_one_by_one():
+    from testbed.predict.model import ModelParams
+    slow = ModelParams(a_v=0.4, a_psi=0.7, a_h=0.2, a_hdot=1.0, turn_rate_max=0.19)
+    kinds = [(TURN, ModelParams()), (TURN, slow), (LEG, slow)]
+    fa = [make_filter(seed=i, path=pth, m=300, params=pp) for i, (pth, pp) in enumerate(kinds)]
+    fb = [make_filter(seed=i, path=pth, m=300, params=pp) for i, (pth, pp) in enumerate(kinds)]
+    batch = predict_horizon_batch(fa, 30.0, 1.0)
+    for f, pb in zip(fb, batch):
+        ps = f.predict_horizon(30.0, 1.0)
+        np.testing.assert_allclose(ps.mean, pb.mean, atol=1e-3)
+        np.testing.assert_allclose(ps.s_particles, pb.s_particles, atol=1e-3)
+    # the slower airframe turns later and wider
+    assert not np.allclose(batch[0].mean, batch[1].mean, atol=1.0)

@@ -184,7 +184,8 @@ class StackedGuidance:
                 end_e, end_n = east, north
             else:
                 a_lead, a_end = along[idx], test[idx]
-                a_start = a_lead - (a_end - a_lead) * F32(lead_h / (1.0 - lead_h))
+                lh = lead_h[idx] if isinstance(lead_h, np.ndarray) else lead_h
+                a_start = a_lead - (a_end - a_lead) * (lh / (1.0 - lh))
                 frac = (c["L"][idx] - a_start) / np.maximum(a_end - a_start, F32(1e-6))
                 frac = np.minimum(np.maximum(frac, F32(0)), F32(1))
                 old = {k: c[k][idx] for k in ("un", "ue", "chi")}
