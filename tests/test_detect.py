@@ -473,3 +473,42 @@ def test_separation_guarantee_on_random_turning_fleets(mode):
             checked += 1
     assert checked > 50
     assert unlinked_in_zone > 0
+
+
+def test_continued_trajectories_keep_every_predicted_conflict_and_drop_unpredicted_ones():
+    """extend_trajectory + detect: every colliding pair of the plain prediction still collides
+    (its zone now has a known exit), and a pair zone that a vehicle enters only after its
+    prediction proper ends is not reported."""
+    from testbed.guidance import path_geometry
+    from testbed.plan.detect import extend_trajectory
+
+    def on_path(vid, start, goal, v, horizon):
+        geom = path_geometry(np.array([[*start, 100.0], [*goal, 100.0]]))
+        t = np.arange(0.0, horizon + 1e-9, 1.0)
+        s = np.minimum(v * t, geom.length_m)
+        tr = Trajectory(vid, t, geom.point_at(s), s, np.full(t.size, 10.0), 15.0, 40.0)
+        return tr, extend_trajectory(tr, geom.point_at, geom.length_m)
+
+    # A and B cross at (0, 0) at 25 s: cut by the 27 s horizon; C crosses A's path at (500, 0),
+    # where A arrives only at 55 s, long after its prediction ends
+    a, ax = on_path("A", (-500, 0), (900, 0), 20.0, 27.0)
+    b, bx = on_path("B", (0, -500), (0, 900), 20.0, 27.0)
+    c, cx = on_path("C", (500, -100), (500, 900), 20.0, 27.0)
+    plain = detect([a, b, c], CELL, SAFE, mode="paper")
+    ext = detect([ax, bx, cx], CELL, SAFE, mode="paper")
+    assert ax.predicted_until_s == 27.0 and ax.t[-1] > 27.0
+    pairs_plain = {(cl.a, cl.b) for cl in plain.collisions}
+    assert pairs_plain == {("A", "B")}
+    assert {(cl.a, cl.b) for cl in ext.collisions} == pairs_plain
+    # the A-B zone is cut by the horizon in the plain detection, not in the continued one
+    (za,) = [z for z in plain.zones if z.vehicles == ("A", "B")]
+    (zx,) = [z for z in ext.zones if z.vehicles == ("A", "B")]
+    assert za.visit("A").k_last == len(plain.sequences["A"].cells) - 1
+    assert zx.visit("A").k_last < len(ext.sequences["A"].cells) - 1
+    assert zx.visit("A").s_out > za.visit("A").s_out
+    # A meets C's path only beyond its prediction: no zone of A and C
+    assert not any({"A", "C"} <= set(z.vehicles) for z in ext.zones)
+    # without predicted_until_s the same continued trajectories would report it
+    from dataclasses import replace
+    blind = detect([replace(tr, predicted_until_s=float("inf")) for tr in (ax, bx, cx)], CELL, SAFE, mode="paper")
+    assert any({"A", "C"} <= set(z.vehicles) for z in blind.zones)

@@ -397,6 +397,18 @@ def detect(
     if a.size == 0:
         return Detection(sequences, (), (), roles)
     va, ka0, ka1, vb, kb0, kb1, psig = _pair_zones(a, b, sreq, veh, kidx, nv, int(counts.max()))
+    # Continued trajectories (extend_trajectory): a pair zone that one of the two vehicles enters
+    # only after its prediction proper ends is beyond what was predicted and is dropped; the
+    # others keep their cells beyond it, which gives them a known exit. Every conflict at a time
+    # both vehicles are predicted lies in a kept pair zone (its ranges start at or before it).
+    until = np.array([tr.predicted_until_s for tr in trajs], dtype=float)
+    if np.isfinite(until).any():
+        t_a = np.array([seqs[v].t_in[k] for v, k in zip(va.tolist(), ka0.tolist())])
+        t_b = np.array([seqs[v].t_in[k] for v, k in zip(vb.tolist(), kb0.tolist())])
+        keep = (t_a < until[va]) & (t_b < until[vb])
+        if not keep.any():
+            return Detection(sequences, (), (), roles)
+        va, ka0, ka1, vb, kb0, kb1, psig = (x[keep] for x in (va, ka0, ka1, vb, kb0, kb1, psig))
     pz_veh = list(zip(va.tolist(), vb.tolist()))
     pz_rng = list(zip(zip(ka0.tolist(), ka1.tolist()), zip(kb0.tolist(), kb1.tolist())))
     groups = _merge(pz_veh, pz_rng)
@@ -516,6 +528,7 @@ def extend_trajectory(
         traj.v_min,
         traj.v_max,
         traj.cooperative,
+        min(float(traj.predicted_until_s), float(t[-1])),
     )
 
 

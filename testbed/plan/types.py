@@ -27,6 +27,9 @@ class Trajectory:
             spread (paper mode) is the same value repeated.
         v_min, v_max: the vehicle's airspeed limits (m/s).
         cooperative: False for a mobile obstacle whose speed cannot be changed.
+        predicted_until_s: the end of the prediction proper (s); samples after it continue it
+            along the known path (detect.extend_trajectory). Default +inf: every sample is
+            predicted.
     """
 
     vehicle: str
@@ -37,6 +40,7 @@ class Trajectory:
     v_min: float
     v_max: float
     cooperative: bool = True
+    predicted_until_s: float = float("inf")
 
 
 @dataclass(frozen=True)
