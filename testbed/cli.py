@@ -178,6 +178,29 @@ def fly(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="Scenario file or 
 
 
 @app.command()
+def identify(aircraft: str = typer.Argument(..., help="A folder of aircraft/ (e.g. rascal110)."),
+             out: Optional[Path] = typer.Option(None, "--out",
+                                                help="File to write (default aircraft/<name>/model.toml).")) -> None:
+    """Fit the simplified model's parameters to the JSBSim airframe under its autopilot."""
+
+    def body() -> int:
+        from testbed.predict.identify import format_fit
+        from testbed.sim.airframes import airframe_limits, available_aircraft
+        from testbed.sim.identify_flights import identify_aircraft
+
+        if aircraft not in available_aircraft() or airframe_limits(aircraft) is None:
+            raise InputError(f"expected one of this project's airframes ({', '.join(available_aircraft())}) "
+                             f"with a limits.toml, got {aircraft!r}", key="AIRCRAFT")
+        err_console.print(f"flying step responses of {aircraft} (speed, heading, altitude at three speeds)...")
+        result, path = identify_aircraft(aircraft, out)
+        console.print(format_fit(result), highlight=False)
+        console.print(f"written: {path}", highlight=False)
+        return EXIT_OK
+
+    _guarded(body)
+
+
+@app.command()
 def show(file: Path = typer.Argument(..., help="A .rrd recording.")) -> None:
     """Open a saved run in the Rerun viewer."""
     import shutil

@@ -46,3 +46,16 @@ def test_bad_input_exits_two_with_one_line(args, words, tmp_path):
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and words in lines[0], res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_identify_writes_a_model_file_the_predictor_reads(tmp_path):
+    from testbed.predict.model import ModelParams, load_params
+
+    out = tmp_path / "rascal110" / "model.toml"
+    res = cli("identify", "rascal110", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "a_psi" in res.stdout and "RMS" in res.stdout
+    params = load_params(out.parent)
+    assert params != ModelParams()  # fitted, not the draft's defaults
+    bad = cli("identify", "no_such_plane")
+    assert bad.returncode == 2 and "no_such_plane" in bad.stderr
