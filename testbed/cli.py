@@ -191,6 +191,11 @@ def identify(aircraft: str = typer.Argument(..., help="A folder of aircraft/ (e.
         if aircraft not in available_aircraft() or airframe_limits(aircraft) is None:
             raise InputError(f"expected one of this project's airframes ({', '.join(available_aircraft())}) "
                              f"with a limits.toml, got {aircraft!r}", key="AIRCRAFT")
+        if out is not None:  # fail before flying, not after: the fit must not be lost
+            try:
+                out.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise InputError(f"cannot create the output folder: {exc}", file=str(out), key="--out") from None
         err_console.print(f"flying step responses of {aircraft} (speed, heading, altitude at three speeds)...")
         result, path = identify_aircraft(aircraft, out)
         console.print(format_fit(result), highlight=False)
