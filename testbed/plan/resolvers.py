@@ -49,8 +49,8 @@ def resolve_fcfs(detection: Detection, states: dict[str, VehicleState], t_now: f
                  **problem_kw) -> PlanResult:
     """First come, first served at the nominal speed (module docstring)."""
     del max_nodes, max_time_s
-    problem_kw.pop("qp_solver", None)
-    problem_kw.pop("stay_model", None)
+    for k in ("qp_solver", "stay_model", "keep", "partial"):  # options of the paper resolver
+        problem_kw.pop(k, None)
     if not detection.has_collision:
         return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "no collision", 0, "fcfs")
     problem = build_problem(detection, states, t_now, margin_s, **problem_kw)
