@@ -1,0 +1,219 @@
+"""Calibration of the predicted spread against the JSBSim truth (planner off).
+
+Each scenario is flown with its turbulence replaced by the level asked for, every UAV on its
+constant nominal profile (no planner), the GPS of the scenario at its rate and one particle
+filter per UAV built by the closed loop's own `testbed.loop._make_filter`. At every planning
+period the filters predict the horizon (`predict_horizon_batch`, the loop's call); for each
+horizon H in HORIZONS_S the truth position at t + H is compared with the prediction made at t:
+
+- error: distance (3-D, m) from the predicted mean to the truth;
+- coverage: fraction of predictions whose truth lies within the predicted 95 % radius
+  `spread_q` (the particles' 95 % distance from their mean, the radius the detector uses).
+
+An honest 95 % radius covers about 95 % of the truths. Predictions whose UAV arrives (leaves the
+simulation) before t + H are not scored. The first WARMUP_S of each UAV's flight are skipped
+(the filter has not yet absorbed enough fixes to learn the wind and gust).
+
+    python benchmarks/calibration.py [--scenarios paper_three_uav ring_4] [--turbulence moderate]
+        [--seeds 0 1 2 3] [--particles N] [--quick]
+
+Prints a table per turbulence level; the LAST line is one JSON object: per level and horizon the
+coverage, mean and 95th-percentile error and mean spread_q, plus coverage95_min (smallest
+coverage over the horizons of the first level) and error30_mean_m.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from testbed.loop import _make_filter  # noqa: E402  (the loop's own filter construction)
+from testbed.predict.filter import predict_horizon_batch  # noqa: E402
+from testbed.scenario import Scenario, load_scenario  # noqa: E402
+from testbed.sim.fleet import Fleet, seed_streams  # noqa: E402
+from testbed.sim.sensors import Gps  # noqa: E402
+
+HORIZONS_S = (10.0, 20.0, 30.0)
+WARMUP_S = 5.0
+"""Seconds of a UAV's flight before its predictions are scored."""
+
+
+@dataclasses.dataclass
+class Samples:
+    """Scored predictions: one row per (prediction, horizon)."""
+
+    horizon: list[float] = dataclasses.field(default_factory=list)
+    error: list[float] = dataclasses.field(default_factory=list)
+    spread: list[float] = dataclasses.field(default_factory=list)
+    group: list[str] = dataclasses.field(default_factory=list)
+
+    def extend(self, other: "Samples") -> None:
+        for f in dataclasses.fields(self):
+            getattr(self, f.name).extend(getattr(other, f.name))
+
+    def arrays(self):
+        return (np.asarray(self.horizon), np.asarray(self.error), np.asarray(self.spread),
+                np.asarray(self.group))
+
+
+def fly(scenario: Scenario, seed: int, particles: int | None = None,
+        duration_s: float | None = None) -> Samples:
+    """Fly one scenario open loop (nominal profiles) and score its predictions.
+
+    Args:
+        scenario: the scenario (its turbulence already set).
+        seed: the run's seed; truth, GPS and particles derive from it as in the loop.
+        particles: particles per UAV (default: the scenario's).
+        duration_s: simulated time (default: the scenario's duration).
+
+    Returns:
+        Samples with one row per scored (prediction, horizon); group = "<scenario>/<uid>/s<seed>".
+    """
+    n_particles = scenario.predictor.particles if particles is None else int(particles)
+    duration = scenario.duration_s if duration_s is None else float(duration_s)
+    pr = scenario.predictor
+    streams = seed_streams(seed)
+    fleet = Fleet(scenario, seed)
+    gps = Gps(scenario.sensors.gps_position_sigma_m, scenario.sensors.gps_velocity_sigma_mps,
+              scenario.sensors.rate_hz, np.random.default_rng(streams["sensors"]))
+    rngs = {uid: np.random.default_rng(ss)
+            for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
+    filters = {}
+    first_fix: dict[str, float] = {}
+    made = []  # (uid, t, t_rel (T,), mean (T, 3), spread_q (T,)) per scored prediction
+    next_pred = 0.0
+    while fleet.t_s < duration - 1e-9 and not fleet.finished:
+        t = fleet.t_s
+        active = fleet.active
+        if active and gps.due(t):
+            fix = gps.measure(t, np.array([fleet.state[i].pos_enu_m for i in active]),
+                              np.array([fleet.state[i].vel_enu_mps for i in active]))
+            for k, uid in enumerate(active):
+                if uid not in filters:
+                    filters[uid] = _make_filter(scenario, fleet, uid, rngs[uid], n_particles)
+                    filters[uid].initialize(fix.pos_m[k], fix.vel_mps[k], t=t, leg=fleet.leg_of(uid))
+                    first_fix[uid] = t
+                else:
+                    f = filters[uid]
+                    if t > f.t + 1e-9:
+                        f.predict(t - f.t)
+                    f.update(fix.pos_m[k], fix.vel_mps[k])
+        if t >= next_pred - 1e-9:
+            tracked = [i for i in active if i in filters]
+            for uid in tracked:
+                f = filters[uid]
+                if t > f.t + 1e-9:
+                    f.predict(t - f.t)
+            if tracked:
+                preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s,
+                                              pr.sample_s, [fleet.profiles[i] for i in tracked],
+                                              n_keep=1)
+                for uid, p in zip(tracked, preds):
+                    if t - first_fix[uid] >= WARMUP_S - 1e-9:
+                        made.append((uid, t, p.t - t, p.mean, p.spread_q))
+            next_pred += pr.period_s
+        fleet.step()
+
+    out = Samples()
+    tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
+    for uid, t0, t_rel, mean, spread in made:
+        tr = tracks[uid]
+        for hz in HORIZONS_S:
+            j = int(np.argmin(np.abs(t_rel - hz)))
+            if abs(t_rel[j] - hz) > 1e-6:
+                continue
+            k = int(np.searchsorted(tr["t"], t0 + hz - 1e-6))
+            if k >= tr["t"].shape[0] or abs(tr["t"][k] - (t0 + hz)) > 1e-6:
+                continue  # arrived (or the run ended) before t0 + H
+            out.horizon.append(hz)
+            out.error.append(float(np.linalg.norm(tr["pos"][k] - mean[j])))
+            out.spread.append(float(spread[j]))
+            out.group.append(f"{scenario.name}/{uid}/s{seed}")
+    return out
+
+
+def summarise(samples: Samples, prefix: str = "") -> dict[str, dict[str, float]]:
+    """Per horizon: n, coverage of spread_q, mean / p95 error and mean spread_q (m).
+
+    prefix: score only the groups starting with it (e.g. a scenario name).
+    """
+    hz, err, spr, grp = samples.arrays()
+    keep = np.char.startswith(grp.astype(str), prefix) if prefix else np.ones(hz.shape, bool)
+    res = {}
+    for h in HORIZONS_S:
+        sel = (hz == h) & keep
+        if not sel.any():
+            continue
+        e, s = err[sel], spr[sel]
+        res[f"{h:g}"] = {"n": int(sel.sum()), "coverage": float(np.mean(e <= s)),
+                         "error_mean_m": float(e.mean()), "error_p95_m": float(np.quantile(e, 0.95)),
+                         "spread_q_mean_m": float(s.mean())}
+    return res
+
+
+def run_level(names: list[str], level: str, seeds: list[int], particles: int | None,
+              duration_s: float | None) -> tuple[Samples, float]:
+    all_s = Samples()
+    t0 = time.perf_counter()
+    for name in names:
+        sc = load_scenario(name)
+        sc = dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence=level))
+        for seed in seeds:
+            all_s.extend(fly(sc, seed, particles, duration_s))
+    return all_s, time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenarios", nargs="+", default=["paper_three_uav", "ring_4"])
+    ap.add_argument("--turbulence", nargs="+", default=["moderate", "light"])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3])
+    ap.add_argument("--particles", type=int, default=None, help="per UAV (default: the scenario's)")
+    ap.add_argument("--duration", type=float, default=None, help="simulated s per run (default: the scenario's)")
+    ap.add_argument("--quick", action="store_true",
+                    help="reduced run (< 1 min): moderate only, seeds 0 1, 300 particles, 60 s")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.turbulence, args.seeds = ["moderate"], [0, 1]
+        args.particles = args.particles or 300
+        args.duration = args.duration or 60.0
+    out: dict = {"scenarios": args.scenarios, "seeds": args.seeds, "particles": args.particles,
+                 "levels": {}}
+    for level in args.turbulence:
+        samples, wall = run_level(args.scenarios, level, args.seeds, args.particles, args.duration)
+        res = summarise(samples)
+        print(f"\n{level} turbulence: {', '.join(args.scenarios)}; seeds {args.seeds}; "
+              f"{len(set(samples.group))} UAV flights; {wall:.0f} s wall")
+        print(f"{'horizon s':>9} {'n':>6} {'coverage':>9} {'err mean m':>11} {'err p95 m':>10} "
+              f"{'spread_q m':>11}")
+        for h, r in res.items():
+            print(f"{h:>9} {r['n']:>6} {r['coverage']:>9.3f} {r['error_mean_m']:>11.1f} "
+                  f"{r['error_p95_m']:>10.1f} {r['spread_q_mean_m']:>11.1f}")
+        by_sc = {}
+        for name in args.scenarios:
+            r_sc = summarise(samples, name + "/")
+            by_sc[name] = {h: {k: round(v, 4) for k, v in r.items()} for h, r in r_sc.items()}
+            print(f"  {name}: " + "; ".join(
+                f"{h} s cov {r['coverage']:.3f} err {r['error_mean_m']:.1f} m spread {r['spread_q_mean_m']:.1f} m"
+                for h, r in r_sc.items()))
+        cov = [r["coverage"] for r in res.values()]
+        out["levels"][level] = {"horizons": res, "by_scenario": by_sc, "coverage95_min": min(cov),
+                                "coverage95_max": max(cov), "wall_s": round(wall, 1)}
+    first = out["levels"][args.turbulence[0]]
+    out["turbulence"] = args.turbulence[0]
+    out["coverage95_min"] = first["coverage95_min"]
+    out["error30_mean_m"] = first["horizons"].get("30", {}).get("error_mean_m")
+    print(json.dumps(out))
+    return out
+
+
+if __name__ == "__main__":
+    main()
