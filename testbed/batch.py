@@ -208,7 +208,8 @@ def execute_timed(spec: RunSpec, timeout_s: float | None) -> dict[str, Any]:
 
     import testbed.loop  # noqa: F401  (before the clock)
 
-    if timeout_s is None or not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
+    on_main_thread = threading.current_thread() is threading.main_thread()
+    if timeout_s is None or not hasattr(signal, "setitimer") or not on_main_thread:
         return execute(spec)
 
     def on_alarm(signum, frame):

@@ -74,7 +74,9 @@ def register(app: typer.Typer) -> None:
                                                  help="Parallel runs (local processes or local Ray CPUs); "
                                                       "default: the CPUs available."),
               out: Path = typer.Option(Path("batch"), "--out", help="Batch folder DIR (DIR/runs, DIR/summary.csv)."),
-              backend: str = typer.Option("local", "--backend", help="local (processes) or ray; inline runs in this process (debugging, no timeout)."),
+              backend: str = typer.Option("local", "--backend",
+                                          help="local (processes) or ray; inline runs in this process "
+                                               "(debugging, no timeout)."),
               address: Optional[str] = typer.Option(None, "--address",
                                                     help="Ray cluster address (e.g. ray://head:10001 or auto)."),
               resolver: Optional[List[str]] = typer.Option(None, "--resolver",

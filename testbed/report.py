@@ -169,7 +169,8 @@ def group_stats(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         groups.setdefault((str(r["scenario"]), str(r["resolver"])), []).append(r)
     out = []
     rank = {"paper": 0, "fcfs": 1, "none": 2}
-    for (scenario, resolver), rs in sorted(groups.items(), key=lambda kv: (kv[0][0], rank.get(kv[0][1], 9), kv[0][1])):
+    order = sorted(groups, key=lambda k: (k[0], rank.get(k[1], 9), k[1]))
+    for (scenario, resolver), rs in ((k, groups[k]) for k in order):
         done = [r for r in rs if r["status"] != "failed"]
         los = sum(1 for r in done if (r["los_events"] or 0) > 0)
         n = len(done)

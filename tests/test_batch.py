@@ -211,15 +211,19 @@ def test_ray_and_local_give_the_same_metrics(tiny, tmp_path):
     slow = load_scenario(_scenario(tmp_path, "slow", 3000.0, 25000.0))
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        specs_r = (plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
-                   + plan_batch([slow], [0], ["paper"], out_dir=tmp_path / "r", rrd=False))
-        res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2, timeout_s=6.0)
+        specs_r = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
+        res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2)
+        specs_t = plan_batch([slow], [0], ["paper"], out_dir=tmp_path / "t", rrd=False)
+        t0 = time.monotonic()
+        res_t = run_batch(specs_t, out_dir=tmp_path / "t", backend="ray", jobs=2, timeout_s=3.0)
+        took = time.monotonic() - t0
     finally:
         ray.shutdown()
-    assert len(res.executed) == 3
-    local, remote = _jsons(tmp_path / "l"), _jsons(tmp_path / "r")
     # the Ray task past the timeout is stopped and recorded as failed
-    assert remote.pop("slow-s0-paper")["error"].startswith("timeout")
+    assert [s.stem for s, _ in res_t.failed] == ["slow-s0-paper"] and took < 25.0
+    assert res_t.executed[0][1]["error"].startswith("timeout")
+    assert len(res.executed) == 2
+    local, remote = _jsons(tmp_path / "l"), _jsons(tmp_path / "r")
     assert set(local) == set(remote) == {"tiny-s0-paper", "tiny-s1-paper"}
     for stem in local:
         assert remote[stem]["status"] != "failed", remote[stem]["error"]
