@@ -54,12 +54,18 @@ class Samples:
     error: list[float] = dataclasses.field(default_factory=list)
     spread: list[float] = dataclasses.field(default_factory=list)
     group: list[str] = dataclasses.field(default_factory=list)
+    along: list[float] = dataclasses.field(default_factory=list)
+    """signed error along the predicted mean's horizontal direction of motion at t + H (m)"""
+    cross: list[float] = dataclasses.field(default_factory=list)
+    """signed horizontal error across it, positive to the right (m)"""
+    up: list[float] = dataclasses.field(default_factory=list)
 
     def extend(self, other: "Samples") -> None:
         for f in dataclasses.fields(self):
             getattr(self, f.name).extend(getattr(other, f.name))
 
     def arrays(self):
+        """(horizon, error, spread, group) as arrays (S,)."""
         return (np.asarray(self.horizon), np.asarray(self.error), np.asarray(self.spread),
                 np.asarray(self.group))
 
@@ -134,7 +140,13 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
             if k >= tr["t"].shape[0] or abs(tr["t"][k] - (t0 + hz)) > 1e-6:
                 continue  # arrived (or the run ended) before t0 + H
             out.horizon.append(hz)
-            out.error.append(float(np.linalg.norm(tr["pos"][k] - mean[j])))
+            d = tr["pos"][k] - mean[j]
+            vel = mean[j] - mean[j - 1]
+            u = vel[:2] / max(float(np.hypot(vel[0], vel[1])), 1e-9)
+            out.error.append(float(np.linalg.norm(d)))
+            out.along.append(float(d[0] * u[0] + d[1] * u[1]))
+            out.cross.append(float(d[0] * u[1] - d[1] * u[0]))
+            out.up.append(float(d[2]))
             out.spread.append(float(spread[j]))
             out.group.append(f"{scenario.name}/{uid}/s{seed}")
     return out

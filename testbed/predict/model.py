@@ -167,12 +167,27 @@ class ProcessNoise:
     @classmethod
     def for_turbulence(cls, level: str, altitude_m: float = 100.0, airspeed_mps: float = 20.0,
                        **overrides) -> "ProcessNoise":
-        """Gust intensity and time scale from the MIL-F-8785C low-altitude turbulence model.
+        """Gust intensity and time scale for a turbulence level, calibrated against the truth.
 
-        sigma_w = 0.1 W20, sigma_u = sigma_w / (0.177 + 0.000823 h)^0.4 and
-        L_u = h / (0.177 + 0.000823 h)^1.2 (h in feet); the gust time scale is L_u / airspeed.
-        These are a starting point; the predictor's spread is calibrated against the JSBSim
-        truth in benchmarks/calibration.py.
+        Physics: the truth flies JSBSim's MIL-F-8785C Dryden turbulence, whose low-altitude
+        longitudinal intensity and scale are sigma_u = 0.1 W20 / (0.177 + 0.000823 h)^0.4 and
+        L_u = h / (0.177 + 0.000823 h)^1.2 (h in feet, capped at 1000 ft; W20 = 15/30/45 kt for
+        light/moderate/severe), so the gust seen by the aircraft has std sigma_u and a
+        correlation time L_u / airspeed. The particles' gust is
+        gust_sigma = GUST_SIGMA_FACTOR sigma_u and gust_tau = GUST_TAU_FACTOR L_u / airspeed
+        (at least 1 s), both proportional to the Milspec values, so the spread scales with
+        W20, altitude and speed the way the turbulence does.
+
+        What was fitted (benchmarks/calibration.py: paper_three_uav and ring_4, planner off,
+        12 seeds, 1000 particles, moderate): the two factors, so that the predicted 95 % radius
+        (spread_q) covers the truth 10, 20 and 30 s ahead about 95 % of the time. The truth's
+        cross-track error stays within a few metres (the guidance corrects it, in the truth as
+        in the particles); what grows is the along-track error, driven by the ground-speed
+        deviation, whose std is about 1.1 sigma_u (gust plus the autopilot's airspeed error)
+        and which decorrelates faster than L_u / airspeed (autocorrelation about 0.2 after
+        5 s): the autopilot's speed and path loops act on the gust. Hence sigma a little above
+        and tau half the Milspec values. The same factors hold in light turbulence (the truth's
+        ground-speed deviation scales with W20). Keyword overrides replace any field.
         """
         if level not in _W20_MPS:
             raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")
@@ -180,9 +195,16 @@ class ProcessNoise:
         k = 0.177 + 0.000823 * min(h_ft, 1000.0)
         sigma_u = 0.1 * _W20_MPS[level] / k ** 0.4
         length_m = min(h_ft, 1000.0) / k ** 1.2 * 0.3048
-        kw = dict(gust_sigma=sigma_u, gust_tau=max(length_m / max(airspeed_mps, 1.0), 1.0))
+        tau = GUST_TAU_FACTOR * length_m / max(airspeed_mps, 1.0)
+        kw = dict(gust_sigma=GUST_SIGMA_FACTOR * sigma_u, gust_tau=max(tau, 1.0))
         kw.update(overrides)
         return cls(**kw)
+
+
+GUST_SIGMA_FACTOR = 1.15
+"""Particle gust std over the Milspec sigma_u (fitted, see `ProcessNoise.for_turbulence`)."""
+GUST_TAU_FACTOR = 0.5
+"""Particle gust correlation time over L_u / airspeed (fitted, see `ProcessNoise.for_turbulence`)."""
 
 
 # --- exact one-step solutions of the lags ----------------------------------------------------
