@@ -693,3 +693,23 @@ def test_obstacles_colliding_with_each_other_are_reported_not_planned():
     res = plan(det, st, 0.0)
     assert res.status == "infeasible" and "zone(s) 0 cannot be ordered" in res.message, res.message
     assert set(res.profiles) == {"A"}
+
+
+def test_a_kept_plan_gives_way_to_a_much_cheaper_one():
+    from testbed.plan.planner import KEEP_GAIN_ABS_S2, KEEP_GAIN_REL, exact_cost, keep_current
+
+    det, st = table1()
+    res = plan(det, st, 3.0)
+    # a plan that also resolves the collision, within the limits, but costs far more: UAV1 ramps
+    # up to its maximum speed over 600 m, UAV2 stays at its minimum
+    s0 = st["UAV1"].s_m
+    crude = {"UAV1": SpeedProfile(np.array([s0, s0 + 600.0]), np.array([15.0, 40.0])),
+             "UAV2": SpeedProfile.constant(15.0), "UAV3": res.profiles["UAV3"]}
+    prob = build_problem(det, st, 3.0, 1.0)
+    assert keep_current(prob, st, crude) is not None  # it verifies
+    assert res.cost < KEEP_GAIN_REL * exact_cost(prob, crude) - KEEP_GAIN_ABS_S2
+    new = plan(det, st, 3.0, current=crude)
+    assert "kept" not in new.message and new.cost == pytest.approx(res.cost)
+    # the plan itself is kept (a new one would cost the same), and its J is reported
+    again = plan(det, st, 3.0, current=res.profiles)
+    assert "kept unchanged" in again.message and again.cost == pytest.approx(res.cost, rel=1e-3)

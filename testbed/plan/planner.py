@@ -188,6 +188,24 @@ def orders_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile]) ->
     return out
 
 
+KEEP_GAIN_REL = 0.9
+KEEP_GAIN_ABS_S2 = 0.5
+"""A plan being flown that still verifies is replaced only by a new plan whose cost J is below
+KEEP_GAIN_REL * J_current - KEEP_GAIN_ABS_S2 (s^2): stable when little is gained, but a
+fallback's deep slowdown that happens to verify is not flown for ever."""
+
+
+def exact_cost(problem: Problem, profiles: dict[str, SpeedProfile]) -> float:
+    """J = sum_i sum_k w_k (t_ik - t_ik_ref)^2 (s^2) of flown profiles on the problem's segments,
+    with the exact stay times (kinematics.profile_times at the knots); the tree's and the QP's J
+    on the same segments."""
+    J = 0.0
+    for vid, m in problem.vehicles.items():
+        t = np.diff(profile_times(profiles[vid], float(m.s[0]), m.s, m.wind))
+        J += float(np.sum(m.weight * (t - m.t_ref) ** 2))
+    return J
+
+
 def keep_current(problem: Problem, states: dict[str, VehicleState], current: dict[str, SpeedProfile] | None):
     """The plan being flown, if it still resolves the new problem: (orders, message) or None.
 
@@ -285,12 +303,16 @@ def resolve_paper(
     problem = build_problem(detection, states, t_now, margin_s, **problem_kw)
     if not problem.zones:
         return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "every collision is behind the vehicles", 0, "paper")
-    if keep:
-        kept = keep_current(problem, states, current)
-        if kept is not None:
-            return PlanResult("ok", nominal_profiles(states, current), kept, float("nan"),
-                              "the plan being flown still resolves every zone (verified); kept unchanged", 0, "paper")
+    kept = keep_current(problem, states, current) if keep else None
+    kept_cost = exact_cost(problem, current) if kept is not None else math.nan
+
+    def kept_result(note: str) -> PlanResult:
+        return PlanResult("ok", nominal_profiles(states, current), kept, kept_cost,
+                          f"the plan being flown still resolves every zone (verified); kept unchanged{note}", 0, "paper")
+
     tree = search(problem, max_nodes=max_nodes, max_time_s=max_time_s, base="max", best_effort=False)
+    if kept is not None and not tree.feasible:
+        return kept_result("")
     if not tree.feasible:
         if partial and tree.unorderable and len(tree.unorderable) < len(problem.zones):
             part = _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_nodes, max_time_s, keep)
@@ -299,8 +321,12 @@ def resolve_paper(
         return infeasible_result(problem, detection, states, current, tree.message, tree.nodes, "paper")
     found = _qp_and_verify(problem, tree, states, current, qp_solver, stay_model)
     if isinstance(found, str):
+        if kept is not None:
+            return kept_result("")
         return infeasible_result(problem, detection, states, current, found, tree.nodes, "paper")
     profiles, cost, msg = found
+    if kept is not None and not cost < KEEP_GAIN_REL * kept_cost - KEEP_GAIN_ABS_S2:
+        return kept_result(f" (J = {kept_cost:.4g} s^2; a new plan would have J = {cost:.4g} s^2)")
     return PlanResult("ok", profiles, dict(tree.orders), float(cost), msg, tree.nodes, "paper")
 
 
@@ -343,19 +369,21 @@ def _resolve_partial(problem, tree, states, current, qp_solver, stay_model, max_
     rest = Problem(problem.t_now, problem.margin_s, problem.plan_margin_s, problem.vehicles,
                    tuple(z for z in problem.zones if z.zone_id not in dead))
     zs = ", ".join(str(z) for z in sorted(dead))
-    if keep:
-        kept = keep_current(rest, states, current)
-        if kept is not None:
-            message = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}); the plan being flown "
-                       f"still resolves the other {len(rest.zones)} zone(s) (verified); kept unchanged")
-            return PlanResult("infeasible", nominal_profiles(states, current), kept, float("nan"), message, tree.nodes, "paper")
+    kept = keep_current(rest, states, current) if keep else None
+    if kept is not None:
+        kept_cost = exact_cost(rest, current)
+        kept_msg = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}); the plan being flown "
+                    f"still resolves the other {len(rest.zones)} zone(s) (verified); kept unchanged")
+        kept_res = PlanResult("infeasible", nominal_profiles(states, current), kept, kept_cost, kept_msg, tree.nodes, "paper")
     sub = search(rest, max_nodes=max(max_nodes - tree.nodes, 1), max_time_s=max_time_s, base="max", best_effort=False)
     if not sub.feasible:
-        return None
+        return kept_res if kept is not None else None
     found = _qp_and_verify(rest, sub, states, current, qp_solver, stay_model)
     if isinstance(found, str):
-        return None
+        return kept_res if kept is not None else None
     profiles, cost, msg = found
+    if kept is not None and not cost < KEEP_GAIN_REL * kept_cost - KEEP_GAIN_ABS_S2:
+        return kept_res
     message = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}); "
                f"the other {len(rest.zones)} zone(s) {msg}")
     return PlanResult("infeasible", profiles, dict(sub.orders), float(cost), message, tree.nodes + sub.nodes, "paper")
