@@ -15,7 +15,10 @@ simulation) before t + H are not scored. The first WARMUP_S of each UAV's flight
 (the filter has not yet absorbed enough fixes to learn the wind and gust).
 
     python benchmarks/calibration.py [--scenarios paper_three_uav ring_4] [--turbulence moderate]
-        [--seeds 0 1 2 3] [--particles N] [--quick]
+        [--seeds 0 1 ... 11] [--particles N] [--duration S] [--factors SIGMA TAU] [--quick]
+
+Defaults: both scenarios, moderate then light, seeds 0-11, the scenarios' 1000 particles (about
+1.5 min on one core). --quick: seeds 0-3 and 300 particles (about 20 s).
 
 Prints a table per turbulence level; the LAST line is one JSON object: per level and horizon the
 coverage, mean and 95th-percentile error and mean spread_q, plus coverage95_min (smallest
@@ -36,6 +39,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from testbed.loop import _make_filter  # noqa: E402  (the loop's own filter construction)
+from testbed.predict import model as predict_model  # noqa: E402
 from testbed.predict.filter import predict_horizon_batch  # noqa: E402
 from testbed.scenario import Scenario, load_scenario  # noqa: E402
 from testbed.sim.fleet import Fleet, seed_streams  # noqa: E402
@@ -187,18 +191,23 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["paper_three_uav", "ring_4"])
     ap.add_argument("--turbulence", nargs="+", default=["moderate", "light"])
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3])
+    ap.add_argument("--seeds", nargs="+", type=int, default=list(range(12)))
     ap.add_argument("--particles", type=int, default=None, help="per UAV (default: the scenario's)")
     ap.add_argument("--duration", type=float, default=None, help="simulated s per run (default: the scenario's)")
     ap.add_argument("--quick", action="store_true",
-                    help="reduced run (< 1 min): moderate only, seeds 0 1, 300 particles, 60 s")
+                    help="reduced run (< 1 min): seeds 0-3, 300 particles")
+    ap.add_argument("--factors", nargs=2, type=float, metavar=("SIGMA", "TAU"), default=None,
+                    help="replace the fitted GUST_SIGMA_FACTOR and GUST_TAU_FACTOR of "
+                         "testbed.predict.model for this run (e.g. 1 1: the uncalibrated Milspec values)")
     args = ap.parse_args(argv)
+    if args.factors is not None:
+        predict_model.GUST_SIGMA_FACTOR, predict_model.GUST_TAU_FACTOR = args.factors
     if args.quick:
-        args.turbulence, args.seeds = ["moderate"], [0, 1]
+        args.seeds = [0, 1, 2, 3]
         args.particles = args.particles or 300
-        args.duration = args.duration or 60.0
     out: dict = {"scenarios": args.scenarios, "seeds": args.seeds, "particles": args.particles,
-                 "levels": {}}
+                 "gust_sigma_factor": predict_model.GUST_SIGMA_FACTOR,
+                 "gust_tau_factor": predict_model.GUST_TAU_FACTOR, "levels": {}}
     for level in args.turbulence:
         samples, wall = run_level(args.scenarios, level, args.seeds, args.particles, args.duration)
         res = summarise(samples)
