@@ -71,7 +71,11 @@ def has_testbed_autopilot(name: str) -> bool:
     """
     import jsbsim
 
-    fdm = jsbsim.FGFDMExec(str(jsbsim_root(name)))
+    root = jsbsim_root(name)
+    if root == aircraft_dir().parent:  # ours: the autopilot is the folder's systems file
+        return (aircraft_dir() / name / "autopilot.xml").is_file()
+    jsbsim.FGJSBBase().debug_lvl = 0  # process-wide: no banner on the console
+    fdm = jsbsim.FGFDMExec(str(root))
     fdm.set_debug_level(0)
     try:
         if not fdm.load_model(name):
