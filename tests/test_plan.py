@@ -713,3 +713,22 @@ def test_a_kept_plan_gives_way_to_a_much_cheaper_one():
     # the plan itself is kept (a new one would cost the same), and its J is reported
     again = plan(det, st, 3.0, current=res.profiles)
     assert "kept unchanged" in again.message and again.cost == pytest.approx(res.cost, rel=1e-3)
+
+
+def test_fallback_in_trail_keeps_the_follower_behind_and_slowing():
+    # FAST 100 m behind SLOW on one path, both already inside their zone (arrival 0 for both):
+    # in-trail following has no order (the zone model), and the fallback must not let the id
+    # break the tie ("FAST" < "SLOW") and speed the follower up into the leader
+    for gap, inside in ((30.0, True), (100.0, False)):
+        specs = [dict(id="SLOW", start=(-700, 0), goal=(700, 0), s=gap, v=22.0, v_ref=22.0, v_min=22.0, v_max=26.0),
+                 dict(id="FAST", start=(-700, 0), goal=(700, 0), s=0.0, v=30.0, v_ref=30.0, v_min=15.0, v_max=38.0)]
+        det, st = straight_encounter(specs, horizon_s=30.0)
+        res = plan(det, st, 0.0)
+        assert res.status == "infeasible"
+        prob = build_problem(det, st, 0.0, 1.0)
+        assert all(p.k_in == 0 for z in prob.zones for p in z.passages) == inside
+        assert all(o.index("SLOW") < o.index("FAST") for o in res.orders.values())
+        # it falls back and stays slow through the shared stretch; it does not close in again
+        v = res.profiles["FAST"].speed_at(np.array([0.0, 100.0, 300.0, 500.0]))
+        assert v[1] < 30.0 and v[2] < v[1] and v[3] <= v[2] + 1e-9, v
+        assert check_limits(res.profiles["FAST"], 0.0, 1400.0, 15.0, 38.0, 2.0, v_now=30.0) == []

@@ -237,9 +237,44 @@ def fallback(problem: Problem, detection: Detection, states, current=None) -> tu
     """
     direct = {c.a for c in detection.collisions} | {c.b for c in detection.collisions}
     floors = floors_from_profiles(problem, current or {}, fast=direct)
-    orders = _yield_to_obstacles(problem, first_orders(problem, estimated_arrivals(problem, floors)))
+    arrivals = estimated_arrivals(problem, floors)
+    orders = _yield_to_obstacles(problem, _ahead_first(detection, arrivals, first_orders(problem, arrivals)))
     sc = schedule(problem, orders, base=floors, best_effort=True)
     return profiles_from_model(problem, sc.p, states, current), orders
+
+
+def _ahead_first(detection: Detection, arrivals, orders: dict[int, tuple[str, ...]]) -> dict[int, tuple[str, ...]]:
+    """The fallback's orders, with ties of vehicles already inside a zone (arrival 0) broken by
+    who is ahead: a is ahead of b when a's current cell lies (to within one cell) further along
+    b's predicted cell sequence and b's current cell does not lie along a's (one follows the
+    other on a shared path). Without
+    this, ids break the tie, and a follower listed first is sped up into the vehicle ahead."""
+    seqs = detection.sequences
+
+    def ahead(a: str, b: str) -> bool:
+        sa, sb = seqs.get(a), seqs.get(b)
+        if sa is None or sb is None or not len(sa.cells) or not len(sb.cells):
+            return False
+        # "in" up to one cell, for the cross-track wander of the predicted means
+        a_in_b = np.any(np.all(np.abs(sb.cells[1:] - sa.cells[0]) <= 1, axis=1))
+        b_in_a = np.any(np.all(np.abs(sa.cells[1:] - sb.cells[0]) <= 1, axis=1))
+        return bool(a_in_b and not b_in_a)
+
+    out = {}
+    for zid, o in orders.items():
+        o = list(o)
+        arr = arrivals[zid]
+        for _ in range(len(o)):
+            swapped = False
+            for i in range(len(o) - 1):
+                x, y = o[i], o[i + 1]
+                if arr[x] <= 1e-9 and arr[y] <= 1e-9 and ahead(y, x):
+                    o[i], o[i + 1] = y, x
+                    swapped = True
+            if not swapped:
+                break
+        out[zid] = tuple(o)
+    return out
 
 
 def _yield_to_obstacles(problem: Problem, orders: dict[int, tuple[str, ...]]) -> dict[int, tuple[str, ...]]:

@@ -425,17 +425,25 @@ class _VehicleSchedule:
         p = envelope(self.model, np.minimum(floor, self.reach))
         return float(model_arrival_times(self.model.s[: J + 1], p[: J + 1])[-1])
 
-    def yield_to(self, J: int, t_req: float, best_effort: bool = False) -> bool:
+    def yield_to(self, J: int, t_req: float, best_effort: bool = False, hold_to: int | None = None) -> bool:
         """Slow down so as to reach knot J no earlier than t_req (s); False when impossible.
 
         The cap is a dip at knot J, deepened to the slowest speed, then widened backwards at the
         slowest speed (knots J-n+1..J at p_hi, knot J-n at a level x found by bisection), so the
         slowdown is the smallest and the latest that suffices. With best_effort, an impossible
-        request leaves the vehicle at its slowest reachable profile up to knot J.
+        request leaves the vehicle at its slowest reachable profile up to knot J and, when
+        hold_to (its exit knot of that range) is given, as slow as it can be through the range
+        up to it (also when J is 0: it is already in the range it should have entered later):
+        it falls back from the vehicle it should have let pass instead of speeding up again.
         """
         if self.T[J] >= t_req:
             return True
         if J == 0:
+            if best_effort and hold_to is not None and hold_to > 0:
+                f = self.floor.copy()
+                f[1 : hold_to + 1] = np.maximum(f[1 : hold_to + 1], self.model.p_hi)
+                self.floor = np.minimum(f, self.reach)
+                self.refresh()
             return False
         hi = self.model.p_hi
 
@@ -449,7 +457,10 @@ class _VehicleSchedule:
         lo_n, hi_n = 0, J - 1
         if self._arrival(floor_for(hi_n, hi), J) < t_req:
             if best_effort:
-                self.floor = np.minimum(floor_for(hi_n, hi), self.reach)
+                f = floor_for(hi_n, hi)
+                if hold_to is not None and hold_to > J:  # and as slow as it can be through the range
+                    f[J : hold_to + 1] = np.maximum(f[J : hold_to + 1], hi)
+                self.floor = np.minimum(f, self.reach)
                 self.refresh()
             return False
         while lo_n < hi_n:
@@ -559,7 +570,7 @@ def schedule(
                     continue
                 vs = sch[b]
                 if vs.T[pb.k_in] < req - 1e-9:
-                    ok = vs.yield_to(pb.k_in, req, best_effort)
+                    ok = vs.yield_to(pb.k_in, req, best_effort, hold_to=pb.k_out)
                     if not ok:
                         first_fail = first_fail or Failure(zid, (a, b), f"{b} cannot slow down enough to enter after {a}")
                         if not best_effort:
