@@ -4,6 +4,9 @@ For every library scenario with a solvable conflict: among seeds 0..SCAN-1 the u
 (the same truth as `testbed run --no-avoidance`) must lose separation on some seeds, so these
 tests can fail; on those seeds, with avoidance, no pair ever comes closer than the scenario's
 minimum. `head_on` cannot be solved by speed changes: it must be reported infeasible, never ok.
+`overtake` (in-trail on one path) is reported infeasible too: the draft's conflict zone of two
+vehicles on one path is the whole shared path, and "one vehicle at a time in a zone" cannot
+express in-trail spacing (docs/detector.md); the planner must say so rather than claim it solved.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from testbed.sim.fleet import Fleet
 SCAN = 10  # seeds scanned for an unavoided loss of separation
 CHECKED = 3  # of those, how many are flown closed loop with avoidance
 PARTICLES = 200  # fewer than the scenarios' 1000, for CI time; the spread statistics hold
-SOLVABLE = ("paper_three_uav", "crossing_two", "overtake", "noncoop_intruder", "ring_4")
+SOLVABLE = ("paper_three_uav", "crossing_two", "noncoop_intruder", "ring_4")
 
 
 def moderate(name: str):
@@ -62,9 +65,9 @@ def test_no_avoidance_flies_the_same_truth_and_loses_separation(tmp_path):
     assert m["first_collision_predicted_s"] is not None  # prediction and detection still ran
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_head_on_is_reported_infeasible_never_ok(seed, tmp_path):
-    sc = moderate("head_on")
+@pytest.mark.parametrize("name, seed", [("head_on", 0), ("head_on", 1), ("overtake", 2)])
+def test_unsolvable_conflicts_are_reported_infeasible_never_ok(name, seed, tmp_path):
+    sc = moderate(name)
     m = run(sc, seed, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
     assert m["status"] == "infeasible"
     assert m["infeasible_periods"] >= 1
