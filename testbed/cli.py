@@ -6,7 +6,6 @@ failure (one line, no traceback unless --debug).
 
 from __future__ import annotations
 
-import sys
 import traceback
 from pathlib import Path
 from typing import Callable, List, Optional

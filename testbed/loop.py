@@ -31,13 +31,11 @@ from testbed.plan.planner import plan
 from testbed.plan.qp import QPSolver
 from testbed.plan.resolvers import get_resolver
 from testbed.plan.types import Detection, PlanResult, VehicleState
-from testbed.predict.filter import ParticleFilter, SensorModel, predict_horizon_batch
-from testbed.predict.model import ProcessNoise, load_params
+from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.profile import SpeedProfile
-from testbed.resources import aircraft_dir
 from testbed.scenario import Scenario
-from testbed.sim.fleet import Fleet, seed_streams
-from testbed.sim.sensors import Gps
+from testbed.sim.fleet import Fleet
+from testbed.tracking import FleetTracker, make_filter  # noqa: F401  (make_filter: was loop._make_filter)
 
 PHASES = ("truth", "filter", "prediction", "detection", "planning", "recording")
 """The parts of a run whose wall time is measured (metrics["phase_wall_s"])."""
@@ -48,6 +46,8 @@ predicted to start within this many seconds after the next planning period: no l
 remove it any more. Earlier infeasible answers (a conflict seen at the edge of the horizon, with
 the spreads of 30 s ahead) are counted in metrics["infeasible_periods"] and flown with the
 planner's fallback; the loop keeps planning as the encounter comes closer and the spreads shrink."""
+
+_make_filter = make_filter  # the name benchmarks/calibration.py imports
 
 PARTICLES_LOGGED = 100
 """About how many particles per UAV the recording keeps per period (the stride is logged)."""
@@ -89,21 +89,6 @@ class RunOutcome:
     metrics: dict[str, Any]
     tracks: dict[str, dict[str, np.ndarray]]
     log: LoopLog
-
-
-def _make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Generator,
-                  particles: int) -> ParticleFilter:
-    u = scenario.uav(uid)
-    folder = aircraft_dir() / u.aircraft
-    params = load_params(folder) if folder.is_dir() else None
-    noise = ProcessNoise.for_turbulence(scenario.environment.turbulence, altitude_m=u.altitude_m,
-                                        airspeed_mps=u.nominal_speed_mps)
-    sensor = SensorModel(max(scenario.sensors.gps_position_sigma_m, 1e-3),
-                         max(scenario.sensors.gps_velocity_sigma_mps, 1e-3))
-    return ParticleFilter(fleet.geoms[uid], rng, n_particles=particles, params=params, noise=noise,
-                          sensor=sensor, v_min=u.min_speed_mps, v_max=u.max_speed_mps,
-                          wind_mean=scenario.environment.wind_mps[:2], profile=fleet.profiles[uid],
-                          vehicle=uid)
 
 
 def _vehicle_states(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter],
@@ -167,13 +152,9 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
     stem = stem or f"{scenario.name}-s{seed}"
     wall0 = time.perf_counter()
 
-    streams = seed_streams(seed)
     fleet = Fleet(scenario, seed)
-    gps = Gps(scenario.sensors.gps_position_sigma_m, scenario.sensors.gps_velocity_sigma_mps,
-              scenario.sensors.rate_hz, np.random.default_rng(streams["sensors"]))
-    filter_rngs = {uid: np.random.default_rng(ss)
-                   for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
-    filters: dict[str, ParticleFilter] = {}
+    tracker = FleetTracker(scenario, fleet, seed, n_particles)
+    filters = tracker.filters
     log = LoopLog()
     recorder = None
     if rrd:
@@ -189,29 +170,13 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
     try:
         while fleet.t_s < scenario.duration_s - 1e-9 and not fleet.finished:
             t = fleet.t_s
-            active = fleet.active
             c_filter = time.perf_counter()
-            if active and gps.due(t):
-                pos = np.array([fleet.state[i].pos_enu_m for i in active])
-                vel = np.array([fleet.state[i].vel_enu_mps for i in active])
-                fix = gps.measure(t, pos, vel)
-                for k, uid in enumerate(active):
-                    if uid not in filters:
-                        filters[uid] = _make_filter(scenario, fleet, uid, filter_rngs[uid], n_particles)
-                        filters[uid].initialize(fix.pos_m[k], fix.vel_mps[k], t=t, leg=fleet.leg_of(uid))
-                    else:
-                        f = filters[uid]
-                        if t > f.t + 1e-9:
-                            f.predict(t - f.t)
-                        f.update(fix.pos_m[k], fix.vel_mps[k])
+            tracker.measure()
             log.phase_s["filter"] += time.perf_counter() - c_filter
             if t >= next_plan_s - 1e-9:
-                tracked = [i for i in active if i in filters]
+                tracked = tracker.tracked()
                 if tracked:
-                    for uid in tracked:
-                        f = filters[uid]
-                        if t > f.t + 1e-9:
-                            f.predict(t - f.t)
+                    tracker.catch_up(tracked)
                     c0 = time.perf_counter()
                     preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
                                                   [fleet.profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED)

@@ -1,0 +1,90 @@
+"""The estimation side of a run: GPS fixes of the truth feeding one particle filter per UAV.
+
+Shared by the closed loop (`testbed.loop`) and the predictor's calibration
+(`benchmarks/calibration.py`), so that what is calibrated is what the loop flies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from testbed.predict.filter import ParticleFilter, SensorModel
+from testbed.predict.model import ProcessNoise, load_params
+from testbed.resources import aircraft_dir
+from testbed.scenario import Scenario
+from testbed.sim.fleet import Fleet, seed_streams
+from testbed.sim.sensors import Gps
+
+
+def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Generator,
+                particles: int) -> ParticleFilter:
+    """The particle filter of UAV `uid`: its airframe's identified model (aircraft/<name>/model.toml,
+    else the draft's values), process noise for the scenario's turbulence, the scenario's GPS."""
+    u = scenario.uav(uid)
+    folder = aircraft_dir() / u.aircraft
+    params = load_params(folder) if folder.is_dir() else None
+    noise = ProcessNoise.for_turbulence(scenario.environment.turbulence, altitude_m=u.altitude_m,
+                                        airspeed_mps=u.nominal_speed_mps)
+    sensor = SensorModel(max(scenario.sensors.gps_position_sigma_m, 1e-3),
+                         max(scenario.sensors.gps_velocity_sigma_mps, 1e-3))
+    return ParticleFilter(fleet.geoms[uid], rng, n_particles=particles, params=params, noise=noise,
+                          sensor=sensor, v_min=u.min_speed_mps, v_max=u.max_speed_mps,
+                          wind_mean=scenario.environment.wind_mps[:2], profile=fleet.profiles[uid],
+                          vehicle=uid)
+
+
+class FleetTracker:
+    """GPS at the scenario's rate and one particle filter per UAV, created at its first fix.
+
+    Args:
+        scenario: the scenario (sensors, turbulence, airframes).
+        fleet: the truth being measured.
+        seed: the run's seed; the GPS and the filters draw from its "sensors" and "predictor"
+            streams (`testbed.sim.fleet.seed_streams`), one Generator per UAV for the filters.
+        particles: particles per UAV.
+    """
+
+    def __init__(self, scenario: Scenario, fleet: Fleet, seed: int, particles: int):
+        streams = seed_streams(seed)
+        self.scenario = scenario
+        self.fleet = fleet
+        self.particles = int(particles)
+        self.gps = Gps(scenario.sensors.gps_position_sigma_m, scenario.sensors.gps_velocity_sigma_mps,
+                       scenario.sensors.rate_hz, np.random.default_rng(streams["sensors"]))
+        self._rngs = {uid: np.random.default_rng(ss)
+                      for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
+        self.filters: dict[str, ParticleFilter] = {}
+        self.first_fix_s: dict[str, float] = {}
+
+    def measure(self) -> bool:
+        """At the fleet's current time: take a GPS fix if one is due and feed it to the filters
+        (propagated to now first; a UAV's first fix initialises its filter). True if a fix was taken."""
+        fleet, t = self.fleet, self.fleet.t_s
+        active = fleet.active
+        if not active or not self.gps.due(t):
+            return False
+        fix = self.gps.measure(t, np.array([fleet.state[i].pos_enu_m for i in active]),
+                               np.array([fleet.state[i].vel_enu_mps for i in active]))
+        for k, uid in enumerate(active):
+            f = self.filters.get(uid)
+            if f is None:
+                f = self.filters[uid] = make_filter(self.scenario, fleet, uid, self._rngs[uid], self.particles)
+                f.initialize(fix.pos_m[k], fix.vel_mps[k], t=t, leg=fleet.leg_of(uid))
+                self.first_fix_s[uid] = t
+            else:
+                if t > f.t + 1e-9:
+                    f.predict(t - f.t)
+                f.update(fix.pos_m[k], fix.vel_mps[k])
+        return True
+
+    def tracked(self) -> list[str]:
+        """Ids of the flying UAVs that have a filter, in scenario order."""
+        return [i for i in self.fleet.active if i in self.filters]
+
+    def catch_up(self, uids: list[str]) -> None:
+        """Propagate the filters of `uids` to the fleet's current time (no measurement)."""
+        t = self.fleet.t_s
+        for uid in uids:
+            f = self.filters[uid]
+            if t > f.t + 1e-9:
+                f.predict(t - f.t)
