@@ -28,7 +28,10 @@ the loop sees no replan when nothing that matters changed. When some zones have 
 their own (proved by the relaxation) but the others can be resolved, the answer is "infeasible"
 with profiles that resolve (verified) all the others (`_resolve_partial`), instead of the
 fallback. The fallback puts a vehicle that cannot clear a non-cooperative one even at its fastest
-behind it (yield as much as possible rather than race it).
+behind it (yield as much as possible rather than race it), breaks ties of vehicles already inside
+a zone by who is ahead on a shared path (`_ahead_first`), and a vehicle that cannot yield enough
+stays as slow as it can through its range of the pair instead of speeding up again after it
+(tree._VehicleSchedule.yield_to, hold_to).
 
 Decisions (docs/planner.md): the margin of eq. 14 is a time margin (default 1 s) between one
 vehicle's exit of a zone and the next one's entry; the QP is kept only when it is solved, its cost
