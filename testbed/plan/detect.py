@@ -479,6 +479,10 @@ def extend_trajectory(
     horizon may only pass last, tree.build_problem) is left for trajectories that are truly
     unknown beyond their horizon.
 
+    The result's `predicted_until_s` is the end of the prediction proper; `detect` drops the pair
+    zones that one of the two vehicles enters only after it (nothing was predicted there), and
+    keeps the others with their cells beyond it (docs/detector.md 5b).
+
     What this assumes: beyond the horizon, the vehicle keeps its last predicted speed and stays
     within its last predicted spread. The detector's guarantee (docs/detector.md) holds beyond
     the horizon only under that assumption; the next periods' predictions replace the
