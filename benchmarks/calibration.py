@@ -58,6 +58,8 @@ class Samples:
     error: list[float] = dataclasses.field(default_factory=list)
     spread: list[float] = dataclasses.field(default_factory=list)
     group: list[str] = dataclasses.field(default_factory=list)
+    age: list[float] = dataclasses.field(default_factory=list)
+    """time since the UAV's first GPS fix when the prediction was made (s)"""
     along: list[float] = dataclasses.field(default_factory=list)
     """signed error along the predicted mean's horizontal direction of motion at t + H (m)"""
     cross: list[float] = dataclasses.field(default_factory=list)
@@ -98,7 +100,7 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
             for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
     filters = {}
     first_fix: dict[str, float] = {}
-    made = []  # (uid, t, t_rel (T,), mean (T, 3), spread_q (T,)) per scored prediction
+    made = []  # (uid, t, age, t_rel (T,), mean (T, 3), spread_q (T,)) per scored prediction
     next_pred = 0.0
     while fleet.t_s < duration - 1e-9 and not fleet.finished:
         t = fleet.t_s
@@ -123,18 +125,20 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
                 if t > f.t + 1e-9:
                     f.predict(t - f.t)
             if tracked:
-                preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s,
+                # only the scored horizons are predicted (ring_4's own horizon is 60 s): the same
+                # law over 0-30 s, at half the cost
+                preds = predict_horizon_batch([filters[i] for i in tracked], max(HORIZONS_S),
                                               pr.sample_s, [fleet.profiles[i] for i in tracked],
                                               n_keep=1)
                 for uid, p in zip(tracked, preds):
                     if t - first_fix[uid] >= WARMUP_S - 1e-9:
-                        made.append((uid, t, p.t - t, p.mean, p.spread_q))
+                        made.append((uid, t, t - first_fix[uid], p.t - t, p.mean, p.spread_q))
             next_pred += pr.period_s
         fleet.step()
 
     out = Samples()
     tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
-    for uid, t0, t_rel, mean, spread in made:
+    for uid, t0, age, t_rel, mean, spread in made:
         tr = tracks[uid]
         for hz in HORIZONS_S:
             j = int(np.argmin(np.abs(t_rel - hz)))
@@ -153,6 +157,7 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
             out.up.append(float(d[2]))
             out.spread.append(float(spread[j]))
             out.group.append(f"{scenario.name}/{uid}/s{seed}")
+            out.age.append(age)
     return out
 
 

@@ -18,17 +18,20 @@ calibration = importlib.util.module_from_spec(_SPEC)
 sys.modules[_SPEC.name] = calibration  # dataclasses look their module up there
 _SPEC.loader.exec_module(calibration)
 
-SEEDS = (0, 1, 2, 3)
-PARTICLES = 200
+SCENARIO = "ring_4"
+SEEDS = (0, 1)
+PARTICLES = 1000  # the loop's count: with 200 the filter's wind samples are less diverse and
+                  # the radius comes out a little narrower than the one calibrated
 
 
 def effective_count(samples, horizon: float) -> float:
-    """Independent predictions at one horizon (conservative): per UAV flight, the span of scored
-    prediction times divided by the horizon, plus one.
+    """Independent predictions at one horizon (an upper bound): per UAV flight, the span of
+    scored prediction times divided by the horizon, plus one.
 
     Predictions made less than H apart share most of the truth's flight between them, so their
-    hits and misses are correlated; windows H apart share nothing of it (the truth's ground-speed
-    deviation decorrelates within about 5 s, far less than H).
+    hits and misses are correlated; windows H apart share none of it (the fast part of the
+    truth's ground-speed deviation decorrelates within about 5 s). Slower parts (a flight's own
+    mean offset) correlate them further, which `coverage_se` accounts for.
     """
     hz = np.asarray(samples.horizon)
     groups = np.asarray(samples.group)
@@ -40,53 +43,75 @@ def effective_count(samples, horizon: float) -> float:
     return n
 
 
+def coverage_se(samples, horizon: float, p: float = 0.95) -> float:
+    """Standard error of the coverage at one horizon: the larger of the binomial std of p over
+    `effective_count` windows and the cluster-robust std over UAV flights (each flight's hits
+    minus coverage times its count; flights are independent: every UAV has its own turbulence
+    stream, every seed its own run), which includes any correlation within a flight."""
+    hz, err, spr, grp = samples.arrays()
+    sel = hz == horizon
+    cov = float(np.mean(err[sel] <= spr[sel]))
+    resid, total = [], 0
+    for g in set(grp[sel].tolist()):
+        m = sel & (grp == g)
+        k = int(np.sum(err[m] <= spr[m]))
+        n = int(m.sum())
+        resid.append(k - cov * n)
+        total += n
+    f = len(resid)
+    cluster = math.sqrt(f / (f - 1) * float(np.sum(np.square(resid)))) / total
+    return max(math.sqrt(p * (1 - p) / effective_count(samples, horizon)), cluster)
+
+
 @pytest.fixture(scope="module")
-def ring4_moderate():
-    sc = load_scenario("ring_4")  # moderate turbulence, calm mean wind, 4 UAVs at 25 m/s
+def flights():
+    sc = load_scenario(SCENARIO)  # moderate turbulence, calm mean wind, 4 UAVs at 25 m/s
     assert sc.environment.turbulence == "moderate"
     out = calibration.Samples()
     for seed in SEEDS:
-        out.extend(calibration.fly(sc, seed, PARTICLES))
+        out.extend(calibration.fly(sc, seed))
     return out
 
 
-def test_predicted_95_radius_covers_the_truth(ring4_moderate):
-    """Coverage of spread_q at 10, 20 and 30 s in ring_4, moderate turbulence, 4 seeds, 200 particles.
+def test_predicted_95_radius_covers_the_truth(flights):
+    """Coverage of spread_q at 10, 20 and 30 s: ring_4, moderate turbulence, 2 seeds, 1000 particles.
 
-    Too narrow: the coverage of an honest 95 % radius estimated from n_eff independent windows
-    is binomial with std sqrt(0.95 * 0.05 / n_eff); n_eff (`effective_count`) is about 96 at
-    10 s and 32 at 30 s here (16 UAV flights of about 64 s), so the bound 0.95 - 3 std is about
-    0.88 at 10 s and 0.84 at 30 s (a false failure about once in 700 per horizon). Measured
-    with these seeds: calibrated 0.947 / 0.927 / 0.908; the uncalibrated Milspec gust (both
-    factors 1) 0.861 at 10 s and the draft's gust-free `ProcessNoise.paper()` (its spread
-    collapses to about 1 m in the calm mean wind) 0.00 both fail.
+    Too narrow: the coverage of an honest 95 % radius must not fall more than 3 standard errors
+    below 0.95 (a false failure about once in 700 per horizon). The standard error
+    (`coverage_se`) is the larger of the binomial one over the independent windows (about 94
+    at 10 s and 31 at 30 s here: 8 UAV flights of about 110 s scored) and the cluster-robust
+    one over the 8 flights; the bounds come out at 0.88 (10 s), 0.86 (20 s) and 0.83 (30 s).
+    Measured with these seeds: 0.944 / 0.944 / 0.953 calibrated; the draft's gust-free
+    `ProcessNoise.paper()` (its spread collapses to about 1 m in the calm mean wind) covers
+    below 0.01 and fails. The uncalibrated Milspec gust (factors 1: 0.870 / 0.905 / 0.946)
+    fails only just, at 10 s: telling such calibrations apart is the benchmark's job.
 
-    Too wide: the truth's error is along-track and close to Gaussian, so for an honest radius
-    r = 1.96 sigma the ratio error / r is |Z| / 1.96 with median 0.6745 / 1.96 = 0.344. The
-    sample median over n_eff(10 s) windows has std 1 / (2 f sqrt(n_eff)) / 1.96, f = 0.636 the
-    density of |Z| at its median (0.041 here). The median ratio, pooled over the three
-    horizons (it is scale-free), must lie within 3 std of 0.344. Measured: 0.38 calibrated;
-    0.185 with twice the gust sigma (coverage 1.000), which fails.
+    Too wide (one-sided, the narrow side is the coverage check): the truth's error is
+    along-track and close to Gaussian, so for an honest radius r = 1.96 sigma the ratio
+    error / r is |Z| / 1.96 with median 0.6745 / 1.96 = 0.344. The sample median over n_eff
+    independent values has std 1 / (2 f sqrt(n_eff)) / 1.96, f = 0.636 the density of |Z| at
+    its median; with n_eff the 10 s count (the ratio is scale-free, pooled over the horizons)
+    that is 0.041, and the median must be at least 0.344 - 3 std = 0.22. Measured: 0.354
+    calibrated; 0.179 with twice the gust sigma (coverage 1.000), which fails.
     """
-    samples = ring4_moderate
+    samples = flights
     res = calibration.summarise(samples)
     hz, err, spr, _ = samples.arrays()
     for h in calibration.HORIZONS_S:
         r = res[f"{h:g}"]
-        n_eff = effective_count(samples, h)
-        assert n_eff >= 10, f"too few independent predictions at {h} s: {n_eff}"
-        lower = 0.95 - 3.0 * math.sqrt(0.95 * 0.05 / n_eff)
-        assert r["coverage"] >= lower, (h, r, lower)
+        se = coverage_se(samples, h)
+        assert se <= 0.04, f"too few independent predictions at {h} s: se {se:.3f}"
+        assert r["coverage"] >= 0.95 - 3.0 * se, (h, r, se)
     n10 = effective_count(samples, 10.0)
     sd = 1.0 / (2.0 * 0.636 * math.sqrt(n10)) / 1.96
     ratio = float(np.median(err / spr))
-    assert abs(ratio - 0.6745 / 1.96) <= 3.0 * sd, (ratio, sd)
+    assert ratio >= 0.6745 / 1.96 - 3.0 * sd, (ratio, sd)
 
 
-def test_errors_grow_with_the_horizon_and_stay_along_track(ring4_moderate):
+def test_errors_grow_with_the_horizon_and_stay_along_track(flights):
     """The truth leaves the prediction along its path, not across it (guidance corrects the
     cross-track error in both), and the error grows with the horizon."""
-    samples = ring4_moderate
+    samples = flights
     res = calibration.summarise(samples)
     e = [res[f"{h:g}"]["error_mean_m"] for h in calibration.HORIZONS_S]
     assert e[0] < e[1] < e[2]

@@ -183,7 +183,7 @@ class ProcessNoise:
         (spread_q) covers the truth 10, 20 and 30 s ahead about 95 % of the time. The truth's
         cross-track error stays within a few metres (the guidance corrects it, in the truth as
         in the particles); what grows is the along-track error, driven by the ground-speed
-        deviation, whose std is about 1.1 sigma_u (gust plus the autopilot's airspeed error)
+        deviation, whose std is 1.1-1.2 sigma_u (gust plus the autopilot's airspeed error)
         and which decorrelates faster than L_u / airspeed (autocorrelation about 0.2 after
         5 s): the autopilot's speed and path loops act on the gust. Hence sigma a little above
         and tau half the Milspec values. The same factors hold in light turbulence (the truth's
@@ -201,7 +201,7 @@ class ProcessNoise:
         return cls(**kw)
 
 
-GUST_SIGMA_FACTOR = 1.15
+GUST_SIGMA_FACTOR = 1.2
 """Particle gust std over the Milspec sigma_u (fitted, see `ProcessNoise.for_turbulence`)."""
 GUST_TAU_FACTOR = 0.5
 """Particle gust correlation time over L_u / airspeed (fitted, see `ProcessNoise.for_turbulence`)."""
