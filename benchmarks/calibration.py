@@ -2,7 +2,8 @@
 
 Each scenario is flown with its turbulence replaced by the level asked for, every UAV on its
 constant nominal profile (no planner), the GPS of the scenario at its rate and one particle
-filter per UAV built by the closed loop's own `testbed.loop._make_filter`. At every planning
+filter per UAV, both from `testbed.tracking.FleetTracker`, the closed loop's own (its filters
+come from `make_filter`, formerly `testbed.loop._make_filter`). At every planning
 period the filters predict the horizon (`predict_horizon_batch`, the loop's call); for each
 horizon H in HORIZONS_S the truth position at t + H is compared with the prediction made at t:
 
@@ -38,12 +39,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from testbed.loop import _make_filter  # noqa: E402  (the loop's own filter construction)
 from testbed.predict import model as predict_model  # noqa: E402
 from testbed.predict.filter import predict_horizon_batch  # noqa: E402
 from testbed.scenario import Scenario, load_scenario  # noqa: E402
-from testbed.sim.fleet import Fleet, seed_streams  # noqa: E402
-from testbed.sim.sensors import Gps  # noqa: E402
+from testbed.sim.fleet import Fleet  # noqa: E402
+from testbed.tracking import FleetTracker  # noqa: E402  (the loop's GPS + filters, make_filter)
 
 HORIZONS_S = (10.0, 20.0, 30.0)
 WARMUP_S = 5.0
@@ -92,47 +92,26 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
     n_particles = scenario.predictor.particles if particles is None else int(particles)
     duration = scenario.duration_s if duration_s is None else float(duration_s)
     pr = scenario.predictor
-    streams = seed_streams(seed)
     fleet = Fleet(scenario, seed)
-    gps = Gps(scenario.sensors.gps_position_sigma_m, scenario.sensors.gps_velocity_sigma_mps,
-              scenario.sensors.rate_hz, np.random.default_rng(streams["sensors"]))
-    rngs = {uid: np.random.default_rng(ss)
-            for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
-    filters = {}
-    first_fix: dict[str, float] = {}
+    tracker = FleetTracker(scenario, fleet, seed, n_particles)  # the loop's GPS and filters
     made = []  # (uid, t, age, t_rel (T,), mean (T, 3), spread_q (T,)) per scored prediction
     next_pred = 0.0
     while fleet.t_s < duration - 1e-9 and not fleet.finished:
         t = fleet.t_s
-        active = fleet.active
-        if active and gps.due(t):
-            fix = gps.measure(t, np.array([fleet.state[i].pos_enu_m for i in active]),
-                              np.array([fleet.state[i].vel_enu_mps for i in active]))
-            for k, uid in enumerate(active):
-                if uid not in filters:
-                    filters[uid] = _make_filter(scenario, fleet, uid, rngs[uid], n_particles)
-                    filters[uid].initialize(fix.pos_m[k], fix.vel_mps[k], t=t, leg=fleet.leg_of(uid))
-                    first_fix[uid] = t
-                else:
-                    f = filters[uid]
-                    if t > f.t + 1e-9:
-                        f.predict(t - f.t)
-                    f.update(fix.pos_m[k], fix.vel_mps[k])
+        tracker.measure()
         if t >= next_pred - 1e-9:
-            tracked = [i for i in active if i in filters]
-            for uid in tracked:
-                f = filters[uid]
-                if t > f.t + 1e-9:
-                    f.predict(t - f.t)
+            tracked = tracker.tracked()
             if tracked:
+                tracker.catch_up(tracked)
                 # only the scored horizons are predicted (ring_4's own horizon is 60 s): the same
                 # law over 0-30 s, at half the cost
-                preds = predict_horizon_batch([filters[i] for i in tracked], max(HORIZONS_S),
+                preds = predict_horizon_batch([tracker.filters[i] for i in tracked], max(HORIZONS_S),
                                               pr.sample_s, [fleet.profiles[i] for i in tracked],
                                               n_keep=1)
                 for uid, p in zip(tracked, preds):
-                    if t - first_fix[uid] >= WARMUP_S - 1e-9:
-                        made.append((uid, t, t - first_fix[uid], p.t - t, p.mean, p.spread_q))
+                    age = t - tracker.first_fix_s[uid]
+                    if age >= WARMUP_S - 1e-9:
+                        made.append((uid, t, age, p.t - t, p.mean, p.spread_q))
             next_pred += pr.period_s
         fleet.step()
 
