@@ -35,7 +35,7 @@ from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.profile import SpeedProfile
 from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet
-from testbed.tracking import FleetTracker, make_filter  # noqa: F401  (make_filter: was loop._make_filter)
+from testbed.tracking import FleetTracker
 
 PHASES = ("truth", "filter", "prediction", "detection", "planning", "recording")
 """The parts of a run whose wall time is measured (metrics["phase_wall_s"])."""
@@ -46,8 +46,6 @@ predicted to start within this many seconds after the next planning period: no l
 remove it any more. Earlier infeasible answers (a conflict seen at the edge of the horizon, with
 the spreads of 30 s ahead) are counted in metrics["infeasible_periods"] and flown with the
 planner's fallback; the loop keeps planning as the encounter comes closer and the spreads shrink."""
-
-_make_filter = make_filter  # the name benchmarks/calibration.py imports
 
 PARTICLES_LOGGED = 100
 """About how many particles per UAV the recording keeps per period (the stride is logged)."""
