@@ -14,6 +14,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from testbed.plan.detect import closest_approach
+
 STATUS_PRECEDENCE = ("failed", "infeasible", "los", "ok")
 
 
@@ -70,10 +72,7 @@ def pair_separation(a: str, t_a: np.ndarray, pos_a: np.ndarray,
     rel = np.asarray(pos_a, dtype=float)[ia] - np.asarray(pos_b, dtype=float)[ib]
     dist = np.linalg.norm(rel, axis=1)
     if t.size > 1:
-        r0, d = rel[:-1], np.diff(rel, axis=0)
-        dd = np.einsum("ij,ij->i", d, d)
-        tau = np.clip(-np.einsum("ij,ij->i", r0, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-        interval = np.linalg.norm(r0 + tau[:, None] * d, axis=1)
+        interval, tau = closest_approach(rel)
         k = int(np.argmin(interval))
         min_m = float(interval[k])
         at = float(t[k] + tau[k] * (t[k + 1] - t[k]))

@@ -17,8 +17,8 @@ import numpy as np
 
 from testbed.errors import InputError
 from testbed.resources import scenario_path
+from testbed.turbulence import TURBULENCE_LEVELS
 
-TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
 SPREAD_MODES = ("paper", "encounter")
 
 

@@ -559,14 +559,27 @@ def min_distance(a: Trajectory, b: Trajectory) -> tuple[float, float]:
     r = at(a) - at(b)
     if tt.size == 1:
         return float(np.linalg.norm(r[0])), float(tt[0])
-    r0, dr = r[:-1], np.diff(r, axis=0)
+    d, u = closest_approach(r)
+    k = int(np.argmin(d))
+    return float(d[k]), float(tt[k] + u[k] * (tt[k + 1] - tt[k]))
+
+
+def closest_approach(rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest approach within each interval of a relative position that is linear in between.
+
+    Args:
+        rel: (T, 3) relative position of two vehicles at T >= 2 sample times (m).
+
+    Returns:
+        (T-1,) the smallest distance inside each interval (m) and (T-1,) where it is reached,
+        as a fraction in [0, 1] of the interval.
+    """
+    r0, dr = rel[:-1], np.diff(rel, axis=0)
     den = np.einsum("ij,ij->i", dr, dr)
     with np.errstate(invalid="ignore", divide="ignore"):
         u = np.where(den > 0, -np.einsum("ij,ij->i", r0, dr) / den, 0.0)
     u = np.clip(u, 0.0, 1.0)
-    d = np.linalg.norm(r0 + u[:, None] * dr, axis=1)
-    k = int(np.argmin(d))
-    return float(d[k]), float(tt[k] + u[k] * (tt[k + 1] - tt[k]))
+    return np.linalg.norm(r0 + u[:, None] * dr, axis=1), u
 
 
 def min_distance_check(trajectories: Sequence[Trajectory]) -> dict[tuple[str, str], tuple[float, float]]:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
+from testbed.guidance import wrap_pi
 from testbed.predict.model import MODEL_FILE, ModelParams, altitude_transition, heading_error_step
 
 CHANNELS = ("speed", "heading", "altitude")
@@ -57,10 +58,6 @@ class StepResponse:
         object.__setattr__(self, "actual", a)
 
 
-def _wrap(x: np.ndarray) -> np.ndarray:
-    return (x + np.pi) % (2 * np.pi) - np.pi
-
-
 def simulate(resp: StepResponse, params: ModelParams) -> np.ndarray:
     """(K,) the model's response to resp.cmd from resp's initial state, at resp.t."""
     t, cmd = resp.t, resp.cmd
@@ -74,7 +71,7 @@ def simulate(resp: StepResponse, params: ModelParams) -> np.ndarray:
             out[k] = x
     elif resp.channel == "heading":
         for k in range(1, t.size):
-            err = _wrap(cmd[k - 1] - x)
+            err = wrap_pi(cmd[k - 1] - x)
             x = x + err - float(heading_error_step(np.array(err), params.a_psi,
                                                    params.turn_rate_max, dts[k - 1]))
             out[k] = x
@@ -94,7 +91,7 @@ def residuals(resps: list[StepResponse], params: ModelParams) -> np.ndarray:
     res = []
     for r in resps:
         d = simulate(r, params) - r.actual
-        res.append(_wrap(d) if r.channel == "heading" else d)
+        res.append(wrap_pi(d) if r.channel == "heading" else d)
     return np.concatenate(res) if res else np.zeros(0)
 
 

@@ -39,6 +39,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from testbed.errors import InputError
+from testbed.turbulence import W20_KT
 
 F32 = np.float32
 
@@ -106,7 +107,8 @@ def load_params(aircraft_folder: str | Path) -> ModelParams:
 
 # --- turbulence levels -> gust intensity -----------------------------------------------------
 
-_W20_MPS = {"none": 0.0, "light": 15 * 0.5144, "moderate": 30 * 0.5144, "severe": 45 * 0.5144}
+# 0.5144 m/s per kt (rounded): the value the gust factors of `for_turbulence` were calibrated with
+_W20_MPS = {level: kt * 0.5144 for level, kt in W20_KT.items()}
 """Wind speed at 20 ft per turbulence level (MIL-F-8785C low-altitude model: 15/30/45 kt)."""
 
 

@@ -17,17 +17,13 @@ from typing import Any
 import numpy as np
 
 from testbed.errors import InputError
-
-TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
-"""The turbulence levels a scenario may name."""
+from testbed.turbulence import MPS_PER_KT, TURBULENCE_LEVELS, W20_KT
 
 FT_PER_M = 1.0 / 0.3048
-KT_TO_FPS = 1852.0 / 3600.0 * FT_PER_M
+KT_TO_FPS = MPS_PER_KT * FT_PER_M
 
 _MILSPEC = 3  # atmosphere/turb-type: ttMilspec (Dryden spectra)
 _SEVERITY = {"light": 3, "moderate": 4, "severe": 6}
-W20_KT = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}
-"""Wind speed at 20 ft above ground (kt) that scales the low-altitude turbulence per level."""
 
 
 def check_turbulence(level: str) -> str:

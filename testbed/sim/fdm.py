@@ -180,7 +180,7 @@ class UavFdm:
             heading_rad: initial true heading (rad, clockwise from north).
             airspeed_mps: initial true airspeed (m/s); must lie within the airframe's limits.
             wind_enu_mps: (3,) steady wind (m/s), the direction it blows to.
-            turbulence: one of testbed.sim.atmosphere.TURBULENCE_LEVELS.
+            turbulence: one of testbed.turbulence.TURBULENCE_LEVELS.
             seed: seed of JSBSim's turbulence generator (non-negative integer).
 
         Raises:

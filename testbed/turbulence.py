@@ -1,0 +1,17 @@
+"""Turbulence levels of a scenario and their MIL-F-8785C low-altitude intensity.
+
+One table for the three places that need it: the scenario loader (valid names), the JSBSim
+environment (testbed/sim/atmosphere.py) and the particles' gust model (testbed/predict/model.py).
+Below 1000 ft the Dryden intensities scale with the wind speed at 20 ft above ground, W20;
+the conventional values are 15 / 30 / 45 kt for light / moderate / severe.
+"""
+
+from __future__ import annotations
+
+TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
+"""The turbulence levels a scenario may name."""
+
+W20_KT = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}
+"""Wind speed at 20 ft above ground (kt) per level."""
+
+MPS_PER_KT = 1852.0 / 3600.0
