@@ -2,8 +2,8 @@
 
 Each scenario is flown with its turbulence replaced by the level asked for, every UAV on its
 constant nominal profile (no planner), the GPS of the scenario at its rate and one particle
-filter per UAV, both from `testbed.tracking.FleetTracker`, the closed loop's own (its filters
-come from `make_filter`, formerly `testbed.loop._make_filter`). At every planning
+filter per UAV, both from `testbed.run.tracking.FleetTracker`, the closed loop's own (its filters
+come from `make_filter`, formerly `testbed.run.loop._make_filter`). At every planning
 period the filters predict the horizon (`predict_horizon_batch`, the loop's call); for each
 horizon H in HORIZONS_S the truth position at t + H is compared with the prediction made at t:
 
@@ -43,7 +43,7 @@ from testbed.predict import model as predict_model  # noqa: E402
 from testbed.predict.filter import predict_horizon_batch  # noqa: E402
 from testbed.scenario import Scenario, load_scenario  # noqa: E402
 from testbed.sim.fleet import Fleet  # noqa: E402
-from testbed.tracking import FleetTracker  # noqa: E402  (the loop's GPS + filters, make_filter)
+from testbed.run.tracking import FleetTracker  # noqa: E402  (the loop's GPS + filters, make_filter)
 
 HORIZONS_S = (10.0, 20.0, 30.0)
 WARMUP_S = 5.0

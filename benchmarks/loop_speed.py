@@ -14,8 +14,8 @@ import argparse
 import json
 import tempfile
 
-import testbed.record  # noqa: F401  (import Rerun once, outside the measured runs)
-from testbed.loop import PHASES, run
+import testbed.run.record  # noqa: F401  (import Rerun once, outside the measured runs)
+from testbed.run.loop import PHASES, run
 from testbed.scenario import load_scenario
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from testbed import plots
-from testbed.loop import simulate
+from testbed.run.loop import simulate
 from testbed.scenario import load_scenario
 
 

@@ -1,4 +1,4 @@
-"""The one exception type raised at the edges for bad input."""
+"""The testbed's exception types: one for what a user wrote, one for what the code broke."""
 
 from __future__ import annotations
 
@@ -19,3 +19,8 @@ class InputError(ValueError):
         if key is not None:
             where += f"{key}: "
         super().__init__(f"{where}{message}")
+
+
+class InternalError(RuntimeError):
+    """A broken internal invariant (a bug, not bad input): the run is recorded as failed and the
+    CLI exits with code 3."""

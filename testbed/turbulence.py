@@ -8,7 +8,9 @@ the conventional values are 15 / 30 / 45 kt for light / moderate / severe.
 
 from __future__ import annotations
 
-TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
+from testbed.config import Turbulence, choices
+
+TURBULENCE_LEVELS = choices(Turbulence)
 """The turbulence levels a scenario may name."""
 
 W20_KT = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}

@@ -122,7 +122,7 @@ def test_resume_runs_only_the_missing_and_matches_inline(tiny, tmp_path):
 
 
 def test_a_raising_run_is_recorded_and_the_batch_goes_on(tiny, tmp_path, monkeypatch):
-    import testbed.loop as loop
+    import testbed.run.loop as loop
 
     real = loop.run
 

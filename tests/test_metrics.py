@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from testbed.metrics import pair_separation, status_of, write_json_atomic
+from testbed.run.metrics import pair_separation, status_of, write_json_atomic
 
 
 def test_closest_approach_between_samples_is_found():

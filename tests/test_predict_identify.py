@@ -82,7 +82,7 @@ def test_step_response_validation():
 
 @pytest.mark.slow
 def test_fitted_model_beats_the_drafts_values_on_a_held_out_jsbsim_manoeuvre(tmp_path):
-    flights = pytest.importorskip("testbed.sim.identify_flights")
+    flights = pytest.importorskip("testbed.run.identify")
     res, path = flights.identify_aircraft("rascal110", out=tmp_path / "model.toml")
     assert load_params(tmp_path) == res.params
     held = flights.held_out_flight("rascal110")

@@ -7,7 +7,7 @@ import json
 import re
 import subprocess
 
-from testbed.loop import run
+from testbed.run.loop import run
 from testbed.scenario import load_scenario
 
 EXPECTED = [

@@ -9,7 +9,7 @@ import statistics
 import numpy as np
 import pytest
 
-from testbed.metrics import write_json_atomic
+from testbed.run.metrics import write_json_atomic
 from testbed.report import (FIGURES, flatten, group_stats, load_runs, markdown_table, summary_rows,
                             wilson_interval, write_report, write_summary_csv)
 

@@ -15,8 +15,8 @@ import dataclasses
 
 import pytest
 
-from testbed.loop import run
-from testbed.metrics import all_pairs
+from testbed.run.loop import run
+from testbed.run.metrics import all_pairs
 from testbed.scenario import load_scenario
 from testbed.sim.fleet import Fleet
 

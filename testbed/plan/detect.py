@@ -62,6 +62,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from testbed.geometry import closest_approach
 from testbed.plan.grid import traverse
 from testbed.plan.types import (
     CellSequence,
@@ -562,24 +563,6 @@ def min_distance(a: Trajectory, b: Trajectory) -> tuple[float, float]:
     d, u = closest_approach(r)
     k = int(np.argmin(d))
     return float(d[k]), float(tt[k] + u[k] * (tt[k + 1] - tt[k]))
-
-
-def closest_approach(rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Closest approach within each interval of a relative position that is linear in between.
-
-    Args:
-        rel: (T, 3) relative position of two vehicles at T >= 2 sample times (m).
-
-    Returns:
-        (T-1,) the smallest distance inside each interval (m) and (T-1,) where it is reached,
-        as a fraction in [0, 1] of the interval.
-    """
-    r0, dr = rel[:-1], np.diff(rel, axis=0)
-    den = np.einsum("ij,ij->i", dr, dr)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.where(den > 0, -np.einsum("ij,ij->i", r0, dr) / den, 0.0)
-    u = np.clip(u, 0.0, 1.0)
-    return np.linalg.norm(r0 + u[:, None] * dr, axis=1), u
 
 
 def min_distance_check(trajectories: Sequence[Trajectory]) -> dict[tuple[str, str], tuple[float, float]]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from testbed.guidance import PathGeometry
-from testbed.plan.types import Trajectory
+from testbed.contracts import Trajectory
 from testbed.predict.model import F32, ModelParams, ParticleState, ProcessNoise, draw_wind
 from testbed.predict.propagate import FleetPropagator, VehicleModel
 from testbed.predict.resample import RESAMPLERS, effective_size, systematic_resample

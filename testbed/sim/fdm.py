@@ -22,7 +22,7 @@ import jsbsim
 import numpy as np
 
 from testbed.errors import InputError
-from testbed.sim.airframes import AirframeLimits, airframe_limits, available_aircraft, jsbsim_root
+from testbed.scenario.catalogue import AirframeLimits, airframe_limits, available_aircraft, jsbsim_root
 from testbed.sim.atmosphere import apply_turbulence, apply_wind, check_seed, check_turbulence
 from testbed.sim.frames import LocalFrame
 

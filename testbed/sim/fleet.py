@@ -18,21 +18,12 @@ import numpy as np
 from testbed.guidance import GuidanceCommand, guide, path_geometry, stack_paths
 from testbed.profile import SpeedProfile
 from testbed.scenario import Scenario
+from testbed.seeding import seed_streams
 from testbed.sim.fdm import FdmState, UavFdm
 
 DEFAULT_DT_S = 1.0 / 100.0
 DEFAULT_GUIDANCE_HZ = 5.0
 """Guidance rate (Hz); the inner loops run in JSBSim at 1/dt_s."""
-
-
-def seed_streams(seed: int) -> dict[str, np.random.SeedSequence]:
-    """Independent seed streams of a run, derived from its one seed.
-
-    The names are fixed so that adding a component never changes another's stream.
-    """
-    names = ("turbulence", "sensors", "predictor", "planner")
-    root = np.random.SeedSequence(int(seed))
-    return dict(zip(names, root.spawn(len(names))))
 
 
 @dataclass

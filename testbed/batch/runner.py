@@ -1,6 +1,6 @@
 """Batches of closed-loop runs: scenarios x seeds x resolvers, resumable, local processes or Ray.
 
-Each run is one `testbed.loop.run` call, identified by (scenario, seed, resolver); its metrics
+Each run is one `testbed.run.loop.run` call, identified by (scenario, seed, resolver); its metrics
 go to DIR/runs/<scenario>-s<seed>-<resolver>.json, written atomically by the batch's driver, so a
 file either holds a whole run or is absent. A resumed batch skips runs whose JSON exists. A run
 that raises, dies or passes the per-run timeout is recorded as a run with status "failed" and its
@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from testbed.errors import InputError
-from testbed.metrics import write_json_atomic
+from testbed.run.metrics import write_json_atomic
 
 RESOLVERS = ("paper", "fcfs", "none")
 BACKENDS = ("local", "ray", "inline")
@@ -176,7 +176,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
 
     The JSON is not written here: the driver writes it (on Ray the worker may be another machine).
     """
-    from testbed import loop
+    from testbed.run import loop
 
     t0 = time.perf_counter()
     try:
@@ -206,7 +206,7 @@ def execute_timed(spec: RunSpec, timeout_s: float | None) -> dict[str, Any]:
     import signal
     import threading
 
-    import testbed.loop  # noqa: F401  (before the clock)
+    import testbed.run.loop  # noqa: F401  (before the clock)
 
     on_main_thread = threading.current_thread() is threading.main_thread()
     if timeout_s is None or not hasattr(signal, "setitimer") or not on_main_thread:
@@ -326,7 +326,7 @@ def _worker_main(conn) -> None:
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
     os.close(devnull)
-    import testbed.loop  # noqa: F401  (pays the import before the first run's clock starts)
+    import testbed.run.loop  # noqa: F401  (pays the import before the first run's clock starts)
 
     conn.send(("ready", None))
     while True:

@@ -15,7 +15,7 @@ import numpy as np
 
 from testbed.predict.identify import FitResult, StepResponse, fit, write_model_toml
 from testbed.resources import aircraft_dir
-from testbed.sim.airframes import airframe_limits
+from testbed.scenario.catalogue import airframe_limits
 from testbed.sim.fdm import UavFdm
 
 ORIGIN = (37.41, -6.00, 0.0)

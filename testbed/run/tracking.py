@@ -1,6 +1,6 @@
 """The estimation side of a run: GPS fixes of the truth feeding one particle filter per UAV.
 
-Shared by the closed loop (`testbed.loop`) and the predictor's calibration
+Shared by the closed loop (`testbed.run.loop`) and the predictor's calibration
 (`benchmarks/calibration.py`), so that what is calibrated is what the loop flies.
 """
 
@@ -12,7 +12,8 @@ from testbed.predict.filter import ParticleFilter, SensorModel
 from testbed.predict.model import ProcessNoise, load_params
 from testbed.resources import aircraft_dir
 from testbed.scenario import Scenario
-from testbed.sim.fleet import Fleet, seed_streams
+from testbed.seeding import seed_streams
+from testbed.sim.fleet import Fleet
 from testbed.sim.sensors import Gps
 
 
@@ -40,7 +41,7 @@ class FleetTracker:
         scenario: the scenario (sensors, turbulence, airframes).
         fleet: the truth being measured.
         seed: the run's seed; the GPS and the filters draw from its "sensors" and "predictor"
-            streams (`testbed.sim.fleet.seed_streams`), one Generator per UAV for the filters.
+            streams (`testbed.seeding.seed_streams`), one Generator per UAV for the filters.
         particles: particles per UAV.
     """
 

@@ -1,4 +1,4 @@
-"""Scenario files (TOML): loaded once, validated, returned as frozen dataclasses.
+"""Scenario files (TOML): loaded once, validated, returned as frozen dataclasses (schema.py).
 
 Nothing else in the testbed reads TOML scenarios. The format is the contract of
 `interfaces.md`; every error is an `InputError` naming the file, the key and what was expected.
@@ -9,142 +9,15 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from testbed.errors import InputError
 from testbed.resources import scenario_path
+from testbed.config import (Environment, Origin, PlannerConfig, PredictorConfig, ResolverName, SeparationConfig,
+                            Sensors, choices, default_of)
+from testbed.scenario.schema import SPREAD_MODES, Scenario, Uav
 from testbed.turbulence import TURBULENCE_LEVELS
-
-SPREAD_MODES = ("paper", "encounter")
-
-
-@dataclass(frozen=True)
-class Origin:
-    """Geodetic origin of the local east-north-up frame."""
-
-    lat_deg: float = 37.41
-    lon_deg: float = -6.00
-    ground_m: float = 0.0
-
-
-@dataclass(frozen=True)
-class Environment:
-    """Steady wind (east, north, up; m/s) and the Dryden turbulence level."""
-
-    wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    turbulence: str = "none"
-
-
-@dataclass(frozen=True)
-class Sensors:
-    """GPS-like measurement noise (one standard deviation) and rate."""
-
-    gps_position_sigma_m: float = 2.0
-    gps_velocity_sigma_mps: float = 0.3
-    rate_hz: float = 1.0
-
-
-@dataclass(frozen=True)
-class Predictor:
-    """Particle predictor settings."""
-
-    particles: int = 1000
-    horizon_s: float = 30.0
-    period_s: float = 1.0
-    sample_s: float = 1.0
-
-
-@dataclass(frozen=True)
-class Separation:
-    """Grid and separation settings.
-
-    Attributes:
-        cell_m: grid cell edge (m).
-        safety_cells: sigma_safe (cells).
-        minimum_m: true 3-D distance that must never be violated (m).
-        spread: "paper" (one spread per vehicle and iteration) or "encounter" (the spread at the
-            time of the encounter).
-    """
-
-    cell_m: float = 10.0
-    safety_cells: float = 2.0
-    minimum_m: float = 20.0
-    spread: str = "encounter"
-
-
-@dataclass(frozen=True)
-class Planner:
-    """Planner settings: resolver name, ordering time margin (s), search budget."""
-
-    resolver: str = "paper"
-    margin_s: float = 1.0
-    max_nodes: int = 2000
-    max_time_s: float = 2.0
-
-
-@dataclass(frozen=True)
-class Uav:
-    """One aircraft of the scenario.
-
-    Attributes:
-        waypoints: (W, 3) ENU metres, W >= 2 (as a tuple of 3-tuples, frozen).
-    """
-
-    id: str
-    aircraft: str
-    cooperative: bool
-    min_speed_mps: float
-    max_speed_mps: float
-    initial_speed_mps: float
-    nominal_speed_mps: float
-    max_accel_mps2: float
-    altitude_m: float
-    start_s: float
-    waypoints: tuple[tuple[float, float, float], ...]
-
-    @property
-    def waypoints_array(self) -> np.ndarray:
-        """(W, 3) ENU waypoints (m)."""
-        return np.array(self.waypoints, dtype=float)
-
-    @property
-    def path_length_m(self) -> float:
-        """Horizontal length of the waypoint path (m): the guidance's along-path measure."""
-        d = np.diff(self.waypoints_array, axis=0)
-        return float(np.hypot(d[:, 0], d[:, 1]).sum())
-
-    @property
-    def nominal_duration_s(self) -> float:
-        """Path length over nominal speed (s)."""
-        return self.path_length_m / self.nominal_speed_mps
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A validated scenario."""
-
-    name: str
-    description: str
-    duration_s: float
-    seed: int
-    origin: Origin
-    environment: Environment
-    sensors: Sensors
-    predictor: Predictor
-    separation: Separation
-    planner: Planner
-    uavs: tuple[Uav, ...]
-    source: str = "<memory>"
-
-    def uav(self, uav_id: str) -> Uav:
-        for u in self.uavs:
-            if u.id == uav_id:
-                return u
-        raise KeyError(uav_id)
 
 
 # --- validation helpers -------------------------------------------------------------------
@@ -297,7 +170,7 @@ def parse_scenario(data: dict[str, Any], *, file: str = "<memory>", default_name
 
     r = top.table_of("origin")
     r.check_known({"lat_deg", "lon_deg", "ground_m"})
-    origin = Origin(r.number("lat_deg", 37.41), r.number("lon_deg", -6.0), r.number("ground_m", 0.0))
+    origin = Origin(*(r.number(k, default_of(Origin, k)) for k in ("lat_deg", "lon_deg", "ground_m")))
     if not -89.0 <= origin.lat_deg <= 89.0:
         raise r.error("lat_deg", f"expected a latitude in [-89, 89] degrees, got {origin.lat_deg:g}")
     if not -180.0 <= origin.lon_deg <= 360.0:
@@ -305,35 +178,40 @@ def parse_scenario(data: dict[str, Any], *, file: str = "<memory>", default_name
 
     r = top.table_of("environment")
     r.check_known({"wind_mps", "turbulence"})
-    environment = Environment(r.vector("wind_mps", 3, (0.0, 0.0, 0.0)),  # type: ignore[arg-type]
-                              r.string("turbulence", "none", choices=TURBULENCE_LEVELS))
+    environment = Environment(r.vector("wind_mps", 3, default_of(Environment, "wind_mps")),  # type: ignore[arg-type]
+                              r.string("turbulence", default_of(Environment, "turbulence"),  # type: ignore[arg-type]
+                                       choices=TURBULENCE_LEVELS))
 
     r = top.table_of("sensors")
     r.check_known({"gps_position_sigma_m", "gps_velocity_sigma_mps", "rate_hz"})
-    sensors = Sensors(r.number("gps_position_sigma_m", 2.0, nonneg=True),
-                      r.number("gps_velocity_sigma_mps", 0.3, nonneg=True),
-                      r.number("rate_hz", 1.0, positive=True))
+    sensors = Sensors(r.number("gps_position_sigma_m", default_of(Sensors, "gps_position_sigma_m"), nonneg=True),
+                      r.number("gps_velocity_sigma_mps", default_of(Sensors, "gps_velocity_sigma_mps"), nonneg=True),
+                      r.number("rate_hz", default_of(Sensors, "rate_hz"), positive=True))
 
     r = top.table_of("predictor")
     r.check_known({"particles", "horizon_s", "period_s", "sample_s"})
-    predictor = Predictor(r.integer("particles", 1000, positive=True),
-                          r.number("horizon_s", 30.0, positive=True),
-                          r.number("period_s", 1.0, positive=True),
-                          r.number("sample_s", 1.0, positive=True))
+    predictor = PredictorConfig(r.integer("particles", default_of(PredictorConfig, "particles"), positive=True),
+                                *(r.number(k, default_of(PredictorConfig, k), positive=True)
+                                  for k in ("horizon_s", "period_s", "sample_s")))
     if predictor.sample_s > predictor.horizon_s:
         raise r.error("sample_s", f"expected at most horizon_s ({predictor.horizon_s:g}), got {predictor.sample_s:g}")
 
     r = top.table_of("separation")
     r.check_known({"cell_m", "safety_cells", "minimum_m", "spread"})
-    cell = r.number("cell_m", 10.0, positive=True)
-    safety = r.number("safety_cells", 2.0, nonneg=True)
-    separation = Separation(cell, safety, r.number("minimum_m", safety * cell, positive=True),
-                            r.string("spread", "encounter", choices=SPREAD_MODES))
+    cell = r.number("cell_m", default_of(SeparationConfig, "cell_m"), positive=True)
+    safety = r.number("safety_cells", default_of(SeparationConfig, "safety_cells"), nonneg=True)
+    separation = SeparationConfig(cell, safety, r.number("minimum_m", safety * cell, positive=True),
+                                  r.string("spread", default_of(SeparationConfig, "spread"),  # type: ignore[arg-type]
+                                           choices=SPREAD_MODES))
 
     r = top.table_of("planner")
     r.check_known({"resolver", "margin_s", "max_nodes", "max_time_s"})
-    planner = Planner(r.string("resolver", "paper"), r.number("margin_s", 1.0, nonneg=True),
-                      r.integer("max_nodes", 2000, positive=True), r.number("max_time_s", 2.0, positive=True))
+    planner = PlannerConfig(
+        resolver=r.string("resolver", default_of(PlannerConfig, "resolver"),  # type: ignore[arg-type]
+                          choices=choices(ResolverName)),
+        margin_s=r.number("margin_s", default_of(PlannerConfig, "margin_s"), nonneg=True),
+        max_nodes=r.integer("max_nodes", default_of(PlannerConfig, "max_nodes"), positive=True),
+        max_time_s=r.number("max_time_s", default_of(PlannerConfig, "max_time_s"), positive=True))
 
     raw_uavs = data.get("uav")
     if raw_uavs is None:
@@ -401,7 +279,7 @@ def _parse_uav(file: str, index: int, table: dict[str, Any], check_aircraft: boo
 
 def _check_airframe(r: _Reader, aircraft: str, v_min: float, v_max: float) -> None:
     """The airframe must exist, and the UAV's speed range must lie in its flight envelope."""
-    from testbed.sim.airframes import airframe_exists, airframe_limits, available_aircraft, has_testbed_autopilot
+    from testbed.scenario.catalogue import airframe_exists, airframe_limits, available_aircraft, has_testbed_autopilot
 
     if not airframe_exists(aircraft):
         raise r.error("aircraft", f"no airframe {aircraft!r}; expected one of {', '.join(available_aircraft())} "

@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from testbed.metrics import build_metrics, write_json_atomic
+from testbed.run.metrics import build_metrics, write_json_atomic
 from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet
 
@@ -39,7 +39,7 @@ def fly(scenario: Scenario, seed: int, out_dir: str | Path = "runs", rrd: bool =
     tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
     rrd_path = None
     if rrd:
-        from testbed.record import Recorder
+        from testbed.run.record import Recorder
 
         rec = Recorder(out / f"{stem}.rrd", scenario, recording_id=stem)
         rec.truth_tracks(tracks)

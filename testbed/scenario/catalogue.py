@@ -1,11 +1,14 @@
-"""Finding airframes: this project's (aircraft/<name>/) and JSBSim's stock models.
+"""The airframe catalogue: which airframes exist, their flight envelopes and whether they carry the
+testbed autopilot, read from files only (no JSBSim import, so checking a scenario stays light).
 
-Each project airframe folder holds `<name>.xml` (the JSBSim model), its engine, propeller and
-systems files, and `limits.toml` (the speed range it trims and holds under its autopilot).
+Project airframes live in `aircraft/<name>/` (`<name>.xml`, engine, propeller, `autopilot.xml`
+and `limits.toml`); JSBSim's stock models in the `aircraft/` folder of the installed jsbsim
+package, found without importing it.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import tomllib
 from dataclasses import dataclass
 from functools import lru_cache
@@ -13,6 +16,9 @@ from pathlib import Path
 
 from testbed.errors import InputError
 from testbed.resources import aircraft_dir
+
+AUTOPILOT_SETPOINTS = ("ap/enable", "ap/heading-setpoint-rad", "ap/altitude-setpoint-m", "ap/airspeed-setpoint-mps")
+"""The properties the testbed's guidance writes: an airframe must define all of them."""
 
 
 @dataclass(frozen=True)
@@ -30,12 +36,16 @@ def available_aircraft() -> list[str]:
     return sorted(p.name for p in root.iterdir() if (p / f"{p.name}.xml").is_file())
 
 
-def _stock_root() -> Path | None:
-    try:
-        import jsbsim
-    except ImportError:  # pragma: no cover - jsbsim is a hard dependency
+def stock_root() -> Path | None:
+    """JSBSim's own root folder (holding aircraft/, engine/, systems/), or None without jsbsim."""
+    spec = importlib.util.find_spec("jsbsim")
+    if spec is None or not spec.submodule_search_locations:
         return None
-    return Path(jsbsim.get_default_root_dir())
+    return Path(next(iter(spec.submodule_search_locations)))
+
+
+def _is_name(name: str) -> bool:
+    return bool(name) and "/" not in name and "\\" not in name and name not in (".", "..")
 
 
 def jsbsim_root(name: str) -> Path:
@@ -44,10 +54,10 @@ def jsbsim_root(name: str) -> Path:
     Raises:
         InputError: when neither this project nor JSBSim has an airframe of that name.
     """
-    if name and "/" not in name and "\\" not in name:
+    if _is_name(name):
         if (aircraft_dir() / name / f"{name}.xml").is_file():
             return aircraft_dir().parent
-        stock = _stock_root()
+        stock = stock_root()
         if stock is not None and (stock / "aircraft" / name / f"{name}.xml").is_file():
             return stock
     raise InputError(f"no airframe {name!r}; expected one of {', '.join(available_aircraft())} "
@@ -55,6 +65,7 @@ def jsbsim_root(name: str) -> Path:
 
 
 def airframe_exists(name: str) -> bool:
+    """True for a project airframe or a stock JSBSim model of that name."""
     try:
         jsbsim_root(name)
     except InputError:
@@ -64,30 +75,24 @@ def airframe_exists(name: str) -> bool:
 
 @lru_cache(maxsize=None)
 def has_testbed_autopilot(name: str) -> bool:
-    """True when the airframe defines the testbed autopilot's set-points (ap/enable, ...).
+    """True when the airframe defines every set-point the testbed's guidance writes.
 
-    Stock JSBSim models do not: they cannot follow the testbed's waypoint guidance. Loading a
-    model to find out takes tens of milliseconds; the answer is cached.
+    Ours: the folder's `autopilot.xml`. A stock model: its XML files (the model and its
+    Systems/ folder) must name every property of AUTOPILOT_SETPOINTS, which no stock model does.
     """
-    import jsbsim
-
-    root = jsbsim_root(name)
-    if root == aircraft_dir().parent:  # ours: the autopilot is the folder's systems file
-        return (aircraft_dir() / name / "autopilot.xml").is_file()
-    jsbsim.FGJSBBase().debug_lvl = 0  # process-wide: no banner on the console
-    fdm = jsbsim.FGFDMExec(str(root))
-    fdm.set_debug_level(0)
-    try:
-        if not fdm.load_model(name):
-            return False
-        return bool(fdm.get_property_manager().hasNode("ap/enable"))
-    finally:
-        del fdm
+    folder = jsbsim_root(name) / "aircraft" / name
+    if folder.parent == aircraft_dir():
+        return (folder / "autopilot.xml").is_file()
+    text = "".join(p.read_text(encoding="utf-8", errors="replace")
+                   for p in sorted(folder.rglob("*.xml")) if p.is_file())
+    return all(prop in text for prop in AUTOPILOT_SETPOINTS)
 
 
 @lru_cache(maxsize=None)
 def airframe_limits(name: str) -> AirframeLimits | None:
     """The envelope from aircraft/<name>/limits.toml; None for stock models (not checked)."""
+    if not _is_name(name):
+        return None
     path = aircraft_dir() / name / "limits.toml"
     if not path.is_file():
         return None

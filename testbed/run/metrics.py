@@ -14,7 +14,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from testbed.plan.detect import closest_approach
+from testbed.geometry import closest_approach
 
 STATUS_PRECEDENCE = ("failed", "infeasible", "los", "ok")
 

@@ -158,7 +158,7 @@ class Recorder:
     def separation(self, tracks: dict[str, dict[str, np.ndarray]],
                    required: dict[tuple[str, str], list[tuple[float, float]]], minimum_m: float) -> None:
         """Per pair: the true distance, the predicted required separation and the minimum (m)."""
-        from testbed.metrics import all_pairs
+        from testbed.run.metrics import all_pairs
 
         for p in all_pairs(tracks):
             if p.t.size == 0:

@@ -25,7 +25,7 @@ from typing import Any, Callable
 import numpy as np
 
 from testbed.errors import InputError
-from testbed.metrics import all_pairs, build_metrics, write_json_atomic
+from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.plan.detect import detect
 from testbed.plan.planner import plan
 from testbed.plan.qp import QPSolver
@@ -35,7 +35,7 @@ from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.profile import SpeedProfile
 from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet
-from testbed.tracking import FleetTracker
+from testbed.run.tracking import FleetTracker
 
 PHASES = ("truth", "filter", "prediction", "detection", "planning", "recording")
 """The parts of a run whose wall time is measured (metrics["phase_wall_s"])."""
@@ -156,7 +156,7 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
     log = LoopLog()
     recorder = None
     if rrd:
-        from testbed.record import Recorder
+        from testbed.run.record import Recorder
 
         recorder = Recorder(out / f"{stem}.rrd", scenario, recording_id=stem)
     pr = scenario.predictor

@@ -1,0 +1,12 @@
+"""The `testbed` application: every command module registered on the one Typer app."""
+
+from __future__ import annotations
+
+from testbed.cli import batch as _batch  # noqa: F401  (registers batch, report)
+from testbed.cli import run as _run  # noqa: F401  (registers check, run, fly, identify, show)
+from testbed.cli.common import app
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()

@@ -1,0 +1,120 @@
+"""The typed, frozen settings of each component, with their defaults: the one source of defaults.
+
+A scenario file's tables fill these (scenario/loader.py reads each key's default from here), and
+the components receive them whole: `PlannerConfig` goes to `plan.planner.plan`, `PredictorConfig`
+to the predictor, `SeparationConfig` to the detector. The choices a file may name are `Literal`
+types; their values (`choices(...)`) are what the loader accepts. Units are SI (m, m/s, s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Literal, get_args
+
+Turbulence = Literal["none", "light", "moderate", "severe"]
+SpreadMode = Literal["paper", "encounter"]
+ResolverName = Literal["paper", "fcfs", "none"]
+StayModel = Literal["exact", "chord_tangent"]
+PlanStatus = Literal["clear", "ok", "infeasible", "unresolved"]
+"""A planner answer: "clear" (no collision), "ok" (resolved, verified), "infeasible" (no profile
+within the limits and the budget; the fallback is flown), "unresolved" (the "none" resolver saw a
+collision and, by design, did nothing)."""
+RunStatus = Literal["ok", "los", "infeasible", "failed"]
+"""A run's outcome, in precedence order failed > infeasible > los > ok (interfaces.md)."""
+
+
+def choices(literal: Any) -> tuple[str, ...]:
+    """The values of a Literal type, in their written order."""
+    return tuple(get_args(literal))
+
+
+def default_of(cls: type, name: str) -> Any:
+    """The declared default of field `name` of dataclass `cls`."""
+    for f in fields(cls):
+        if f.name == name:
+            return f.default
+    raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Geodetic origin of the local east-north-up frame (degrees; ground height above sea, m)."""
+
+    lat_deg: float = 37.41
+    lon_deg: float = -6.00
+    ground_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Environment:
+    """Steady wind (east, north, up; m/s) and the Dryden turbulence level."""
+
+    wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    turbulence: Turbulence = "none"
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """GPS-like measurement noise (one standard deviation) and rate."""
+
+    gps_position_sigma_m: float = 2.0
+    gps_velocity_sigma_mps: float = 0.3
+    rate_hz: float = 1.0
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    """Particle predictor settings: particles per UAV, horizon (s), planning period (s), sample
+    interval of the predicted trajectory (s)."""
+
+    particles: int = 1000
+    horizon_s: float = 30.0
+    period_s: float = 1.0
+    sample_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class SeparationConfig:
+    """Grid and separation settings.
+
+    Attributes:
+        cell_m: grid cell edge (m).
+        safety_cells: sigma_safe (cells).
+        minimum_m: true 3-D distance that must never be violated (m); a file that omits it gets
+            safety_cells * cell_m (the loader computes it), this default is that product for the
+            default cell and safety.
+        spread: "paper" (one spread per vehicle and iteration) or "encounter" (the spread at the
+            time of the encounter).
+    """
+
+    cell_m: float = 10.0
+    safety_cells: float = 2.0
+    minimum_m: float = 20.0
+    spread: SpreadMode = "encounter"
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Planner settings, built once from the scenario and passed down whole.
+
+    Attributes:
+        resolver: "paper" (search tree + QP), "fcfs" or "none" (plan/resolvers.py).
+        margin_s: time margin of eq. 14 (s) between one vehicle's exit of a zone and the next
+            one's entry.
+        max_nodes, max_time_s: the search budget (tree nodes, wall seconds).
+        stay_model: the QP's stay-time model, "exact" or the draft's "chord_tangent" (plan/qp.py).
+        keep: a plan being flown that still verifies is kept unchanged.
+        partial: with zones that cannot be ordered, the others are still resolved.
+        segments_per_interval: model segments between two breakpoints of a vehicle's path.
+        cost_unit_m: the length of path whose stay time has unit weight in J (m).
+    """
+
+    resolver: ResolverName = "paper"
+    margin_s: float = 1.0
+    max_nodes: int = 2000
+    max_time_s: float = 2.0
+    stay_model: StayModel = "exact"
+    keep: bool = True
+    partial: bool = True
+    segments_per_interval: int = 8
+    cost_unit_m: float = 10.0
