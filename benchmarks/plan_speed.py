@@ -3,7 +3,8 @@
 Predictions are synthetic: every UAV flies its straight path at constant speed (airspeed plus the
 wind along the path), sampled every second over the horizon, with a constant spread; they go
 through the real detector once, and the planner is then timed alone (median of --repeats calls,
-each with a fresh QP cache except where noted, so the number includes building the problem).
+each with a fresh QP cache except where noted, so the number includes building the problem), with
+the planner's default settings (testbed.config.PlannerConfig).
 
     python benchmarks/plan_speed.py [--repeats N]
 
@@ -33,6 +34,7 @@ import time
 
 import numpy as np
 
+from testbed.config import PlannerConfig
 from testbed.plan.detect import detect
 from testbed.plan.planner import plan
 from testbed.plan.qp import QPSolver
@@ -95,7 +97,7 @@ def time_plan(det, states, t_now, repeats, warm=False):
     for _ in range(repeats):
         solver = shared if warm else QPSolver()
         t0 = time.perf_counter()
-        res = plan(det, states, t_now, qp_solver=solver)
+        res = plan(det, states, t_now, PlannerConfig(), qp_solver=solver)
         times.append((time.perf_counter() - t0) * 1e3)
     return statistics.median(times), res
 

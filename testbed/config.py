@@ -15,6 +15,8 @@ Turbulence = Literal["none", "light", "moderate", "severe"]
 SpreadMode = Literal["paper", "encounter"]
 ResolverName = Literal["paper", "fcfs", "none"]
 StayModel = Literal["exact", "chord_tangent"]
+Truncation = Literal["strict", "sequence_end"]
+"""How the planner reads a zone visit cut by the prediction horizon (plan/problem.py)."""
 PlanStatus = Literal["clear", "ok", "infeasible", "unresolved"]
 """A planner answer: "clear" (no collision), "ok" (resolved, verified), "infeasible" (no profile
 within the limits and the budget; the fallback is flown), "unresolved" (the "none" resolver saw a
@@ -107,6 +109,9 @@ class PlannerConfig:
         partial: with zones that cannot be ordered, the others are still resolved.
         segments_per_interval: model segments between two breakpoints of a vehicle's path.
         cost_unit_m: the length of path whose stay time has unit weight in J (m).
+        truncated: a zone visit cut by the prediction horizon: "strict" (its exit is unknown, the
+            vehicle may only pass that zone last) or "sequence_end" (the end of the predicted
+            sequence counts as the exit), plan/problem.py.
     """
 
     resolver: ResolverName = "paper"
@@ -118,3 +123,4 @@ class PlannerConfig:
     partial: bool = True
     segments_per_interval: int = 8
     cost_unit_m: float = 10.0
+    truncated: Truncation = "strict"

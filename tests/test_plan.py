@@ -1,13 +1,15 @@
-"""Tests of the velocity planner (kinematics, tree, QP, planner, resolvers) on hand-built and detected encounters."""
+"""Tests of the velocity planner (kinematics, problem, schedule, search, QP, verify, resolvers) on hand-built and detected encounters."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from testbed.errors import InputError
+from testbed.config import PlannerConfig, ResolverName, choices
+from testbed.errors import InputError, InternalError
 from testbed.plan.detect import detect
 from testbed.plan.kinematics import (
     accel_step,
@@ -19,11 +21,22 @@ from testbed.plan.kinematics import (
     profile_times,
 )
 from testbed.plan.planner import plan
+from testbed.plan.problem import build_problem
 from testbed.plan.qp import QPSolver
 from testbed.plan.resolvers import RESOLVERS, get_resolver
-from testbed.plan.tree import build_problem, schedule_cost, search
+from testbed.plan.schedule import schedule_cost
+from testbed.plan.search import search
 from testbed.plan.types import Collision, ConflictZone, Detection, Trajectory, VehicleState, ZoneVisit
 from testbed.profile import SpeedProfile
+
+CFG = PlannerConfig()
+"""The planner's defaults (a scenario's [planner] table left empty)."""
+
+
+def cfg(**changes) -> PlannerConfig:
+    """The default PlannerConfig with some fields changed."""
+    return replace(CFG, **changes)
+
 
 # --- builders shared with test_plan_property.py -------------------------------------------------
 
@@ -216,7 +229,7 @@ def test_model_profile_is_never_slower_and_never_accelerates_more():
 
 def test_two_uav_crossing_resolved_and_verified():
     det, st = two_crossing()
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A", "B"}
     assert res.orders[0] in (("A", "B"), ("B", "A"))
@@ -233,7 +246,7 @@ def test_no_collision_is_clear_and_keeps_current_profiles():
     st = {vid: VehicleState(vid, 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0) for vid in "AB"}
     cur = {"A": SpeedProfile(np.array([0.0, 10.0]), np.array([20.0, 21.0]))}
     for name in RESOLVERS:
-        res = plan(det, st, 0.0, resolver=name, current=cur)
+        res = plan(det, st, 0.0, cfg(resolver=name), current=cur)
         assert res.status == "clear"
         assert res.profiles["A"] is cur["A"]
         assert res.profiles["B"].is_constant and res.profiles["B"].v_mps[0] == 20.0
@@ -251,13 +264,13 @@ def test_earliest_arrival_order_infeasible_tree_permutes():
         "B": VehicleState("B", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
         "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
     }
-    prob = build_problem(det, st, 0.0, 1.0)
-    tr = search(prob)
+    prob = build_problem(det, st, 0.0, CFG)
+    tr = search(prob, max_nodes=CFG.max_nodes, max_time_s=CFG.max_time_s)
     assert tr.feasible
     assert tr.nodes > 1
     assert tr.orders[0] == ("B", "A")
     assert tr.orders[1] == ("B", "N")
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "ok", res.message
     assert res.orders[0] == ("B", "A")
     assert set(res.profiles) == {"A", "B"}
@@ -271,7 +284,7 @@ def test_noncooperative_intruder_only_cooperative_changes():
         "A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
         "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
     }
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A"}
     assert exact_order_violations(det, st, res, 1.0) == []
@@ -288,62 +301,70 @@ def test_intruder_that_no_speed_avoids_is_infeasible():
         "A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
         "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
     }
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "infeasible"
     assert "zone 0" in res.message and "A" in res.message and "N" in res.message
     # the fallback stays within the limits
     assert check_limits(res.profiles["A"], 0.0, 1000.0, 15.0, 30.0, 2.0) == []
 
 
-def test_unknown_resolver_and_missing_state_raise_input_error():
+def test_unknown_resolver_is_an_input_error_and_a_missing_state_an_internal_one():
     det, st = two_crossing()
-    with pytest.raises(InputError):
+    with pytest.raises(InputError) as err:
         get_resolver("nope")
+    assert err.value.key == "planner.resolver" and "'nope'" in str(err.value)
     with pytest.raises(InputError):
-        plan(det, st, 0.0, resolver="nope")
-    with pytest.raises(InputError):
-        plan(det, {"A": st["A"]}, 0.0)
+        plan(det, st, 0.0, cfg(resolver="nope"))
+    # the loop gives every vehicle of a zone its state: a missing one is the caller's bug
+    with pytest.raises(InternalError):
+        plan(det, {"A": st["A"]}, 0.0, CFG)
+
+
+def test_the_registry_names_the_configurable_resolvers():
+    assert tuple(RESOLVERS) == choices(ResolverName)
+    for name in choices(ResolverName):
+        assert get_resolver(name) is RESOLVERS[name]
 
 
 def test_none_resolver_reports_unresolved():
     det, st = two_crossing()
-    res = plan(det, st, 0.0, resolver="none")
+    res = plan(det, st, 0.0, cfg(resolver="none"))
     assert res.status == "unresolved"
     assert all(p.is_constant and p.v_mps[0] == 20.0 for p in res.profiles.values())
 
 
 def test_fcfs_later_vehicle_yields_and_paper_costs_no_more():
     det, st = two_crossing()
-    f = plan(det, st, 0.0, resolver="fcfs")
+    f = plan(det, st, 0.0, cfg(resolver="fcfs"))
     assert f.status == "ok", f.message
     assert f.orders[0] == ("A", "B")  # tie on the predicted time: by id
     assert f.profiles["A"].is_constant  # the first comer keeps its speed
     assert exact_order_violations(det, st, f, 1.0) == []
-    p = plan(det, st, 0.0, resolver="paper")
+    p = plan(det, st, 0.0, cfg(resolver="paper"))
     assert p.cost <= f.cost + 1e-9
 
 
 def test_qp_cost_not_above_tree_and_warm_start_reuses_the_solver():
     det, st = two_crossing()
     solver = QPSolver()
-    prob = build_problem(det, st, 0.0, 1.0)
-    tr = search(prob)
-    r1 = solver.solve(prob, tr.orders, tr.p)
-    r2 = solver.solve(prob, tr.orders, tr.p)
+    prob = build_problem(det, st, 0.0, CFG)
+    tr = search(prob, max_nodes=CFG.max_nodes, max_time_s=CFG.max_time_s)
+    r1 = solver.solve(prob, tr.orders, tr.p, "exact")
+    r2 = solver.solve(prob, tr.orders, tr.p, "exact")
     assert r1.solved and r2.solved and not r1.warm and r2.warm
     assert r1.cost <= schedule_cost(prob, tr.p) + 1e-9
     assert r2.cost == pytest.approx(r1.cost, rel=1e-5)  # OSQP eps 1e-6
     # a replan one second later, same zones ahead: same shape, warm start
     st2 = {v: VehicleState(v, 20.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0) for v in "AB"}
-    prob2 = build_problem(det, st2, 1.0, 1.0)
-    tr2 = search(prob2)
-    r3 = solver.solve(prob2, tr2.orders, tr2.p)
+    prob2 = build_problem(det, st2, 1.0, CFG)
+    tr2 = search(prob2, max_nodes=CFG.max_nodes, max_time_s=CFG.max_time_s)
+    r3 = solver.solve(prob2, tr2.orders, tr2.p, "exact")
     assert r3.solved and r3.warm
 
 
 def test_budget_exhaustion_is_infeasible_with_message():
     det, st = two_crossing()
-    res = plan(det, st, 0.0, max_nodes=0)
+    res = plan(det, st, 0.0, cfg(max_nodes=0))
     assert res.status == "infeasible"
     assert "budget" in res.message
 
@@ -355,7 +376,7 @@ def test_table1_uav1_passes_first_and_paper_beats_fcfs():
     det, st = table1()
     coll = {(c.a, c.b) for c in det.collisions}
     assert ("UAV1", "UAV2") in coll
-    res = plan(det, st, 3.0)
+    res = plan(det, st, 3.0, CFG)
     assert res.status == "ok", res.message
     zid = next(c.zone_id for c in det.collisions if (c.a, c.b) == ("UAV1", "UAV2"))
     order = res.orders[zid]
@@ -366,12 +387,12 @@ def test_table1_uav1_passes_first_and_paper_beats_fcfs():
     assert not z23.collision
     assert res.orders[z23.zone_id] == ("UAV3", "UAV2")
     # UAV2 flies at v_min = nominal: fcfs (only slowing the later one) cannot resolve it
-    f = plan(det, st, 3.0, resolver="fcfs")
+    f = plan(det, st, 3.0, cfg(resolver="fcfs"))
     assert f.status == "infeasible"
     # with v_min = 10 m/s fcfs can, and the paper's answer costs no more
     det2, st2 = table1(v_min=10.0)
-    f2 = plan(det2, st2, 3.0, resolver="fcfs")
-    p2 = plan(det2, st2, 3.0, resolver="paper")
+    f2 = plan(det2, st2, 3.0, cfg(resolver="fcfs"))
+    p2 = plan(det2, st2, 3.0, cfg(resolver="paper"))
     assert f2.status == "ok" and p2.status == "ok", (f2.message, p2.message)
     assert exact_order_violations(det2, st2, f2, 1.0, 3.0) == []
     assert exact_order_violations(det2, st2, p2, 1.0, 3.0) == []
@@ -381,7 +402,7 @@ def test_table1_uav1_passes_first_and_paper_beats_fcfs():
 def test_ring_4_resolved():
     det, st = ring(4)
     assert det.has_collision
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "ok", res.message
     assert exact_order_violations(det, st, res, 1.0) == []
     for z in det.zones:
@@ -392,7 +413,7 @@ def test_head_on_is_infeasible():
     specs = [dict(id="A", start=(-500, 0), goal=(500, 0), v=20.0), dict(id="B", start=(500, 0), goal=(-500, 0), v=20.0)]
     det, st = straight_encounter(specs)
     assert det.has_collision
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "infeasible"
     assert "A" in res.message and "B" in res.message and "zone" in res.message
     for vid in "AB":
@@ -406,7 +427,7 @@ def test_detected_intruder_only_cooperative_changes():
     ]
     det, st = straight_encounter(specs)
     assert det.has_collision
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A"}
     assert exact_order_violations(det, st, res, 1.0) == []
@@ -417,7 +438,7 @@ def test_intruder_needs_no_state_when_its_role_says_noncooperative():
     det = hand_detection([z])
     det = Detection(det.sequences, det.zones, det.collisions, {"A": "direct", "N": "noncooperative"})
     st = {"A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0)}
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "ok", res.message
     assert set(res.profiles) == {"A"}
 
@@ -444,7 +465,7 @@ def predict_with_profiles(specs, profiles, states, t_now, horizon_s=40.0, spread
 
 def test_table1_flying_the_plan_then_replanning_finds_no_collision():
     det, st = table1()
-    res = plan(det, st, 3.0)
+    res = plan(det, st, 3.0, CFG)
     assert res.status == "ok", res.message
     # fly the plan for one second exactly, then predict with the new profiles and detect again
     t1 = 4.0
@@ -457,7 +478,7 @@ def test_table1_flying_the_plan_then_replanning_finds_no_collision():
     trajs = predict_with_profiles(specs, res.profiles, st1, t1, horizon_s=50.0)
     det1 = detect(trajs, 10.0, 2, mode="paper", time_margin_s=1.0)
     assert not det1.has_collision, det1.collisions
-    res1 = plan(det1, st1, t1, current=res.profiles)
+    res1 = plan(det1, st1, t1, CFG, current=res.profiles)
     assert res1.status == "clear"
     assert res1.profiles["UAV1"] is res.profiles["UAV1"]
 
@@ -489,7 +510,7 @@ def test_ring_4_closed_loop_replans_stay_resolved():
     for _ in range(6):
         trajs = predict_with_profiles(specs, profiles, st, t, horizon_s=40.0, spread_m=5.0)
         det = detect(trajs, 10.0, 2, mode="paper", time_margin_s=1.0)
-        res = plan(det, st, t, current=profiles)
+        res = plan(det, st, t, CFG, current=profiles)
         statuses.append(res.status)
         assert res.status in ("clear", "ok"), res.message
         if res.status == "ok":
@@ -506,13 +527,13 @@ def test_ring_4_closed_loop_replans_stay_resolved():
 def test_draft_chord_tangent_qp_is_verified_and_rejected_when_it_fails(case):
     det, st, t = {"cross": lambda: two_crossing() + (0.0,), "table1": lambda: table1() + (3.0,),
                   "ring4": lambda: ring(4) + (0.0,)}[case]()
-    res = plan(det, st, t, stay_model="chord_tangent")
+    res = plan(det, st, t, cfg(stay_model="chord_tangent"))
     assert res.status == "ok", res.message
     # the draft's linearisation lets its stay times drift from the flown speeds: the answer is
     # caught by the exact check and the tree's schedule is returned instead
     assert "failed verification" in res.message and "by the tree profile" in res.message
     assert exact_order_violations(det, st, res, 1.0, t) == []
-    exact = plan(det, st, t)
+    exact = plan(det, st, t, CFG)
     assert "by the qp profile" in exact.message
     assert exact.cost <= res.cost
 
@@ -522,12 +543,12 @@ def test_head_on_seen_through_a_short_horizon_stays_infeasible():
     specs = [dict(id="A", start=(-600, 0), goal=(600, 0), v=20.0), dict(id="B", start=(600, 0), goal=(-600, 0), v=20.0)]
     det, st = straight_encounter(specs, horizon_s=35.0)
     assert det.has_collision
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "infeasible"
     assert "beyond its prediction horizon" in res.message or "relaxation" in res.message
     # read literally, the horizon's edge looks like an exit and the head-on looks resolvable
-    lit = plan(det, st, 0.0, truncated="sequence_end")
-    prob = build_problem(det, st, 0.0, 1.0)
+    lit = plan(det, st, 0.0, cfg(truncated="sequence_end"))
+    prob = build_problem(det, st, 0.0, CFG)
     assert any(p.open_exit for z in prob.zones for p in z.passages)
     assert lit.status == "ok"  # which is why "strict" is the default
 
@@ -546,20 +567,18 @@ def intruder_across_parallel_lanes(v=25.0, spread_m=35.0):
 
 
 def test_only_directly_conflicting_pairs_are_ordered():
-    from dataclasses import replace
-
     specs, det, st = intruder_across_parallel_lanes()
     (z,) = det.zones
     assert z.vehicles == ("A", "B", "INTRUDER")
     assert z.pairs == (("A", "INTRUDER"), ("B", "INTRUDER"))
     assert {(c.a, c.b) for c in det.collisions} == {("A", "INTRUDER"), ("B", "INTRUDER")}
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "ok", res.message
     assert exact_order_violations(det, st, res, 1.0) == []
     # the draft's reading (every vehicle of a merged zone passes it alone) has no answer here
     merged = Detection(det.sequences, tuple(replace(zz, pairs=(), pair_visits=()) for zz in det.zones),
                        det.collisions, det.roles)
-    assert plan(merged, st, 0.0).status == "infeasible"
+    assert plan(merged, st, 0.0, CFG).status == "infeasible"
     # flying the plan: no collision is predicted any more, and the predicted means keep every
     # pair apart by the spreads plus sigma_safe (the pairwise guarantee, in metres)
     trajs = predict_with_profiles(specs, res.profiles, st, 0.0, horizon_s=70.0, spread_m=35.0)
@@ -572,10 +591,10 @@ def test_only_directly_conflicting_pairs_are_ordered():
 
 def test_a_plan_that_still_verifies_is_kept_unchanged():
     det, st = table1()
-    res = plan(det, st, 3.0)
+    res = plan(det, st, 3.0, CFG)
     assert res.status == "ok" and "kept" not in res.message
     # the same problem again, the plan being flown: it verifies, so it comes back unchanged
-    again = plan(det, st, 3.0, current=res.profiles)
+    again = plan(det, st, 3.0, CFG, current=res.profiles)
     assert again.status == "ok" and "kept unchanged" in again.message, again.message
     assert all(again.profiles[v] is res.profiles[v] for v in res.profiles)
     assert again.orders == res.orders
@@ -583,10 +602,10 @@ def test_a_plan_that_still_verifies_is_kept_unchanged():
     # flown from a speed 1 m/s off the plan, the join to the plan is what is checked
     st_off = {v: VehicleState(s.vehicle, s.s_m, s.v_mps + 0.5, s.v_min, s.v_max, s.a_max, s.v_ref, s.path_m,
                               s.cooperative, s.wind_along_mps) for v, s in st.items()}
-    off = plan(det, st_off, 3.0, current=res.profiles)
+    off = plan(det, st_off, 3.0, CFG, current=res.profiles)
     assert off.status == "ok" and "kept unchanged" in off.message, off.message
-    from testbed.plan.planner import joined_profile, verify
-    prob = build_problem(det, st_off, 3.0, 1.0)
+    from testbed.plan.verify import joined_profile, verify
+    prob = build_problem(det, st_off, 3.0, CFG)
     joined = {v: joined_profile(res.profiles[v], st_off[v].s_m, st_off[v].v_mps, st_off[v].a_max,
                                 st_off[v].wind_along_mps) for v in prob.vehicles}
     assert all(abs(float(joined[v].speed_at(st_off[v].s_m)) - st_off[v].v_mps) < 1e-9 for v in joined)
@@ -594,9 +613,9 @@ def test_a_plan_that_still_verifies_is_kept_unchanged():
     assert verify(prob, res.profiles, off.orders, st_off) != []  # unjoined, it starts 0.5 m/s off
     # a plan that no longer resolves the collision (the nominal speeds) is replaced
     nominal = {v: SpeedProfile.constant(15.0) for v in res.profiles}
-    new = plan(det, st, 3.0, current=nominal)
+    new = plan(det, st, 3.0, CFG, current=nominal)
     assert new.status == "ok" and "kept" not in new.message
-    assert plan(det, st, 3.0, current=res.profiles, keep=False).message == res.message
+    assert plan(det, st, 3.0, cfg(keep=False), current=res.profiles).message == res.message
 
 
 def test_fallback_yields_to_an_obstacle_it_cannot_beat():
@@ -609,7 +628,7 @@ def test_fallback_yields_to_an_obstacle_it_cannot_beat():
         "A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0),
         "N": VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False),
     }
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "infeasible"
     assert res.orders[0] == ("N", "A")
     assert float(res.profiles["A"].speed_at(450.0)) == pytest.approx(15.0, abs=1e-6)
@@ -624,19 +643,18 @@ def test_zones_without_any_order_leave_the_others_resolved():
     det = hand_detection([za, zn])
     st = {vid: VehicleState(vid, 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0) for vid in "AB"}
     st["N"] = VehicleState("N", 0.0, 20.0, 20.0, 20.0, 2.0, 20.0, 1000.0, cooperative=False)
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "infeasible"
     assert "zone(s) 1 cannot be ordered" in res.message, res.message
     assert set(res.orders) == {0}
     assert exact_order_violations(det, st, res, 1.0) == []
     # flying that answer, the next call keeps it unchanged (still infeasible: zone 1 stands)
-    again = plan(det, st, 0.0, current=res.profiles)
+    again = plan(det, st, 0.0, CFG, current=res.profiles)
     assert again.status == "infeasible" and "kept unchanged" in again.message, again.message
     assert all(again.profiles[v] is res.profiles[v] for v in res.profiles)
     # without it, the fallback: zone 0 is not resolved
-    fb = plan(det, st, 0.0, partial=False)
+    fb = plan(det, st, 0.0, cfg(partial=False))
     assert fb.status == "infeasible" and "cannot be ordered" not in fb.message
-    from dataclasses import replace
     assert exact_order_violations(det, st, replace(fb, orders={0: fb.orders[0]}), 1.0) != []
 
 
@@ -676,9 +694,9 @@ def test_head_on_extended_along_the_paths_has_no_open_exit():
         tr = Trajectory(sp["id"], t, geom.point_at(s), s, np.full(t.size, 10.0), 15.0, 40.0)
         trajs.append(extend_trajectory(tr, geom.point_at, geom.length_m))
     det_x = detect(trajs, 10.0, 2, mode="paper", time_margin_s=1.0)
-    prob = build_problem(det_x, st, 0.0, 1.0)
+    prob = build_problem(det_x, st, 0.0, CFG)
     assert prob.zones and not any(p.open_exit for z in prob.zones for p in z.passages)
-    res = plan(det_x, st, 0.0)
+    res = plan(det_x, st, 0.0, CFG)
     assert res.status == "infeasible" and "relaxation" in res.message
 
 
@@ -690,28 +708,29 @@ def test_obstacles_colliding_with_each_other_are_reported_not_planned():
     det = hand_detection([z0, z1])
     det = Detection(det.sequences, det.zones, det.collisions, {v: "noncooperative" for v in ("N1", "N2", "N3", "N4")})
     st = {"A": VehicleState("A", 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1000.0)}
-    res = plan(det, st, 0.0)
+    res = plan(det, st, 0.0, CFG)
     assert res.status == "infeasible" and "zone(s) 0 cannot be ordered" in res.message, res.message
     assert set(res.profiles) == {"A"}
 
 
 def test_a_kept_plan_gives_way_to_a_much_cheaper_one():
-    from testbed.plan.planner import KEEP_GAIN_ABS_S2, KEEP_GAIN_REL, exact_cost, keep_current
+    from testbed.plan.paper import KEEP_GAIN_ABS_S2, KEEP_GAIN_REL
+    from testbed.plan.verify import exact_cost, keep_current
 
     det, st = table1()
-    res = plan(det, st, 3.0)
+    res = plan(det, st, 3.0, CFG)
     # a plan that also resolves the collision, within the limits, but costs far more: UAV1 ramps
     # up to its maximum speed over 600 m, UAV2 stays at its minimum
     s0 = st["UAV1"].s_m
     crude = {"UAV1": SpeedProfile(np.array([s0, s0 + 600.0]), np.array([15.0, 40.0])),
              "UAV2": SpeedProfile.constant(15.0), "UAV3": res.profiles["UAV3"]}
-    prob = build_problem(det, st, 3.0, 1.0)
+    prob = build_problem(det, st, 3.0, CFG)
     assert keep_current(prob, st, crude) is not None  # it verifies
     assert res.cost < KEEP_GAIN_REL * exact_cost(prob, crude) - KEEP_GAIN_ABS_S2
-    new = plan(det, st, 3.0, current=crude)
+    new = plan(det, st, 3.0, CFG, current=crude)
     assert "kept" not in new.message and new.cost == pytest.approx(res.cost)
     # the plan itself is kept (a new one would cost the same), and its J is reported
-    again = plan(det, st, 3.0, current=res.profiles)
+    again = plan(det, st, 3.0, CFG, current=res.profiles)
     assert "kept unchanged" in again.message and again.cost == pytest.approx(res.cost, rel=1e-3)
 
 
@@ -723,9 +742,9 @@ def test_fallback_in_trail_keeps_the_follower_behind_and_slowing():
         specs = [dict(id="SLOW", start=(-700, 0), goal=(700, 0), s=gap, v=22.0, v_ref=22.0, v_min=22.0, v_max=26.0),
                  dict(id="FAST", start=(-700, 0), goal=(700, 0), s=0.0, v=30.0, v_ref=30.0, v_min=15.0, v_max=38.0)]
         det, st = straight_encounter(specs, horizon_s=30.0)
-        res = plan(det, st, 0.0)
+        res = plan(det, st, 0.0, CFG)
         assert res.status == "infeasible"
-        prob = build_problem(det, st, 0.0, 1.0)
+        prob = build_problem(det, st, 0.0, CFG)
         assert all(p.k_in == 0 for z in prob.zones for p in z.passages) == inside
         assert all(o.index("SLOW") < o.index("FAST") for o in res.orders.values())
         # it falls back and stays slow through the shared stretch; it does not close in again

@@ -8,10 +8,12 @@ import numpy as np
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from test_plan import exact_order_violations, straight_encounter
+from test_plan import CFG, cfg, exact_order_violations, straight_encounter
 from testbed.plan.kinematics import check_limits
 from testbed.plan.planner import plan
-from testbed.plan.tree import build_problem, schedule_cost, search
+from testbed.plan.problem import build_problem
+from testbed.plan.schedule import schedule_cost
+from testbed.plan.search import search
 
 
 @st.composite
@@ -46,7 +48,7 @@ def encounters(draw):
 def test_returned_profiles_are_safe_or_infeasible(enc):
     specs, wind = enc
     det, states = straight_encounter(specs, horizon_s=40.0, wind=wind)
-    res = plan(det, states, 0.0, margin_s=1.0, max_time_s=2.0)
+    res = plan(det, states, 0.0, cfg(margin_s=1.0, max_time_s=2.0))
     event(res.status)
     assert res.status in ("clear", "ok", "infeasible")
     assert set(res.profiles) == {v for v, s in states.items() if s.cooperative}
@@ -63,10 +65,10 @@ def test_returned_profiles_are_safe_or_infeasible(enc):
     event("qp profile" if "by the qp profile" in res.message else "tree profile")
     # ok: every ordering constraint holds with the exact kinematics, in every zone still ahead
     assert exact_order_violations(det, states, res, 1.0) == [], res.message
-    prob = build_problem(det, states, 0.0, 1.0)
+    prob = build_problem(det, states, 0.0, CFG)
     assert {z.zone_id for z in prob.zones} == set(res.orders)
     # the QP never ends above the tree's profile
-    tree = search(prob, max_time_s=2.0)
+    tree = search(prob, max_nodes=CFG.max_nodes, max_time_s=2.0)
     assert tree.feasible and tree.orders == res.orders
     assert res.cost <= schedule_cost(prob, tree.p) * (1 + 1e-9) + 1e-12
 
@@ -78,7 +80,7 @@ def test_relaxation_pruning_loses_no_feasible_order(enc):
     det, states = straight_encounter(specs, horizon_s=40.0, wind=wind)
     if not det.has_collision:
         return
-    prob = build_problem(det, states, 0.0, 1.0)
+    prob = build_problem(det, states, 0.0, CFG)
     full = search(prob, max_nodes=3000, max_time_s=3.0, prune=False)
     if full.exhausted:
         event("unpruned search out of budget")

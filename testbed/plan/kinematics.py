@@ -27,10 +27,13 @@ import math
 
 import numpy as np
 
+from testbed.plan.tolerances import ACCEL_EPS_MPS2, RELATIVE_EPS, SPEED_EPS_MPS, START_SPEED_TOL_MPS
 from testbed.profile import SpeedProfile
 
 SUBKNOTS = 16
 """Knots of the flown profile per model segment (`model_to_profile`)."""
+LOG_MEAN_SERIES_BELOW = 1e-4
+"""`log_mean` uses its series where |b / a - 1| is below this (the closed form cancels there)."""
 
 
 def log_mean(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -38,7 +41,7 @@ def log_mean(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     x = b / a - 1.0
-    small = np.abs(x) < 1e-4
+    small = np.abs(x) < LOG_MEAN_SERIES_BELOW
     with np.errstate(divide="ignore", invalid="ignore"):
         exact = a * x / np.log1p(x)
     # series of x / log1p(x) = 1 + x/2 - x^2/12 + x^3/24 near 0
@@ -107,19 +110,18 @@ def check_limits(
     """Limit violations of `profile` over [s0, s1] (m), one line each; empty when it is within limits.
 
     Checks v_min <= v <= v_max (exact: v is linear between knots), the peak acceleration against
-    a_max, and, when v_now is given, that the profile starts at the current speed (within 1e-6
-    m/s), so that no step change of speed is commanded.
+    a_max, and, when v_now is given, that the profile starts at the current speed (within
+    START_SPEED_TOL_MPS), so that no step change of speed is commanded.
     """
     out: list[str] = []
     s = _profile_knots(profile, s0, max(s1, s0))
     v = profile.speed_at(s)
-    eps = 1e-9
-    if np.min(v) < v_min - eps or np.max(v) > v_max + eps:
+    if np.min(v) < v_min - SPEED_EPS_MPS or np.max(v) > v_max + SPEED_EPS_MPS:
         out.append(f"speed {np.min(v):.3f}..{np.max(v):.3f} m/s outside [{v_min}, {v_max}]")
     a = peak_acceleration(profile, s0, s1, wind_along_mps)
-    if a > a_max * (1.0 + 1e-9) + eps:
+    if a > a_max * (1.0 + RELATIVE_EPS) + ACCEL_EPS_MPS2:
         out.append(f"peak acceleration {a:.4f} m/s^2 above {a_max}")
-    if v_now is not None and abs(float(profile.speed_at(s0)) - v_now) > 1e-6:
+    if v_now is not None and abs(float(profile.speed_at(s0)) - v_now) > START_SPEED_TOL_MPS:
         out.append(f"profile starts at {float(profile.speed_at(s0)):.3f} m/s, the vehicle flies {v_now:.3f}")
     return out
 

@@ -1,7 +1,7 @@
 """Step B of the resolution (method.md section 5): the stay-time QP on OSQP.
 
 With the arrival orders fixed by the tree, minimise J = sum_i sum_k w_ik (t_ik - t_ik_ref)^2
-(eq. 11; w = cost_unit / d makes a cell-length segment count once, see tree.build_problem).
+(eq. 11; w = cost_unit / d makes a cell-length segment count once, see problem.build_problem).
 
 Variables per cooperative vehicle: the ground slowness p_j = 1 / g_j at its K+1 knots (scaled
 by P_SCALE). The stay time of segment k is
@@ -27,7 +27,7 @@ Constraints:
   |p_a - p_b| <= a_max d (P^3 + 3 P^2 (p_j - P)) for j = a and j = b. x^3 lies above its
   tangent and p >= P in the trust region, so these rows imply the exact limit, and the tree's
   schedule satisfies them;
-- ordering (eq. 14): for every zone and linked pair (m, l), m before l in its order (tree.ZoneProblem.constraints),
+- ordering (eq. 14): for every zone and linked pair (m, l), m before l in its order (problem.ZoneProblem.constraints),
   sum_{k < exit knot of m} t_mk + margin <= sum_{k < entry knot of l} t_lk, with fixed predicted
   times in place of a non-cooperative vehicle's sum.
 
@@ -36,9 +36,12 @@ a later problem of the same shape only updates the vectors and the matrix values
 warm-started from the previous solution of that shape (primal and dual); a new shape starts from
 the tree's schedule, which is feasible.
 OSQP runs with eps_abs = eps_rel = 1e-6 and polishing; any status other than "solved" is
-reported as not solved and its x is never used.
+reported as not solved and its x is never used, except OSQP's "interrupted" (SIGINT: OSQP traps
+Ctrl-C while it solves), which raises KeyboardInterrupt so that Ctrl-C stops the run instead of
+the planner falling back to the tree's answer.
 
-`stay_model="chord_tangent"` builds the draft's literal QP instead (speeds and stay times as
+The two stay models share their ordering rows (`_ordering_rows`); only the stay time of a segment
+in terms of the variables differs. `stay_model="chord_tangent"` (PlannerConfig.stay_model) builds the draft's literal QP instead (speeds and stay times as
 variables, chord and tangent of t = d / v, eq. 13 as |dv| <= a_max t), for comparison; the
 planner verifies its answers like any other and falls back to the tree's schedule when they fail.
 """
@@ -46,13 +49,17 @@ planner verifies its answers like any other and falls back to the tree's schedul
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from testbed.plan.tree import Problem, schedule_cost
+from testbed.config import StayModel
+from testbed.plan.problem import Passage, Problem, SegmentModel
+from testbed.plan.schedule import schedule_cost
+from testbed.plan.tolerances import SPEED_EPS_MPS
 
 EPS = 1e-6
 P_SCALE = 1.0 / 25.0
@@ -80,18 +87,38 @@ class QPResult:
     warm: bool
 
 
-class _Layout:
-    def __init__(self, problem: Problem):
-        self.ids = sorted(problem.vehicles)
-        self.p_off: dict[str, int] = {}
-        n = 0
-        for vid in self.ids:
-            self.p_off[vid] = n
-            n += problem.vehicles[vid].K + 1
-        self.n = n
+class _Rows:
+    """Constraint rows lo <= A x <= hi, collected as sparse triplets one row at a time."""
+
+    def __init__(self) -> None:
+        self.rr: list[int] = []
+        self.cc: list[int] = []
+        self.vv: list[float] = []
+        self.lo: list[float] = []
+        self.hi: list[float] = []
+        self.n = 0
+
+    def add(self, cols: list[int], vals: list[float], lo: float, hi: float) -> None:
+        self.rr += [self.n] * len(cols)
+        self.cc += cols
+        self.vv += vals
+        self.lo.append(lo)
+        self.hi.append(hi)
+        self.n += 1
+
+    def matrix(self, n_cols: int) -> sp.csc_matrix:
+        """A (rows x n_cols), duplicates summed."""
+        A = sp.csc_matrix((self.vv, (self.rr, self.cc)), shape=(self.n, n_cols))
+        A.sum_duplicates()
+        return A
 
 
-def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]):
+StaySum = Callable[[str, int, float, list, list], None]
+"""stay_sum(vehicle, J, sign, cols, vals) appends sign * (the vehicle's time to knot J) in the QP's
+variables to a row's (cols, vals)."""
+
+
+def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]) -> list[tuple[str, str, Passage, Passage]]:
     """(a, b, passage_a, passage_b) for every ordering constraint (ZoneProblem.constraints) of every ordered zone."""
     zones = {z.zone_id: z for z in problem.zones}
     rows = []
@@ -102,24 +129,69 @@ def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]):
     return rows
 
 
-def _build(problem: Problem, orders, p_tree):
-    """Sparse QP data in the scaled variables y = p / P_SCALE (all vehicles' knots, sorted ids).
+def _ordering_rows(rows: _Rows, problem: Problem, orders: dict[int, tuple[str, ...]],
+                   stay_sum: StaySum) -> list[tuple[str, str, int, int]]:
+    """Eq. 14 rows of both stay models: T_a(exit) + margin <= T_b(entry), the times T in the
+    model's variables (stay_sum); fixed times of a non-cooperative vehicle move to the right-hand
+    side. Returns the rows' shape (a, b, exit knot of a, entry knot of b)."""
+    shape = []
+    for a, b, pa, pb in _order_rows(problem, orders):
+        bound = -problem.plan_margin_s
+        cols: list[int] = []
+        vals: list[float] = []
+        for pas, J, sgn in ((pa, pa.k_out, 1.0), (pb, pb.k_in, -1.0)):
+            if not pas.cooperative:
+                bound += -pas.t_out if sgn > 0 else pas.t_in
+                continue
+            stay_sum(pas.vehicle, J, sgn, cols, vals)
+        # an explicit zero keeps the row in the pattern when both sums are empty
+        cols.append(0)
+        vals.append(0.0)
+        rows.add(cols, vals, -np.inf, bound)
+        shape.append((a, b, pa.k_out, pb.k_in))
+    return shape
 
-    Returns (layout, shape key, P upper triangle, q, A, l, u, x0 = the tree's schedule).
-    """
-    lay = _Layout(problem)
-    rr, cc, vv, lo, hi = [], [], [], [], []
+
+# --- the exact stay model: slowness variables -------------------------------------------------------
+
+
+class _Layout:
+    """Offsets of each vehicle's K+1 slowness variables (sorted ids) and their count n."""
+
+    def __init__(self, problem: Problem):
+        self.ids = sorted(problem.vehicles)
+        self.p_off: dict[str, int] = {}
+        n = 0
+        for vid in self.ids:
+            self.p_off[vid] = n
+            n += problem.vehicles[vid].K + 1
+        self.n = n
+
+
+@dataclass(frozen=True)
+class _ExactQP:
+    """The exact model's sparse QP in the scaled variables y = p / P_SCALE: minimise
+    y' P y / 2 + q' y subject to lo <= A y <= hi; key: its shape; x0: the tree's schedule."""
+
+    layout: _Layout
+    key: tuple
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    lo: np.ndarray
+    hi: np.ndarray
+    x0: np.ndarray
+
+
+def _exact_cost(problem: Problem, lay: _Layout) -> tuple[sp.csc_matrix, np.ndarray]:
+    """(P upper triangle, q) of J = sum w_k (t_k - t_ref_k)^2, t_k = b_k (y_k + y_k+1), b_k = d_k P_SCALE / 2."""
     pr, pc, pv = [], [], []
     q = np.zeros(lay.n)
-    r = 0
     for vid in lay.ids:
         m = problem.vehicles[vid]
         o = lay.p_off[vid]
-        K = m.K
         d = np.diff(m.s)
-        ph = p_tree[vid]
-        # cost w_k (t_k - t_ref_k)^2 with t_k = b_k (y_k + y_k+1), b_k = d_k P_SCALE / 2
-        for k in range(K):
+        for k in range(m.K):
             b = 0.5 * d[k] * P_SCALE
             h = 2.0 * m.weight[k] * b * b
             pr += [o + k, o + k, o + k + 1]
@@ -128,72 +200,99 @@ def _build(problem: Problem, orders, p_tree):
             g = -2.0 * m.weight[k] * b * m.t_ref[k]
             q[o + k] += g
             q[o + k + 1] += g
-        # slowness bounds (trust region: not faster than the tree); knot 0 is the current speed
-        for j in range(K + 1):
-            rr.append(r)
-            cc.append(o + j)
-            vv.append(1.0)
-            if j == 0:
-                lo.append(m.p0 / P_SCALE)
-                hi.append(m.p0 / P_SCALE)
-            else:
-                lo.append(max(m.p_lo, float(ph[j])) / P_SCALE)
-                hi.append(m.p_hi / P_SCALE)
-            r += 1
-        # acceleration: sigma (p_a - p_b) - 3 c P^2 p_j <= -2 c P^3, j in {a, b}
-        for k in range(K):
-            P = min(float(ph[k]), float(ph[k + 1]))
-            c = float(m.c[k])
-            # row divided by c P^3 so that OSQP's absolute tolerance is relative to the limit
-            sc = P_SCALE / (c * P**3)
-            for sgn in (1.0, -1.0):
-                for j in (k, k + 1):
-                    ca = sgn - (3.0 * c * P * P if j == k else 0.0)
-                    cb = -sgn - (3.0 * c * P * P if j == k + 1 else 0.0)
-                    rr += [r, r]
-                    cc += [o + k, o + k + 1]
-                    vv += [ca * sc, cb * sc]
-                    lo.append(-np.inf)
-                    hi.append(-2.0)
-                    r += 1
-    shape_rows = []
-    for a, b, pa, pb in _order_rows(problem, orders):
-        # T_a(exit) + margin <= T_b(entry), T(J) = sum_{k<J} b_k (y_k + y_k+1); fixed times of a
-        # non-cooperative vehicle move to the right-hand side
-        bound = -problem.plan_margin_s
-        for vid, J, sgn in ((a, pa.k_out, 1.0), (b, pb.k_in, -1.0)):
-            pas = pa if vid == a else pb
-            if not pas.cooperative:
-                bound += -pas.t_out if sgn > 0 else pas.t_in
-                continue
-            m = problem.vehicles[vid]
-            d = np.diff(m.s)
-            o = lay.p_off[vid]
-            for k in range(J):
-                bk = 0.5 * d[k] * P_SCALE * sgn
-                rr += [r, r]
-                cc += [o + k, o + k + 1]
-                vv += [bk, bk]
-        # an explicit zero keeps the row in the pattern when both sums are empty
-        rr.append(r)
-        cc.append(0)
-        vv.append(0.0)
-        lo.append(-np.inf)
-        hi.append(bound)
-        shape_rows.append((a, b, pa.k_out, pb.k_in))
-        r += 1
-    A = sp.csc_matrix((vv, (rr, cc)), shape=(r, lay.n))
-    A.sum_duplicates()
-    A.sort_indices()
     Pm = sp.csc_matrix((pv, (pr, pc)), shape=(lay.n, lay.n))
     Pm.sum_duplicates()
     Pm.sort_indices()
+    return Pm, q
+
+
+def _exact_vehicle_rows(rows: _Rows, m: SegmentModel, o: int, ph: np.ndarray) -> None:
+    """One vehicle's slowness bounds and acceleration rows (module docstring); o: its offset,
+    ph: (K+1,) the tree's slowness."""
+    # slowness bounds (trust region: not faster than the tree); knot 0 is the current speed
+    for j in range(m.K + 1):
+        if j == 0:
+            rows.add([o + j], [1.0], m.p0 / P_SCALE, m.p0 / P_SCALE)
+        else:
+            rows.add([o + j], [1.0], max(m.p_lo, float(ph[j])) / P_SCALE, m.p_hi / P_SCALE)
+    # acceleration: sigma (p_a - p_b) - 3 c P^2 p_j <= -2 c P^3, j in {a, b}
+    for k in range(m.K):
+        P = min(float(ph[k]), float(ph[k + 1]))
+        c = float(m.c[k])
+        # row divided by c P^3 so that OSQP's absolute tolerance is relative to the limit
+        sc = P_SCALE / (c * P**3)
+        for sgn in (1.0, -1.0):
+            for j in (k, k + 1):
+                ca = sgn - (3.0 * c * P * P if j == k else 0.0)
+                cb = -sgn - (3.0 * c * P * P if j == k + 1 else 0.0)
+                rows.add([o + k, o + k + 1], [ca * sc, cb * sc], -np.inf, -2.0)
+
+
+def _build(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray]) -> _ExactQP:
+    """The exact model's QP (module docstring) in the scaled variables y = p / P_SCALE (all
+    vehicles' knots, sorted ids), starting from the tree's schedule."""
+    lay = _Layout(problem)
+    rows = _Rows()
+    for vid in lay.ids:
+        _exact_vehicle_rows(rows, problem.vehicles[vid], lay.p_off[vid], p_tree[vid])
+
+    def stay_sum(vid: str, J: int, sgn: float, cols: list, vals: list) -> None:
+        m = problem.vehicles[vid]
+        d = np.diff(m.s)
+        o = lay.p_off[vid]
+        for k in range(J):
+            bk = 0.5 * d[k] * P_SCALE * sgn
+            cols += [o + k, o + k + 1]
+            vals += [bk, bk]
+
+    shape_rows = _ordering_rows(rows, problem, orders, stay_sum)
+    A = rows.matrix(lay.n)
+    A.sort_indices()
+    Pm, q = _exact_cost(problem, lay)
     key = (tuple((vid, problem.vehicles[vid].K) for vid in lay.ids), tuple(shape_rows))
     x0 = np.concatenate([p_tree[vid] / P_SCALE for vid in lay.ids])
-    return lay, key, Pm, q, A, np.asarray(lo), np.asarray(hi), x0
+    return _ExactQP(layout=lay, key=key, P=Pm, q=q, A=A, lo=np.asarray(rows.lo), hi=np.asarray(rows.hi), x0=x0)
 
 
-def _build_chord_tangent(problem: Problem, orders, p_tree):
+def _exact_slowness(problem: Problem, lay: _Layout, x: np.ndarray, p_tree: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The solution's slowness per vehicle, (K+1,) s/m."""
+    p = {}
+    for vid in lay.ids:
+        m = problem.vehicles[vid]
+        pv = x[lay.p_off[vid] : lay.p_off[vid] + m.K + 1] * P_SCALE
+        # remove the solver's 1e-6 round-off on the bounds; acceleration and ordering keep
+        # their own safety (ACCEL_SAFETY, TIME_PAD_S) and are verified exactly afterwards
+        pv = np.clip(pv, np.maximum(m.p_lo, p_tree[vid]), m.p_hi)
+        pv[0] = m.p0
+        p[vid] = pv
+    return p
+
+
+# --- the draft's literal QP: speed and stay-time variables ------------------------------------------
+
+
+def _chord_tangent_vehicle_rows(rows: _Rows, m: SegmentModel, go: int, to: int) -> None:
+    """One vehicle's rows of the draft's QP: speed bounds, chord and tangent of each stay time,
+    eq. 13 as |dv| <= a_max t; go, to: offsets of its speeds and stay times."""
+    G = 1.0 / P_SCALE
+    d = np.diff(m.s)
+    g_lo, g_hi, g_ref = 1.0 / m.p_hi, 1.0 / m.p_lo, 1.0 / m.p_ref
+    for j in range(m.K + 1):
+        if j == 0:
+            rows.add([go + j], [1.0], 1.0 / m.p0 / G, 1.0 / m.p0 / G)
+        else:
+            rows.add([go + j], [1.0], g_lo / G, g_hi / G)
+    for k in range(m.K):
+        a_chord = 0.5 * d[k] / (g_lo * g_hi) * G
+        rows.add([to + k, go + k, go + k + 1], [1.0, a_chord, a_chord], -np.inf, d[k] / g_lo + d[k] / g_hi)
+        a_tan = 0.5 * d[k] / g_ref**2 * G
+        rows.add([to + k, go + k, go + k + 1], [-1.0, -a_tan, -a_tan], -np.inf, -2.0 * d[k] / g_ref)
+        amax = float(m.c[k] / d[k])
+        for sgn in (1.0, -1.0):
+            rows.add([go + k + 1, go + k, to + k], [sgn * G, -sgn * G, -amax], -np.inf, 0.0)
+
+
+def _build_chord_tangent(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray]):
     """The draft's literal QP ("chord_tangent" stay model, for comparison).
 
     Variables per vehicle: ground speeds g_j at the knots (scaled by 1 / P_SCALE) and the stay
@@ -203,6 +302,8 @@ def _build_chord_tangent(problem: Problem, orders, p_tree):
     t_k >= 2 d/g_ref - d u_k / g_ref^2. Eq. 13 as the draft words it: |g_k+1 - g_k| <= a_max t_k.
     Ordering rows as in the exact model, on the t's. No trust region. Its answers are often
     slower on paper than in flight, which is why the planner verifies them (docs/planner.md).
+
+    Returns (speed offsets per vehicle, P, q, A, lo, hi, x0).
     """
     ids = sorted(problem.vehicles)
     g_off, t_off = {}, {}
@@ -214,85 +315,70 @@ def _build_chord_tangent(problem: Problem, orders, p_tree):
         t_off[vid] = n
         n += K
     G = 1.0 / P_SCALE
-    rr, cc, vv, lo, hi = [], [], [], [], []
+    rows = _Rows()
     pdiag = np.zeros(n)
     q = np.zeros(n)
-    r = 0
     for vid in ids:
         m = problem.vehicles[vid]
-        go, to = g_off[vid], t_off[vid]
-        K = m.K
-        d = np.diff(m.s)
-        g_lo, g_hi, g_ref = 1.0 / m.p_hi, 1.0 / m.p_lo, 1.0 / m.p_ref
-        pdiag[to : to + K] = 2.0 * m.weight
-        q[to : to + K] = -2.0 * m.weight * m.t_ref
-        for j in range(K + 1):
-            rr.append(r)
-            cc.append(go + j)
-            vv.append(1.0)
-            if j == 0:
-                lo.append(1.0 / m.p0 / G)
-                hi.append(1.0 / m.p0 / G)
-            else:
-                lo.append(g_lo / G)
-                hi.append(g_hi / G)
-            r += 1
-        for k in range(K):
-            a_chord = 0.5 * d[k] / (g_lo * g_hi) * G
-            rr += [r, r, r]
-            cc += [to + k, go + k, go + k + 1]
-            vv += [1.0, a_chord, a_chord]
-            lo.append(-np.inf)
-            hi.append(d[k] / g_lo + d[k] / g_hi)
-            r += 1
-            a_tan = 0.5 * d[k] / g_ref**2 * G
-            rr += [r, r, r]
-            cc += [to + k, go + k, go + k + 1]
-            vv += [-1.0, -a_tan, -a_tan]
-            lo.append(-np.inf)
-            hi.append(-2.0 * d[k] / g_ref)
-            r += 1
-            amax = float(m.c[k] / d[k])
-            for sgn in (1.0, -1.0):
-                rr += [r, r, r]
-                cc += [go + k + 1, go + k, to + k]
-                vv += [sgn * G, -sgn * G, -amax]
-                lo.append(-np.inf)
-                hi.append(0.0)
-                r += 1
-    for a, b, pa, pb in _order_rows(problem, orders):
-        bound = -problem.plan_margin_s
-        for vid, J, sgn in ((a, pa.k_out, 1.0), (b, pb.k_in, -1.0)):
-            pas = pa if vid == a else pb
-            if not pas.cooperative:
-                bound += -pas.t_out if sgn > 0 else pas.t_in
-                continue
-            for k in range(J):
-                rr.append(r)
-                cc.append(t_off[vid] + k)
-                vv.append(sgn)
-        rr.append(r)
-        cc.append(0)
-        vv.append(0.0)
-        lo.append(-np.inf)
-        hi.append(bound)
-        r += 1
-    A = sp.csc_matrix((vv, (rr, cc)), shape=(r, n))
-    A.sum_duplicates()
+        to = t_off[vid]
+        pdiag[to : to + m.K] = 2.0 * m.weight
+        q[to : to + m.K] = -2.0 * m.weight * m.t_ref
+        _chord_tangent_vehicle_rows(rows, m, g_off[vid], to)
+
+    def stay_sum(vid: str, J: int, sgn: float, cols: list, vals: list) -> None:
+        for k in range(J):
+            cols.append(t_off[vid] + k)
+            vals.append(sgn)
+
+    _ordering_rows(rows, problem, orders, stay_sum)
+    A = rows.matrix(n)
     Pm = sp.csc_matrix((pdiag, (np.arange(n), np.arange(n))), shape=(n, n))
     x0 = np.zeros(n)
     for vid in ids:
         m = problem.vehicles[vid]
         x0[g_off[vid] : g_off[vid] + m.K + 1] = 1.0 / p_tree[vid] / G
         x0[t_off[vid] : t_off[vid] + m.K] = np.diff(m.s) * 0.5 * (p_tree[vid][:-1] + p_tree[vid][1:])
-    return g_off, Pm, q, A, np.asarray(lo), np.asarray(hi), x0
+    return g_off, Pm, q, A, np.asarray(rows.lo), np.asarray(rows.hi), x0
+
+
+# --- solving -----------------------------------------------------------------------------------------
+
+
+def _osqp(Pm, q, A, lo, hi) -> osqp.OSQP:
+    """A new OSQP solver with the settings of the module docstring."""
+    solver = osqp.OSQP()
+    solver.setup(Pm, q, A, lo, hi, eps_abs=EPS, eps_rel=EPS, polishing=True, verbose=False, max_iter=MAX_ITER)
+    return solver
+
+
+def _run(solver: osqp.OSQP):
+    """solver.solve(); KeyboardInterrupt when OSQP reports that SIGINT interrupted it (OSQP traps
+    Ctrl-C during a solve and returns early with that status)."""
+    res = solver.solve(raise_error=False)
+    if int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SIGINT):
+        raise KeyboardInterrupt("interrupted during the QP solve (OSQP reported SIGINT)")
+    return res
+
+
+class _CacheEntry:
+    """A cached solver of one problem shape: its sparsity pattern and last solution (x, y)."""
+
+    def __init__(self, solver: osqp.OSQP, A: sp.csc_matrix):
+        self.solver = solver
+        self.indices = A.indices.copy()
+        self.indptr = A.indptr.copy()
+        self.x: np.ndarray | None = None
+        self.y: np.ndarray | None = None
+
+    def fits(self, A: sp.csc_matrix) -> bool:
+        return np.array_equal(self.indices, A.indices) and np.array_equal(self.indptr, A.indptr)
 
 
 class QPSolver:
     """The stay-time QP with a cache of OSQP solvers keyed by problem shape (see module docstring)."""
 
     def __init__(self, cache_size: int = _CACHE_SIZE):
-        self._cache: dict = {}
+        self._cache: dict[tuple, _CacheEntry] = {}
         self._cache_size = cache_size
 
     def solve(
@@ -300,12 +386,15 @@ class QPSolver:
         problem: Problem,
         orders: dict[int, tuple[str, ...]],
         p_tree: dict[str, np.ndarray],
-        stay_model: str = "exact",
+        stay_model: StayModel,
     ) -> QPResult:
         """Minimise J under the orders, starting from the tree's schedule p_tree (slowness per knot).
 
-        stay_model: "exact" (the default, module docstring) or "chord_tangent" (the draft's
-        literal linearisation, `_build_chord_tangent`; solved cold, not cached).
+        stay_model: "exact" (module docstring) or "chord_tangent" (the draft's literal
+        linearisation, `_build_chord_tangent`; solved cold, not cached).
+
+        Raises:
+            KeyboardInterrupt: SIGINT arrived during the solve.
         """
         if stay_model == "chord_tangent":
             return self._solve_chord_tangent(problem, orders, p_tree)
@@ -313,80 +402,71 @@ class QPSolver:
             raise ValueError(f"stay_model must be 'exact' or 'chord_tangent', got {stay_model!r}")
         t0 = time.perf_counter()
         if not problem.vehicles:  # only non-cooperative vehicles: nothing to choose
-            return QPResult(True, "no variables", {}, 0.0, 0, 0.0, False)
-        lay, key, Pm, q, A, lo, hi, x0 = _build(problem, orders, p_tree)
-        entry = self._cache.get(key)
-        warm = False
-        if entry is not None and np.array_equal(entry["indices"], A.indices) and np.array_equal(entry["indptr"], A.indptr):
-            solver = entry["solver"]
-            solver.update(q=q, l=lo, u=hi, Px=Pm.data, Ax=A.data)
-            if entry["x"] is not None:
-                solver.warm_start(x=entry["x"], y=entry["y"])
-            else:
-                solver.warm_start(x=x0)
-            warm = True
-        else:
-            solver = osqp.OSQP()
-            solver.setup(
-                Pm, q, A, lo, hi,
-                eps_abs=EPS, eps_rel=EPS, polishing=True, verbose=False, max_iter=MAX_ITER,
-            )
-            solver.warm_start(x=x0)
-            if len(self._cache) >= self._cache_size:
-                self._cache.pop(next(iter(self._cache)))
-            entry = {"solver": solver, "indices": A.indices.copy(), "indptr": A.indptr.copy(), "x": None, "y": None}
-            self._cache[key] = entry
-        res = solver.solve(raise_error=False)
-        self.last_info = res.info
+            return QPResult(solved=True, status="no variables", p={}, cost=0.0, iters=0, solve_ms=0.0, warm=False)
+        qp = _build(problem, orders, p_tree)
+        entry, warm = self._solver_for(qp)
+        res = _run(entry.solver)
         status = str(res.info.status)
         solved = int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
         ms = (time.perf_counter() - t0) * 1e3
         if not solved:
-            return QPResult(False, status, dict(p_tree), schedule_cost(problem, p_tree), int(res.info.iter), ms, warm)
-        entry["x"] = np.array(res.x, copy=True)
-        entry["y"] = np.array(res.y, copy=True)
-        x = np.asarray(res.x)
-        p = {}
-        for vid in lay.ids:
-            m = problem.vehicles[vid]
-            pv = x[lay.p_off[vid] : lay.p_off[vid] + m.K + 1] * P_SCALE
-            # remove the solver's 1e-6 round-off on the bounds; acceleration and ordering keep
-            # their own safety (ACCEL_SAFETY, TIME_PAD_S) and are verified exactly afterwards
-            pv = np.clip(pv, np.maximum(m.p_lo, p_tree[vid]), m.p_hi)
-            pv[0] = m.p0
-            p[vid] = pv
-        return QPResult(True, status, p, schedule_cost(problem, p), int(res.info.iter), ms, warm)
+            return QPResult(solved=False, status=status, p=dict(p_tree), cost=schedule_cost(problem, p_tree),
+                            iters=int(res.info.iter), solve_ms=ms, warm=warm)
+        entry.x = np.array(res.x, copy=True)
+        entry.y = np.array(res.y, copy=True)
+        p = _exact_slowness(problem, qp.layout, np.asarray(res.x), p_tree)
+        return QPResult(solved=True, status=status, p=p, cost=schedule_cost(problem, p), iters=int(res.info.iter),
+                        solve_ms=ms, warm=warm)
 
+    def _solver_for(self, qp: _ExactQP) -> tuple[_CacheEntry, bool]:
+        """The cached solver of the QP's shape, updated and warm-started (True), or a new one
+        started from the tree's schedule (False)."""
+        entry = self._cache.get(qp.key)
+        if entry is not None and entry.fits(qp.A):
+            entry.solver.update(q=qp.q, l=qp.lo, u=qp.hi, Px=qp.P.data, Ax=qp.A.data)
+            if entry.x is not None:
+                entry.solver.warm_start(x=entry.x, y=entry.y)
+            else:
+                entry.solver.warm_start(x=qp.x0)
+            return entry, True
+        solver = _osqp(qp.P, qp.q, qp.A, qp.lo, qp.hi)
+        solver.warm_start(x=qp.x0)
+        if len(self._cache) >= self._cache_size:
+            self._cache.pop(next(iter(self._cache)))
+        entry = _CacheEntry(solver, qp.A)
+        self._cache[qp.key] = entry
+        return entry, False
 
-    def _solve_chord_tangent(self, problem, orders, p_tree) -> QPResult:
+    def _solve_chord_tangent(self, problem: Problem, orders: dict[int, tuple[str, ...]],
+                             p_tree: dict[str, np.ndarray]) -> QPResult:
         t0 = time.perf_counter()
         g_off, Pm, q, A, lo, hi, x0 = _build_chord_tangent(problem, orders, p_tree)
-        solver = osqp.OSQP()
-        solver.setup(Pm, q, A, lo, hi, eps_abs=EPS, eps_rel=EPS, polishing=True, verbose=False, max_iter=MAX_ITER)
+        solver = _osqp(Pm, q, A, lo, hi)
         solver.warm_start(x=x0)
-        res = solver.solve(raise_error=False)
-        self.last_info = res.info
+        res = _run(solver)
         status = str(res.info.status)
         solved = int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
         ms = (time.perf_counter() - t0) * 1e3
         if not solved:
-            return QPResult(False, status, dict(p_tree), schedule_cost(problem, p_tree), int(res.info.iter), ms, False)
+            return QPResult(solved=False, status=status, p=dict(p_tree), cost=schedule_cost(problem, p_tree),
+                            iters=int(res.info.iter), solve_ms=ms, warm=False)
         x = np.asarray(res.x)
         p = {}
         for vid, m in problem.vehicles.items():
             g = x[g_off[vid] : g_off[vid] + m.K + 1] / P_SCALE
-            pv = np.clip(1.0 / np.maximum(g, 1e-9), m.p_lo, m.p_hi)
+            pv = np.clip(1.0 / np.maximum(g, SPEED_EPS_MPS), m.p_lo, m.p_hi)
             pv[0] = m.p0
             p[vid] = pv
-        return QPResult(True, status, p, schedule_cost(problem, p), int(res.info.iter), ms, False)
+        return QPResult(solved=True, status=status, p=p, cost=schedule_cost(problem, p), iters=int(res.info.iter),
+                        solve_ms=ms, warm=False)
 
 
 def solve_qp(
     problem: Problem,
     orders: dict[int, tuple[str, ...]],
     p_tree: dict[str, np.ndarray],
-    solver: QPSolver | None = None,
-    stay_model: str = "exact",
+    solver: QPSolver | None,
+    stay_model: StayModel,
 ) -> QPResult:
     """Solve the stay-time QP with `solver` (its cache warm-starts replans of the same shape).
 
@@ -394,5 +474,8 @@ def solve_qp(
     cache: a warm start changes the answer within the solver's tolerance, so sharing one between
     runs would make a run's results depend on what ran before it in the same process. The loop
     keeps one QPSolver per run.
+
+    Raises:
+        KeyboardInterrupt: SIGINT arrived during the solve.
     """
     return (solver or QPSolver()).solve(problem, orders, p_tree, stay_model)

@@ -1,9 +1,10 @@
 """Resolvers behind one interface, so that the paper's method can be compared on identical runs.
 
-Every resolver is called as fn(detection, states, t_now, margin_s=..., max_nodes=...,
-max_time_s=..., current=..., **kw) and returns a PlanResult (statuses in planner.py):
+Every resolver is called as fn(detection, states, t_now, config, current, qp_solver) (`Resolver`)
+and returns a PlanResult (statuses in planner.py); the registry's names are the choices of
+testbed.config.ResolverName:
 
-- "paper" (default): planner.resolve_paper, search tree + QP.
+- "paper" (default): paper.resolve_paper, search tree + QP.
 - "fcfs": first come, first served. Each zone's order is the predicted order of arrival (the
   detection's entry times, i.e. under the plan being flown); every vehicle keeps its nominal
   speed v_ref and the one arriving later slows down (as late and as little as possible, the
@@ -18,44 +19,47 @@ max_time_s=..., current=..., **kw) and returns a PlanResult (statuses in planner
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Optional
 
+from testbed.config import PlannerConfig, ResolverName, choices
 from testbed.errors import InputError
-from testbed.plan.planner import (
-    DEFAULT_MARGIN_S,
-    infeasible_result,
-    nominal_profiles,
-    profiles_from_model,
-    resolve_paper,
-    verify,
-)
-from testbed.plan.tree import build_problem, first_orders, schedule, schedule_cost
+from testbed.plan.fallback import clear_result, infeasible_result, nominal_profiles, profiles_from_model
+from testbed.plan.paper import resolve_paper
+from testbed.plan.problem import build_problem
+from testbed.plan.qp import QPSolver
+from testbed.plan.schedule import first_orders, schedule, schedule_cost
 from testbed.plan.types import Detection, PlanResult, VehicleState
+from testbed.plan.verify import verify
 from testbed.profile import SpeedProfile
 
+Resolver = Callable[
+    [Detection, dict[str, VehicleState], float, PlannerConfig, Optional[dict[str, SpeedProfile]], Optional[QPSolver]],
+    PlanResult,
+]
+"""fn(detection, states, t_now, config, current, qp_solver) -> PlanResult: a resolver uses the
+fields of config that concern it (the paper resolver all of them, fcfs margin_s and the
+problem's segmentation, none nothing) and ignores qp_solver unless it solves a QP."""
 
-def resolve_none(detection: Detection, states: dict[str, VehicleState], t_now: float, margin_s: float = DEFAULT_MARGIN_S,
-                 current: dict[str, SpeedProfile] | None = None, **_ignored) -> PlanResult:
+
+def resolve_none(detection: Detection, states: dict[str, VehicleState], t_now: float, config: PlannerConfig,
+                 current: dict[str, SpeedProfile] | None, qp_solver: QPSolver | None) -> PlanResult:
     """Change nothing; report whether a collision stands ("clear" / "unresolved")."""
-    profiles = nominal_profiles(states, current)
     if not detection.has_collision:
-        return PlanResult("clear", profiles, {}, float("nan"), "no collision", 0, "none")
+        return clear_result(states, current, "no collision", "none")
     c = detection.collisions[0]
     msg = f"{len(detection.collisions)} collision(s) left unresolved, first in zone {c.zone_id}: {c.a}, {c.b}"
-    return PlanResult("unresolved", profiles, {}, float("nan"), msg, 0, "none")
+    return PlanResult(status="unresolved", profiles=nominal_profiles(states, current), message=msg, resolver="none")
 
 
-def resolve_fcfs(detection: Detection, states: dict[str, VehicleState], t_now: float, margin_s: float = DEFAULT_MARGIN_S,
-                 current: dict[str, SpeedProfile] | None = None, max_nodes: int = 0, max_time_s: float = 0.0,
-                 **problem_kw) -> PlanResult:
-    """First come, first served at the nominal speed (module docstring)."""
-    del max_nodes, max_time_s
-    for k in ("qp_solver", "stay_model", "keep", "partial"):  # options of the paper resolver
-        problem_kw.pop(k, None)
+def resolve_fcfs(detection: Detection, states: dict[str, VehicleState], t_now: float, config: PlannerConfig,
+                 current: dict[str, SpeedProfile] | None, qp_solver: QPSolver | None) -> PlanResult:
+    """First come, first served at the nominal speed (module docstring); one schedule, no search
+    budget, no QP."""
     if not detection.has_collision:
-        return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "no collision", 0, "fcfs")
-    problem = build_problem(detection, states, t_now, margin_s, **problem_kw)
+        return clear_result(states, current, "no collision", "fcfs")
+    problem = build_problem(detection, states, t_now, config)
     if not problem.zones:
-        return PlanResult("clear", nominal_profiles(states, current), {}, float("nan"), "every collision is behind the vehicles", 0, "fcfs")
+        return clear_result(states, current, "every collision is behind the vehicles", "fcfs")
     zones = {z.zone_id: z for z in detection.zones}
     arrivals = {
         zp.zone_id: {p.vehicle: zones[zp.zone_id].visit(p.vehicle).t_in - t_now for p in zp.passages}
@@ -72,19 +76,25 @@ def resolve_fcfs(detection: Detection, states: dict[str, VehicleState], t_now: f
     if bad:
         return infeasible_result(problem, detection, states, current, f"verification failed: {bad[0]}", 1, "fcfs")
     cost = schedule_cost(problem, sc.p)
-    return PlanResult("ok", profiles, dict(orders), cost, f"first come, first served, J = {cost:.4g} s^2", 1, "fcfs")
+    return PlanResult(status="ok", profiles=profiles, orders=dict(orders), cost=cost,
+                      message=f"first come, first served, J = {cost:.4g} s^2", nodes=1, resolver="fcfs")
 
 
-RESOLVERS: dict[str, Callable[..., PlanResult]] = {
+RESOLVERS: dict[ResolverName, Resolver] = {
     "paper": resolve_paper,
     "fcfs": resolve_fcfs,
     "none": resolve_none,
 }
 
 
-def get_resolver(name: str) -> Callable[..., PlanResult]:
-    """The resolver called `name`; InputError naming the known ones otherwise."""
+def get_resolver(name: str) -> Resolver:
+    """The resolver called `name`.
+
+    Raises:
+        InputError: an unknown name (key "planner.resolver"), naming the known ones.
+    """
     try:
-        return RESOLVERS[name]
+        return RESOLVERS[name]  # type: ignore[index]
     except KeyError:
-        raise InputError(f"unknown resolver {name!r}; expected one of {', '.join(sorted(RESOLVERS))}", key="resolver") from None
+        known = ", ".join(repr(c) for c in choices(ResolverName))
+        raise InputError(f"expected one of {known}, got {name!r}", key="planner.resolver") from None

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from testbed.config import PlanStatus, ResolverName
 from testbed.contracts import Trajectory
 from testbed.profile import SpeedProfile
 
@@ -167,11 +168,13 @@ class VehicleState:
 
 @dataclass(frozen=True)
 class PlanResult:
-    """The planner's answer.
+    """The planner's answer (built with keyword arguments).
 
     Attributes:
         status: "clear" (no collision to resolve), "ok" (resolved and verified),
-            "infeasible" (no speed profile found within the limits and the budget).
+            "infeasible" (no speed profile found within the limits and the budget),
+            "unresolved" (resolver "none" only: a collision stands and nothing was done);
+            testbed.config.PlanStatus.
         profiles: speed profile per cooperative vehicle id (on "infeasible": the fallback).
         orders: arrival order per zone id (vehicle ids, first to last).
         cost: the QP's cost J = sum (t - t_ref)^2 (s^2), NaN when not solved.
@@ -180,10 +183,10 @@ class PlanResult:
         resolver: the resolver's name.
     """
 
-    status: str
+    status: PlanStatus
     profiles: dict[str, SpeedProfile]
     orders: dict[int, tuple[str, ...]] = field(default_factory=dict)
     cost: float = float("nan")
     message: str = ""
     nodes: int = 0
-    resolver: str = "paper"
+    resolver: ResolverName = "paper"

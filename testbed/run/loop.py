@@ -18,7 +18,7 @@ metrics dict of interfaces.md.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -257,10 +257,9 @@ def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter]
     """Call the planner and apply its profiles to the truth and to the filters."""
     states = _vehicle_states(scenario, fleet, filters, by_id, tracked)
     current = {uid: fleet.profiles[uid] for uid in tracked if scenario.uav(uid).cooperative}
+    config = replace(scenario.planner, resolver=resolver)
     c0 = time.perf_counter()
-    result = plan(detection, states, t, margin_s=scenario.planner.margin_s, resolver=resolver,
-                  max_nodes=scenario.planner.max_nodes, max_time_s=scenario.planner.max_time_s,
-                  current=current, qp_solver=qp_solver)
+    result = plan(detection, states, t, config, current=current, qp_solver=qp_solver)
     log.planner_ms.append((time.perf_counter() - c0) * 1e3)
     log.phase_s["planning"] += time.perf_counter() - c0
     log.planner_calls += 1

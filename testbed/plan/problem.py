@@ -1,0 +1,374 @@
+"""The velocity-planning problem of one planning period (`build_problem`).
+
+The problem puts knots along each cooperative vehicle's path: its current position, the entry and
+exit of every conflict zone ahead of it (and of every directly conflicting pair's range in it),
+and the end of its predicted cell sequence; every interval between two such breakpoints is split
+into `PlannerConfig.segments_per_interval` equal segments. A fixed count per interval (rather than
+one segment per cell) keeps the problem's shape constant from one replan to the next while the
+same zones are ahead, so the QP can be warm-started (qp.py). The speed between knots follows the
+planning model of kinematics.py (slowness linear in s).
+
+Every zone of the detection takes part (with or without a collision), so that a new profile is
+checked against every zone it could disturb. Ordering constraints (eq. 14) apply only between the
+vehicles of a zone that conflict directly (ConflictZone.pairs, `Link`), each over its own ranges
+of that pair (`ZoneProblem.constraints`). The detector's guarantee is pairwise, so nothing is lost
+(detect.py's docstring has the proof); two vehicles of a merged zone that never conflict are free
+to pass it together.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from testbed.config import PlannerConfig, Truncation, choices
+from testbed.errors import InternalError
+from testbed.plan.tolerances import KNOT_EPS_M
+from testbed.plan.types import ConflictZone, Detection, VehicleState, ZoneVisit
+
+MAX_SEGMENTS_PER_VEHICLE = 64
+"""When a vehicle has many breakpoints (one entry and one exit per directly conflicting pair of
+each zone), its intervals get fewer segments, so that it has about this many in all; the
+schedule's cost grows with the segment count (step A evaluates profiles knot by knot)."""
+MIN_SEGMENTS_PER_INTERVAL = 2
+TIME_PAD_S = 0.02
+"""Extra margin (s) the tree and the QP keep above the requested one, for the difference between
+the planning model and the flown profile (kinematics.py); the verification uses the requested
+margin alone."""
+ACCEL_SAFETY = 0.999
+"""The tree and the QP plan with a_max * ACCEL_SAFETY, so that the QP's 1e-6 tolerance cannot
+exceed a_max; the join of a kept plan to the current speed uses it too (verify.joined_profile)."""
+
+
+@dataclass(frozen=True)
+class SegmentModel:
+    """One cooperative vehicle's variables in the planning problem: its path cut into segments.
+
+    Attributes:
+        vehicle: id. s: (K+1,) knots (m), s[0] = current position. wind: along-path wind (m/s).
+        p_lo, p_hi: slowness bounds 1 / (v_max + w), 1 / (v_min + w) (s/m).
+        p0: current slowness (current speed clipped to the limits).
+        p_ref: slowness of the nominal speed v_ref (clipped to the limits).
+        c: (K,) a_max * d per segment (m^2/s^2), already scaled by ACCEL_SAFETY.
+        t_ref: (K,) nominal stay times d / (v_ref + w) (s). weight: (K,) cost weight per segment.
+        v_now: current airspeed after clipping (m/s).
+    """
+
+    vehicle: str
+    s: np.ndarray
+    wind: float
+    p_lo: float
+    p_hi: float
+    p0: float
+    p_ref: float
+    c: np.ndarray
+    t_ref: np.ndarray
+    weight: np.ndarray
+    v_now: float
+
+    @property
+    def K(self) -> int:
+        """The number of segments."""
+        return int(self.s.size - 1)
+
+
+@dataclass(frozen=True)
+class Passage:
+    """One vehicle's passage of a zone: knot indices for a cooperative vehicle, fixed times otherwise.
+
+    Times are relative to the problem's t_now (s). For cooperative vehicles t_in/t_out are NaN.
+    open_exit: the vehicle's predicted cell sequence ends inside the zone before its path ends,
+    so the zone's true exit lies beyond the horizon (`build_problem`, truncated="strict"): such a
+    vehicle can only pass the zone last.
+    """
+
+    vehicle: str
+    cooperative: bool
+    k_in: int = -1
+    k_out: int = -1
+    t_in: float = math.nan
+    t_out: float = math.nan
+    open_exit: bool = False
+
+
+@dataclass(frozen=True)
+class Link:
+    """A pair of a zone's vehicles whose cells conflict directly (ConflictZone.pairs, a < b), with
+    each one's passage of its part of the zone for that pair (ConflictZone.pair_visits)."""
+
+    a: str
+    b: str
+    pa: Passage
+    pb: Passage
+
+
+@dataclass(frozen=True)
+class ZoneProblem:
+    """One zone of the problem.
+
+    Attributes:
+        passages: one per vehicle still ahead of the zone (its whole visit, the hull of its pairs'
+            ranges): used for estimated arrivals and the first order.
+        priority: T = mu - sigma (eq. 10). collision: the detector's flag.
+        links: the directly conflicting pairs among `passages`, keyed by (a, b), a < b, in the
+            detector's order; only they are ordered (eq. 14 holds between the two vehicles of a
+            link, over the link's own ranges).
+    """
+
+    zone_id: int
+    passages: tuple[Passage, ...]
+    priority: float
+    collision: bool
+    links: dict[tuple[str, str], Link] = field(default_factory=dict)
+
+    def passage(self, vehicle: str) -> Passage:
+        for p in self.passages:
+            if p.vehicle == vehicle:
+                return p
+        raise KeyError(vehicle)
+
+    def linked(self, a: str, b: str) -> bool:
+        """Whether vehicles a and b conflict directly in this zone."""
+        key = (a, b) if a < b else (b, a)
+        return key in self.links
+
+    def constraints(self, order: tuple[str, ...]) -> list[tuple[str, str, Passage, Passage]]:
+        """The ordering constraints of eq. 14 that an arrival order imposes in this zone.
+
+        For every i < j with (order[i], order[j]) a link: (first, second, passage of the first,
+        passage of the second) over the link's ranges; the first must leave before the second
+        enters. Pairs that do not conflict directly are not constrained: the detector's guarantee
+        is pairwise (docs/detector.md), so the order among them does not matter.
+        """
+        lm = self.links
+        out = []
+        for i in range(len(order)):
+            for j in range(i + 1, len(order)):
+                x, y = order[i], order[j]
+                lk = lm.get((x, y)) or lm.get((y, x))
+                if lk is None:
+                    continue
+                px, py = (lk.pa, lk.pb) if lk.a == x else (lk.pb, lk.pa)
+                out.append((x, y, px, py))
+        return out
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The velocity-planning problem of one planning period.
+
+    Attributes:
+        t_now: absolute time (s) of knot 0 of every vehicle.
+        margin_s: requested time margin of eq. 14 (s); plan_margin_s adds TIME_PAD_S.
+        vehicles: model per planned cooperative vehicle id (sorted ids).
+        zones: zones with at least two vehicles still ahead of (or inside) them.
+    """
+
+    t_now: float
+    margin_s: float
+    plan_margin_s: float
+    vehicles: dict[str, SegmentModel]
+    zones: tuple[ZoneProblem, ...]
+
+
+def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: float,
+                  config: PlannerConfig) -> Problem:
+    """Turn a Detection and the vehicles' states into the planning problem.
+
+    Every zone of the detection takes part (with or without a collision). Zone visits already left
+    behind (cooperative: s_out <= s now; non-cooperative: t_out <= t_now) are dropped; a zone keeps
+    at least two visits or is dropped. A cooperative vehicle already inside a zone enters it at
+    knot 0 (now).
+
+    Args:
+        detection: the detector's answer; states: VehicleState per vehicle id.
+        t_now: absolute time (s) of the states.
+        config: margin_s (eq. 14, s); segments_per_interval (model segments between two
+            breakpoints of a vehicle's path); cost_unit_m (length, m, of the cost's unit segment:
+            a segment of length d has weight cost_unit_m / d, which makes J independent of the
+            segmentation: a cell of that length counts once, as in eq. 11); truncated (how a zone
+            visit cut by the prediction horizon is read, the vehicle's cell sequence ending inside
+            the zone before its path does: "strict", the default, means its exit is unknown, so
+            the vehicle may only pass that zone last, and a head-on seen through a horizon shorter
+            than the encounter stays infeasible instead of being "resolved" by the horizon's edge;
+            "sequence_end" counts the end of the sequence as the exit, the detector's numbers
+            taken literally, the next periods' predictions seeing further).
+
+    Raises:
+        InternalError: a vehicle of a zone has no VehicleState (a vehicle whose detection role is
+            "noncooperative" needs none), or v_min + along-path wind is not positive (the scenario
+            loader refuses such a wind): the caller broke the planner's preconditions.
+        ValueError: config.truncated is not one of its choices.
+    """
+    if config.truncated not in choices(Truncation):
+        raise ValueError(f"truncated must be 'strict' or 'sequence_end', got {config.truncated!r}")
+    visits, pair_visits = _visits_by_vehicle(detection)
+    is_coop = _cooperative(visits, detection, states)
+    models: dict[str, SegmentModel] = {}
+    for vid in (v for v in sorted(visits) if is_coop[v]):
+        seq = detection.sequences.get(vid)
+        seq_end = float(seq.s_out[-1]) if seq is not None and len(seq.s_out) else None
+        breaks = _breakpoints(states[vid], visits[vid] + pair_visits.get(vid, []), seq_end)
+        m = _segment_model(vid, states[vid], breaks, config)
+        if m is not None:
+            models[vid] = m
+    passages = _Passages(detection, states, models, is_coop, float(t_now), config.truncated)
+    zones = [zp for zp in (_zone_problem(z, passages) for z in detection.zones) if zp is not None]
+    margin = float(config.margin_s)
+    return Problem(t_now=float(t_now), margin_s=margin, plan_margin_s=margin + TIME_PAD_S, vehicles=models,
+                   zones=tuple(zones))
+
+
+def _visits_by_vehicle(detection: Detection) -> tuple[dict[str, list[ZoneVisit]], dict[str, list[ZoneVisit]]]:
+    """Every zone visit per vehicle, and every pair-range visit per vehicle (detection order)."""
+    visits: dict[str, list[ZoneVisit]] = {}
+    pair_visits: dict[str, list[ZoneVisit]] = {}
+    for z in detection.zones:
+        for v in z.visits:
+            visits.setdefault(v.vehicle, []).append(v)
+        for pv in z.pair_visits:
+            for v in pv:
+                pair_visits.setdefault(v.vehicle, []).append(v)
+    return visits, pair_visits
+
+
+def _cooperative(visits: dict, detection: Detection, states: dict[str, VehicleState]) -> dict[str, bool]:
+    """Whether each vehicle of a zone is planned; a mobile obstacle (detection role
+    "noncooperative") needs no state: its predicted zone times are all that is used."""
+    is_coop: dict[str, bool] = {}
+    for vid in sorted(visits):
+        st = states.get(vid)
+        if st is None:
+            if detection.roles.get(vid) == "noncooperative":
+                is_coop[vid] = False
+                continue
+            raise InternalError(f"no VehicleState for vehicle {vid!r} of a conflict zone")
+        is_coop[vid] = bool(st.cooperative)
+    return is_coop
+
+
+def _breakpoints(st: VehicleState, visits: list[ZoneVisit], seq_end: float | None) -> list[float]:
+    """The vehicle's position, every zone and pair-range entry and exit ahead of it, and the end
+    of its predicted sequence (seq_end, None without one), each capped at the path's end (m)."""
+    s0 = float(st.s_m)
+    breaks = [s0]
+    for v in visits:
+        for x in (v.s_in, v.s_out):
+            if x > s0:
+                breaks.append(min(float(x), st.path_m))
+    if seq_end is not None:
+        breaks.append(min(seq_end, st.path_m))
+    return breaks
+
+
+def _knots(breaks: list[float], n_per: int, max_segments: int | None = None) -> np.ndarray:
+    """Knots: the unique breakpoints, each interval cut into n_per equal segments (fewer, but at
+    least MIN_SEGMENTS_PER_INTERVAL, when the intervals are many: at most max_segments in all)."""
+    b = np.unique(np.asarray(breaks, dtype=float))
+    keep = np.concatenate(([True], np.diff(b) > KNOT_EPS_M))
+    b = b[keep]
+    if b.size == 1:
+        return b
+    if max_segments is not None:
+        n_per = min(n_per, max(MIN_SEGMENTS_PER_INTERVAL, max_segments // (b.size - 1)))
+    frac = np.arange(n_per) / n_per
+    s = (b[:-1, None] + np.diff(b)[:, None] * frac[None, :]).ravel()
+    return np.concatenate((s, b[-1:]))
+
+
+def _segment_model(vid: str, st: VehicleState, breaks: list[float], config: PlannerConfig) -> SegmentModel | None:
+    """The vehicle's model on the knots of its breakpoints; None when nothing lies ahead of it."""
+    s = _knots(breaks, config.segments_per_interval, MAX_SEGMENTS_PER_VEHICLE)
+    if s.size < 2:
+        return None
+    w = float(st.wind_along_mps)
+    g_lo, g_hi = st.v_min + w, st.v_max + w
+    if g_lo <= 0.0:
+        raise InternalError(f"{vid}: v_min + along-path wind must be positive (got {g_lo} m/s)")
+    v_now = float(np.clip(st.v_mps, st.v_min, st.v_max))
+    v_ref = float(np.clip(st.v_ref, st.v_min, st.v_max))
+    d = np.diff(s)
+    return SegmentModel(
+        vehicle=vid,
+        s=s,
+        wind=w,
+        p_lo=1.0 / g_hi,
+        p_hi=1.0 / g_lo,
+        p0=1.0 / (v_now + w),
+        p_ref=1.0 / (v_ref + w),
+        c=st.a_max * ACCEL_SAFETY * d,
+        t_ref=d / (v_ref + w),
+        weight=config.cost_unit_m / d,
+        v_now=v_now,
+    )
+
+
+class _Passages:
+    """Reads zone visits as passages of the problem (knots of the planned vehicles, fixed times of
+    the others), with the truncated rule of `build_problem`."""
+
+    def __init__(self, detection: Detection, states: dict[str, VehicleState], models: dict[str, SegmentModel],
+                 is_coop: dict[str, bool], t_now: float, truncated: Truncation):
+        self.detection = detection
+        self.states = states
+        self.models = models
+        self.is_coop = is_coop
+        self.t_now = t_now
+        self.truncated = truncated
+
+    def open_exit(self, v: ZoneVisit) -> bool:
+        """Whether the visit's exit lies beyond the horizon (truncated="strict" only)."""
+        if self.truncated != "strict":
+            return False
+        seq = self.detection.sequences.get(v.vehicle)
+        if seq is None or v.k_last < len(seq.cells) - 1:
+            return False
+        st = self.states.get(v.vehicle)
+        path_end = st.path_m if st is not None else math.inf
+        return float(seq.s_out[-1]) < path_end - KNOT_EPS_M
+
+    def of(self, v: ZoneVisit) -> Passage | None:
+        """The passage of a visit, None when it is behind the vehicle."""
+        if self.is_coop[v.vehicle]:
+            m = self.models.get(v.vehicle)
+            if m is None or v.s_out <= m.s[0]:
+                return None
+            k_in = int(np.argmin(np.abs(m.s - max(v.s_in, m.s[0]))))
+            k_out = int(np.argmin(np.abs(m.s - min(v.s_out, m.s[-1]))))
+            return Passage(v.vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=self.open_exit(v))
+        if v.t_out <= self.t_now:
+            return None
+        return Passage(v.vehicle, False, t_in=float(v.t_in - self.t_now), t_out=float(v.t_out - self.t_now),
+                       open_exit=self.open_exit(v))
+
+
+def _pair_ranges(z: ConflictZone) -> tuple[tuple[ZoneVisit, ZoneVisit], ...]:
+    """(visit of a, visit of b) for every directly conflicting pair of the zone; a zone without
+    pairs (built by hand): every pair conflicts, over the whole visits."""
+    if z.pairs:
+        return z.pair_visits if z.pair_visits else tuple((z.visit(a), z.visit(b)) for a, b in z.pairs)
+    vs = sorted(z.visits, key=lambda v: v.vehicle)
+    return tuple((vs[i], vs[j]) for i in range(len(vs)) for j in range(i + 1, len(vs)))
+
+
+def _zone_problem(z: ConflictZone, passages: _Passages) -> ZoneProblem | None:
+    """The zone as the problem sees it; None when fewer than two vehicles or no link are ahead."""
+    ps = [p for p in (passages.of(v) for v in z.visits) if p is not None]
+    ahead = {p.vehicle for p in ps}
+    links: dict[tuple[str, str], Link] = {}
+    for va, vb in _pair_ranges(z):
+        if va.vehicle not in ahead or vb.vehicle not in ahead:
+            continue
+        pa, pb = passages.of(va), passages.of(vb)
+        if pa is None or pb is None:  # one of them has left its part of this pair's zone
+            continue
+        key = (va.vehicle, vb.vehicle)
+        if key in links or not va.vehicle < vb.vehicle:
+            raise InternalError(f"zone {z.zone_id}: pair {key} listed twice or not as (a, b) with a < b")
+        links[key] = Link(va.vehicle, vb.vehicle, pa, pb)
+    if len(ps) < 2 or not links:
+        return None
+    return ZoneProblem(zone_id=z.zone_id, passages=tuple(ps), priority=float(z.arrival_mean_s - z.arrival_std_s),
+                       collision=bool(z.collision), links=links)

@@ -1,0 +1,292 @@
+"""Schedules: the fastest model profiles that respect a combination of arrival orders (one tree node).
+
+A vehicle's schedule is the fastest profile under a speed cap, written as a floor on the slowness
+per knot (`VehicleSchedule`, `envelope`): it starts at the current speed, accelerates at a_max
+towards the cap and brakes at a_max ahead of every dip of it. The initial caps are the base speed
+(`base_floor`): v_max in the draft's tree (every cooperative vehicle starts at its maximum speed
+and can only slow down), v_ref for fcfs, or the profiles being flown for the fallback
+(`floors_from_profiles`).
+
+A vehicle that must yield slows as little as possible and as late as possible: its speed cap dips
+at the zone entry (decelerating at a_max just before it, accelerating back after it), deepened to
+v_min and then widened backwards at v_min until it arrives late enough (`VehicleSchedule.yield_to`);
+the slowdown shifts its later zones, and the constraints are iterated to a fixed point
+(`schedule`), so a new profile cannot create an unresolved conflict in any zone of the problem.
+Non-cooperative vehicles keep their predicted times: an order in which a cooperative vehicle must
+leave a zone before a non-cooperative one arrives fails when even its fastest profile does not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Union
+
+import numpy as np
+
+from testbed.plan.kinematics import accel_step, decel_reach, model_arrival_times, model_segment_times
+from testbed.plan.problem import Problem, SegmentModel
+from testbed.plan.tolerances import TIME_EPS_S
+from testbed.profile import SpeedProfile
+
+Base = Union[Literal["max", "nominal"], dict]
+"""The initial speed caps: "max" (v_max, the draft's tree), "nominal" (v_ref, fcfs), or a dict of
+(K+1,) slowness floors per vehicle id (`floors_from_profiles`)."""
+
+YIELD_TOL_S = 1e-3
+"""A yielding vehicle's arrival may exceed the requested time by at most this much (s): the
+bisection of `VehicleSchedule.yield_to` stops there ("as little as possible")."""
+BISECT_REL = 1e-12
+"""The bisection of `VehicleSchedule.yield_to` also stops when its interval is this small
+(relative to the slowness)."""
+
+
+def envelope(m: SegmentModel, floor: np.ndarray) -> np.ndarray:
+    """The fastest model profile (slowness per knot, (K+1,) s/m) with p >= floor, starting at p0.
+
+    `floor` must already be clipped to what braking from p0 can reach (`reach`); then the
+    answer starts exactly at p0 and meets the acceleration limit on every segment.
+    """
+    K = m.K
+    p = np.empty(K + 1)
+    p[0] = m.p0
+    c = m.c
+    # accel_step(x, c) <= x, so where the floor (forwards) or the current value (backwards) is
+    # already at least the neighbour's slowness the step cannot bind and is not computed
+    fl = floor.tolist()
+    cl = c.tolist()
+    pl = [float(m.p0)] + [0.0] * K
+    for j in range(1, K + 1):
+        prev = pl[j - 1]
+        pl[j] = fl[j] if fl[j] >= prev else max(fl[j], accel_step(prev, cl[j - 1]))
+    for j in range(K - 1, 0, -1):
+        nxt = pl[j + 1]
+        if pl[j] < nxt:
+            q = accel_step(nxt, cl[j])
+            if q > pl[j]:
+                pl[j] = q
+    p[:] = pl
+    return p
+
+
+def reach(m: SegmentModel) -> np.ndarray:
+    """(K+1,) largest slowness (s/m) reachable at each knot by braking at the limit from now."""
+    r = np.empty(m.K + 1)
+    r[0] = m.p0
+    for j in range(m.K):
+        r[j + 1] = min(m.p_hi, decel_reach(r[j], m.c[j]))
+    return r
+
+
+class VehicleSchedule:
+    """One vehicle's fastest profile under a speed cap, and the yield rule that lowers the cap.
+
+    Attributes:
+        model: the vehicle's SegmentModel.
+        reach: (K+1,) largest reachable slowness per knot (`reach`).
+        floor: (K+1,) the cap as a slowness floor per knot, always clipped to `reach` (s/m).
+        p: (K+1,) slowness of the fastest profile above the floor (`envelope`, s/m).
+        T: (K+1,) its model arrival times at the knots, relative to now (s).
+    """
+
+    def __init__(self, model: SegmentModel, reach: np.ndarray, floor: np.ndarray):
+        self.model = model
+        self.reach = reach
+        self.floor = np.minimum(floor, reach)
+        self.p = envelope(model, self.floor)
+        self.T = model_arrival_times(model.s, self.p)
+
+    def _set_floor(self, floor: np.ndarray) -> None:
+        self.floor = np.minimum(floor, self.reach)
+        self.p = envelope(self.model, self.floor)
+        self.T = model_arrival_times(self.model.s, self.p)
+
+    def _arrival(self, floor: np.ndarray, J: int) -> float:
+        p = envelope(self.model, np.minimum(floor, self.reach))
+        return float(model_arrival_times(self.model.s[: J + 1], p[: J + 1])[-1])
+
+    def yield_to(self, J: int, t_req: float, best_effort: bool = False, hold_to: int | None = None) -> bool:
+        """Slow down so as to reach knot J no earlier than t_req (s); False when impossible.
+
+        The cap is a dip at knot J, deepened to the slowest speed, then widened backwards at the
+        slowest speed (knots J-n+1..J at p_hi, knot J-n at a level x found by bisection), so the
+        slowdown is the smallest and the latest that suffices. With best_effort, an impossible
+        request leaves the vehicle at its slowest reachable profile up to knot J and, when
+        hold_to (its exit knot of that range) is given, as slow as it can be through the range
+        up to it (also when J is 0: it is already in the range it should have entered later):
+        it falls back from the vehicle it should have let pass instead of speeding up again.
+        """
+        if self.T[J] >= t_req:
+            return True
+        if J == 0:
+            if best_effort and hold_to is not None and hold_to > 0:
+                f = self.floor.copy()
+                f[1 : hold_to + 1] = np.maximum(f[1 : hold_to + 1], self.model.p_hi)
+                self._set_floor(f)
+            return False
+        hi = self.model.p_hi
+
+        def floor_for(n: int, x: float) -> np.ndarray:
+            f = self.floor.copy()
+            f[J - n + 1 : J + 1] = np.maximum(f[J - n + 1 : J + 1], hi)
+            f[J - n] = max(f[J - n], x)
+            return f
+
+        # smallest n (knots at p_hi before J) such that the dip at level hi at knot J-n suffices
+        lo_n, hi_n = 0, J - 1
+        if self._arrival(floor_for(hi_n, hi), J) < t_req:
+            if best_effort:
+                f = floor_for(hi_n, hi)
+                if hold_to is not None and hold_to > J:  # and as slow as it can be through the range
+                    f[J : hold_to + 1] = np.maximum(f[J : hold_to + 1], hi)
+                self._set_floor(f)
+            return False
+        while lo_n < hi_n:
+            mid = (lo_n + hi_n) // 2
+            if self._arrival(floor_for(mid, hi), J) >= t_req:
+                hi_n = mid
+            else:
+                lo_n = mid + 1
+        n = lo_n
+        x_lo, x_hi = float(self.floor[J - n]), hi
+        t_hi = self._arrival(floor_for(n, x_hi), J)
+        for _ in range(60):
+            if t_hi - t_req <= YIELD_TOL_S or x_hi - x_lo <= BISECT_REL * x_hi:
+                break
+            mid = 0.5 * (x_lo + x_hi)
+            t_mid = self._arrival(floor_for(n, mid), J)
+            if t_mid >= t_req:
+                x_hi, t_hi = mid, t_mid
+            else:
+                x_lo = mid
+        self._set_floor(floor_for(n, x_hi))
+        return self.T[J] >= t_req - TIME_EPS_S
+
+
+def fastest_times(m: SegmentModel, base: Base = "max") -> np.ndarray:
+    """(K+1,) model arrival times (s) at the knots of the fastest profile under the base speed, no
+    yielding."""
+    return VehicleSchedule(m, reach(m), base_floor(m, base)).T
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Why a combination failed: the zone, the vehicles of the failing constraint, one line."""
+
+    zone_id: int
+    vehicles: tuple[str, ...]
+    reason: str
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Result of one node: profiles per vehicle ((K+1,) slowness per knot) and the first failure,
+    if any."""
+
+    p: dict[str, np.ndarray]
+    failure: Failure | None
+
+
+def base_floor(m: SegmentModel, base: Base) -> np.ndarray:
+    """Initial speed caps (slowness floor per knot, (K+1,)) before any yielding (`Base`)."""
+    if isinstance(base, dict):
+        return np.clip(np.asarray(base[m.vehicle], dtype=float), m.p_lo, m.p_hi)
+    level = m.p_lo if base == "max" else m.p_ref
+    return np.full(m.K + 1, level)
+
+
+def floors_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile],
+                         fast: frozenset[str] | set[str] = frozenset()) -> dict[str, np.ndarray]:
+    """Floors per vehicle: v_max for the ids in `fast`, else the given SpeedProfile at the knots
+    (the nominal v_ref for a vehicle without one)."""
+    out = {}
+    for vid, m in problem.vehicles.items():
+        if vid in fast:
+            out[vid] = np.full(m.K + 1, m.p_lo)
+        elif vid in profiles:
+            out[vid] = np.clip(1.0 / (profiles[vid].speed_at(m.s) + m.wind), m.p_lo, m.p_hi)
+        else:
+            out[vid] = np.full(m.K + 1, m.p_ref)
+    return out
+
+
+def schedule(
+    problem: Problem,
+    orders: dict[int, tuple[str, ...]],
+    base: Base = "max",
+    best_effort: bool = False,
+    max_sweeps: int | None = None,
+) -> Schedule:
+    """Evaluate one combination of arrival orders: the fastest profiles that respect them.
+
+    For every zone and every linked pair (m, l), m before l in its order, l must reach its entry
+    knot at least plan_margin_s after m reaches its exit knot (eq. 14). Yielding only ever slows a
+    vehicle down, so sweeping the constraints until none changes is a monotone fixed point; a
+    cyclic combination ends with a vehicle that cannot slow down enough. With best_effort every
+    constraint is still applied after a failure (each yield as deep as the limits allow).
+
+    Returns a Schedule whose failure is None when every constraint holds (else the first one met).
+    """
+    sch = {vid: VehicleSchedule(m, reach(m), base_floor(m, base)) for vid, m in problem.vehicles.items()}
+    margin = problem.plan_margin_s
+    zones = {z.zone_id: z for z in problem.zones}
+    cons = {zid: zones[zid].constraints(o) for zid, o in orders.items()}
+    n_pairs = sum(len(c) for c in cons.values())
+    sweeps = max_sweeps if max_sweeps is not None else 4 * (n_pairs + 2)
+
+    def result(failure: Failure | None) -> Schedule:
+        return Schedule(p={v: s.p for v, s in sch.items()}, failure=failure)
+
+    first_fail: Failure | None = None
+    for _ in range(sweeps):
+        changed = False
+        for zid in sorted(orders):
+            for a, b, pa, pb in cons[zid]:
+                if pa.open_exit:
+                    first_fail = first_fail or Failure(zid, (a, b), f"{a} leaves the zone beyond its prediction horizon, so it cannot pass before {b}")
+                    if not best_effort:
+                        return result(first_fail)
+                    # best effort: yield at least to the end of what was predicted
+                out_a = float(sch[a].T[pa.k_out]) if pa.cooperative else pa.t_out
+                req = out_a + margin
+                if not pb.cooperative:
+                    if pb.t_in < req - TIME_EPS_S:
+                        first_fail = first_fail or Failure(zid, (a, b), f"{a} cannot leave before non-cooperative {b} arrives")
+                        if not best_effort:
+                            return result(first_fail)
+                    continue
+                vs = sch[b]
+                if vs.T[pb.k_in] < req - TIME_EPS_S:
+                    ok = vs.yield_to(pb.k_in, req, best_effort, hold_to=pb.k_out)
+                    if not ok:
+                        first_fail = first_fail or Failure(zid, (a, b), f"{b} cannot slow down enough to enter after {a}")
+                        if not best_effort:
+                            return result(first_fail)
+                    else:
+                        changed = True
+        if not changed:
+            return result(first_fail)
+    return result(first_fail or Failure(-1, tuple(sorted(sch)), "no fixed point (cyclic orders)"))
+
+
+def estimated_arrivals(problem: Problem, base: Base = "max") -> dict[int, dict[str, float]]:
+    """Arrival (entry) time (s) per zone and vehicle, relative to t_now: cooperative vehicles with
+    no yielding under the base speed, non-cooperative ones as predicted."""
+    T = {vid: fastest_times(m, base) for vid, m in problem.vehicles.items()}
+    out = {}
+    for z in problem.zones:
+        out[z.zone_id] = {p.vehicle: (float(T[p.vehicle][p.k_in]) if p.cooperative else p.t_in) for p in z.passages}
+    return out
+
+
+def first_orders(problem: Problem, arrivals: dict[int, dict[str, float]]) -> dict[int, tuple[str, ...]]:
+    """Earliest estimated arrival first in every zone (ties by id)."""
+    return {zid: tuple(sorted(arr, key=lambda v: (arr[v], v))) for zid, arr in arrivals.items()}
+
+
+def schedule_cost(problem: Problem, p: dict[str, np.ndarray]) -> float:
+    """J = sum_i sum_k w_k (t_ik - t_ik_ref)^2 (s^2) of model profiles p (eq. 11, segment-weighted)."""
+    J = 0.0
+    for vid, m in problem.vehicles.items():
+        t = model_segment_times(m.s, p[vid])
+        J += float(np.sum(m.weight * (t - m.t_ref) ** 2))
+    return J

@@ -1,0 +1,301 @@
+"""Step A of the resolution (method.md section 4): a search tree over the arrival orders of the zones.
+
+Search (as in the draft):
+- every cooperative vehicle starts at its maximum speed (accelerating from its current speed at
+  a_max) and can only slow down; a node is one combination of arrival orders, evaluated as the
+  fastest profiles that respect it (schedule.py: the yield rule, the fixed point);
+- the first combination orders every zone by estimated arrival (at maximum speed; the predicted
+  entry time for non-cooperative vehicles), earliest first;
+- when a combination fails, the zone with the highest T_i = mu_i - sigma_i (eq. 10) is permuted
+  first; inside a zone the orders are visited lexicographically, so the later vehicles are
+  reordered first;
+- non-cooperative vehicles keep their predicted times: an order of two linked ones other than
+  their predicted one fails the relaxation, and an order in which a cooperative vehicle must
+  leave a zone before a non-cooperative one arrives fails when even its fastest profile does not;
+- ordering constraints (eq. 14) apply only between the vehicles of a zone that conflict
+  directly (problem.Link, `ZoneProblem.constraints`). Orders that differ only by swapping
+  adjacent unlinked vehicles impose the same constraints: one order per class is enumerated
+  (`_ZoneOrders`);
+- each zone's orders are enumerated by a depth-first search over order prefixes pruned by a
+  one-zone relaxation (a necessary condition: no feasible order is lost, and the first feasible
+  combination is the same as without pruning); a zone with no order passing it proves the
+  problem infeasible at once (TreeResult.unorderable lists every such zone);
+- a budget of nodes (schedules evaluated) and wall time bounds the search (PlannerConfig
+  max_nodes, max_time_s); when it runs out the answer is infeasible, with a message naming the
+  zone and vehicles of the last failure.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from testbed.plan.problem import Passage, Problem, ZoneProblem
+from testbed.plan.schedule import (Base, Failure, Schedule, VehicleSchedule, estimated_arrivals, fastest_times,
+                                   first_orders, reach, schedule)
+from testbed.plan.tolerances import TIME_EPS_S
+
+
+@dataclass(frozen=True)
+class TreeResult:
+    """Step A's answer.
+
+    Attributes:
+        feasible: a combination was found. orders: its arrival order per zone (or the first one
+        tried, when infeasible). p: slowness per knot per vehicle of its schedule (on failure:
+        the best-effort schedule of the first combination). nodes: schedules evaluated.
+        failure: the last failure met (None when feasible). exhausted: the budget ran out.
+        message: one line. unorderable: ids of the zones that no order of their own passes (the
+        relaxation proves each of them infeasible by itself; then no combination is tried).
+    """
+
+    feasible: bool
+    orders: dict[int, tuple[str, ...]]
+    p: dict[str, np.ndarray]
+    nodes: int
+    failure: Failure | None
+    exhausted: bool
+    message: str
+    unorderable: tuple[int, ...] = ()
+
+
+@dataclass
+class _ZoneRelax:
+    """What the relaxation of one zone needs (zone_bounds).
+
+    T, S: per cooperative vehicle, (K+1,) arrival times at its knots under the fastest profile of
+    the base speed and under braking at once to v_min (the earliest and the latest possible
+    arrival at every knot). vlinks: per vehicle, (link index, other vehicle, own passage, other's
+    passage) for every link of the zone that it is part of.
+    """
+
+    coop: dict[str, bool]
+    T: dict[str, np.ndarray]
+    S: dict[str, np.ndarray]
+    vlinks: dict[str, list[tuple[int, str, Passage, Passage]]]
+
+
+def zone_bounds(problem: Problem, base: Base = "max") -> dict[int, _ZoneRelax]:
+    """Bounds used by the relaxation that prunes the tree (_ZoneOrders).
+
+    Cooperative vehicles: the fastest profile of the base speed is pointwise fastest, so its
+    arrival at a knot is the earliest possible and its time between two knots the least; braking
+    at once to v_min gives the latest possible arrival. Non-cooperative vehicles: their fixed
+    predicted times.
+    """
+    fast, slow = {}, {}
+    for vid, m in problem.vehicles.items():
+        fast[vid] = fastest_times(m, base)
+        slow[vid] = VehicleSchedule(m, reach(m), np.full(m.K + 1, m.p_hi)).T
+    out = {}
+    for z in problem.zones:
+        coop = {p.vehicle: p.cooperative for p in z.passages}
+        vl: dict[str, list] = {v: [] for v in coop}
+        for i, lk in enumerate(z.links.values()):
+            vl[lk.a].append((i, lk.b, lk.pa, lk.pb))
+            vl[lk.b].append((i, lk.a, lk.pb, lk.pa))
+        out[z.zone_id] = _ZoneRelax(coop, {v: fast[v] for v in coop if coop[v]}, {v: slow[v] for v in coop if coop[v]}, vl)
+    return out
+
+
+# The relaxation that prunes the tree (_ZoneOrders), in one zone: a vehicle v placed after a
+# vehicle u it is linked to cannot enter the link's range before u has left it plus the margin
+# (u's exit bounded below as follows); that entry must not be later than v's latest possible
+# entry (the fixed entry of a non-cooperative one). A cooperative v that enters range L no earlier
+# than r_L is, at any later knot k, no earlier than r_L + T(k) - T(k_in of L) (T the fastest
+# profile: no profile covers the stretch faster), so its exit of each of its other ranges is
+# bounded below by its fastest exit plus the largest such delay. Adding vehicles or zones only
+# delays, so a prefix that fails here fails in every completion and every combination.
+_MEMO_CAP = 8
+"""Failed interface states remembered per set of placed vehicles (_ZoneOrders)."""
+
+
+class _ZoneOrders:
+    """The orders of one zone that pass the relaxation, in lexicographic order of the first order
+    (so the later vehicles are reordered first), generated lazily by a depth-first search.
+
+    Only the relative order of linked vehicles (pairs that conflict directly) constrains anything,
+    so two orders that differ by swapping adjacent unlinked vehicles are the same answer. Only one
+    order of each such class is generated: the lexicographically least in the rank of `first`
+    (a vehicle is not placed right after a run of vehicles it is not linked to if one of them
+    ranks after it; that word is not the least of its class: the Anisimov-Knuth normal form of a
+    trace). For a zone where every pair is linked nothing is skipped.
+
+    With pruning, the search carries the relaxed exit times of the placed vehicles' ranges that
+    link to unplaced ones (the relaxation above) and prunes a prefix when a remaining vehicle can no
+    longer enter in time, or when the same set of vehicles has already been placed with earlier or
+    equal such exits and had no completion passing the relaxation (a completion's relaxation
+    depends on the prefix only through that set and those exits; a subtree in which a class
+    representative was skipped is never remembered as failed).
+    """
+
+    def __init__(self, z: ZoneProblem, first: tuple[str, ...], relax: _ZoneRelax, margin: float, prune: bool = True):
+        self.items: list[tuple[str, ...]] = []
+        self._prune = prune
+        self.done = False
+        self._r = relax
+        self._m = margin
+        self._z = z
+        self._rank = {v: i for i, v in enumerate(first)}
+        self._failed: dict[frozenset, list[tuple[float, ...]]] = {}
+        self._gen = self._dfs(tuple(first), (), {})
+
+    def _entry(self, v: str, pv: Passage, req: float) -> float | None:
+        """v's earliest entry of range pv when it must be at least req; None when impossible."""
+        if not self._r.coop[v]:
+            return pv.t_in if pv.t_in >= req - TIME_EPS_S else None
+        e = max(float(self._r.T[v][pv.k_in]), req)
+        return e if e <= float(self._r.S[v][pv.k_in]) + TIME_EPS_S else None
+
+    def _place(self, v: str, placed, X: dict) -> dict | None:
+        """X extended with v's relaxed exits of its links to unplaced vehicles; None if v cannot enter."""
+        r, m = self._r, self._m
+        delays = []
+        for li, u, pv, pu in r.vlinks[v]:
+            if u in placed:
+                e = self._entry(v, pv, X[(u, li)] + m)
+                if e is None:
+                    return None
+                if r.coop[v]:
+                    delays.append((pv.k_in, e - float(r.T[v][pv.k_in])))
+        X2 = dict(X)
+        for li, u, pv, pu in r.vlinks[v]:
+            if u in placed:
+                continue
+            if pv.open_exit:
+                X2[(v, li)] = math.inf
+            elif not r.coop[v]:
+                X2[(v, li)] = pv.t_out
+            else:
+                d = max((dl for k, dl in delays if k <= pv.k_out), default=0.0)
+                X2[(v, li)] = float(r.T[v][pv.k_out]) + max(d, 0.0)
+        return X2
+
+    def _state(self, placed, X: dict) -> tuple[float, ...]:
+        r = self._r
+        return tuple(X[(u, li)] for u in sorted(placed) for li, w, _, _ in r.vlinks[u] if w not in placed)
+
+    def _dfs(self, rest, prefix, X):
+        """Yield the orders completing prefix; return True when the subtree is not a proven failure."""
+        if not rest:
+            yield prefix
+            return True
+        placed = frozenset(prefix)
+        state = None
+        if self._prune:
+            state = self._state(placed, X)
+            for old in self._failed.get(placed, ()):
+                if all(a <= b for a, b in zip(old, state)):
+                    return False
+            for v in rest:
+                for li, u, pv, pu in self._r.vlinks[v]:
+                    if u in placed and self._entry(v, pv, X[(u, li)] + self._m) is None:
+                        self._remember(placed, state)
+                        return False
+        alive = False
+        rank, z = self._rank, self._z
+        for i, v in enumerate(rest):
+            skip = False
+            for w in reversed(prefix):
+                if z.linked(v, w):
+                    break
+                if rank[w] > rank[v]:
+                    skip = True
+                    break
+            if skip:  # not the representative of its class; the subtree is not a proven failure
+                alive = True
+                continue
+            X2 = self._place(v, placed, X) if self._prune else X
+            if X2 is None:
+                continue
+            sub = yield from self._dfs(rest[:i] + rest[i + 1 :], prefix + (v,), X2)
+            alive = alive or sub
+        if not alive and self._prune:
+            self._remember(placed, state)
+        return alive
+
+    def _remember(self, placed, state) -> None:
+        lst = self._failed.setdefault(placed, [])
+        if len(lst) < _MEMO_CAP:
+            lst.append(state)
+
+    def get(self, i: int) -> tuple[str, ...] | None:
+        while len(self.items) <= i and not self.done:
+            try:
+                self.items.append(next(self._gen))
+            except StopIteration:
+                self.done = True
+        return self.items[i] if i < len(self.items) else None
+
+
+def search(problem: Problem, *, max_nodes: int, max_time_s: float, base: Base = "max", prune: bool = True,
+           best_effort: bool = True) -> TreeResult:
+    """Explore combinations of arrival orders (see module docstring) until one is feasible.
+
+    Each zone's orders are enumerated by a depth-first search over order prefixes, pruned by a
+    one-zone relaxation (a necessary condition, so no feasible order is lost);
+    combinations of zones are visited like an odometer whose fastest digit is the zone with the
+    highest T = mu - sigma. Each combination that survives is one node: a full schedule.
+
+    Args:
+        problem: from problem.build_problem.
+        max_nodes: at most this many schedules are evaluated (PlannerConfig.max_nodes).
+        max_time_s: wall-time budget (s, PlannerConfig.max_time_s).
+        base: 'max' (the draft) or 'nominal'.
+        prune: use the relaxation (False: every order is a node; for tests and comparisons).
+        best_effort: on failure, TreeResult.p is the best-effort schedule of the first
+            combination; False leaves it empty (the planner builds its own fallback).
+    """
+    t0 = time.perf_counter()
+    arrivals = estimated_arrivals(problem, base)
+    first = first_orders(problem, arrivals)
+    if not problem.zones:
+        sc = schedule(problem, {}, base)
+        return TreeResult(feasible=True, orders={}, p=sc.p, nodes=1, failure=None, exhausted=False, message="no zones")
+    bounds = zone_bounds(problem, base)
+    # zones with the highest T = mu - sigma are permuted first: they are the fastest digits
+    digits = sorted(problem.zones, key=lambda z: (-z.priority, z.zone_id))
+    lists = [_ZoneOrders(z, first[z.zone_id], bounds[z.zone_id], problem.plan_margin_s, prune) for z in digits]
+    dead = [z for z, lst in zip(digits, lists) if lst.get(0) is None]
+    if dead:
+        z = dead[0]
+        f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages), "no order of this zone fits the speed limits (relaxation)")
+        res = _infeasible(problem, first, base, 0, f, False, best_effort)
+        return replace(res, unorderable=tuple(sorted(zz.zone_id for zz in dead)))
+    index = [0] * len(digits)
+    nodes = 0
+    last_fail: Failure | None = None
+    while True:
+        if nodes >= max_nodes or time.perf_counter() - t0 > max_time_s:
+            return _infeasible(problem, first, base, nodes, last_fail, True, best_effort)
+        orders = {z.zone_id: lst.get(i) for z, lst, i in zip(digits, lists, index)}
+        nodes += 1
+        sc = schedule(problem, orders, base)
+        if sc.failure is None:
+            return TreeResult(feasible=True, orders=orders, p=sc.p, nodes=nodes, failure=None, exhausted=False,
+                              message=f"feasible after {nodes} node(s)")
+        last_fail = sc.failure
+        # odometer increment
+        k = 0
+        while k < len(digits):
+            index[k] += 1
+            if lists[k].get(index[k]) is not None:
+                break
+            index[k] = 0
+            k += 1
+        if k == len(digits):
+            return _infeasible(problem, first, base, nodes, last_fail, False, best_effort)
+
+
+def _infeasible(problem: Problem, first: dict[int, tuple[str, ...]], base: Base, nodes: int,
+                last_fail: Failure | None, exhausted: bool, best_effort: bool = True) -> TreeResult:
+    """The infeasible TreeResult: the first combination, its best-effort schedule (when asked
+    for), and the message naming the last failure."""
+    fb = schedule(problem, first, base, best_effort=True) if best_effort or last_fail is None else Schedule({}, None)
+    f = last_fail or fb.failure or Failure(-1, (), "no allowed order")
+    why = "search budget exhausted" if exhausted else "every arrival order fails"
+    msg = f"infeasible ({why}, {nodes} node(s)): zone {f.zone_id}, vehicles {', '.join(f.vehicles)}: {f.reason}"
+    return TreeResult(feasible=False, orders=first, p=fb.p, nodes=nodes, failure=f, exhausted=exhausted, message=msg)
