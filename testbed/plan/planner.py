@@ -9,8 +9,8 @@ requested margin, its speed limits, its acceleration limit, and starts at the ve
 speed.
 
 The rooms of the planner, in the direction of their imports (each imports only the ones after
-it): planner -> resolvers -> paper -> fallback, qp, search -> verify, schedule -> problem ->
-kinematics, types, tolerances.
+it; import-linter checks it): planner -> resolvers -> paper -> fallback | qp | search -> verify |
+schedule -> problem | kinematics -> types | tolerances.
 
 Statuses (testbed.config.PlanStatus):
 - "clear": the detection has no collision; the profiles are the ones given in `current` (the
