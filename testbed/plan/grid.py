@@ -16,6 +16,7 @@ which makes the neighbourhood test conservative in metres; see docs/detector.md 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -87,6 +88,8 @@ def are_neighbours(di: np.ndarray, sigma_req: np.ndarray | float) -> np.ndarray:
 
 
 def _check_trajectory(traj: Trajectory) -> None:
+    """Raise ValueError unless `traj` has consistent shapes ((T,) t, s, spread_m; (T, 3) pos),
+    strictly increasing times, finite values, non-negative spreads and 0 < v_min <= v_max."""
     t = np.asarray(traj.t)
     pos = np.asarray(traj.pos)
     if t.ndim != 1 or t.size == 0:
@@ -107,30 +110,54 @@ def _check_trajectory(traj: Trajectory) -> None:
         raise ValueError(f"{traj.vehicle}: need 0 < v_min <= v_max, got {traj.v_min}, {traj.v_max}")
 
 
-def traverse(
-    trajectories: Sequence[Trajectory], cell_m: float
-) -> list[tuple[CellSequence, np.ndarray]]:
-    """Cell sequences of several trajectories in one vectorised pass.
+class _Segments(NamedTuple):
+    """The straight segments between consecutive samples of every trajectory, concatenated in
+    trajectory order (G segments in all); a single-sample trajectory is one segment of zero
+    length and zero duration.
 
-    Args:
-        trajectories: the trajectories (any order; each is traversed on its own).
-        cell_m: cell edge (m), > 0.
-
-    Returns:
-        For each trajectory, in the given order, its CellSequence and a (K,) array with the
-        largest spread_m (m) over the time the mean is inside each cell. The spread is
-        interpolated linearly between samples, so its maximum over a cell's [t_in, t_out] is
-        attained at an end of a piece and is exact for the piecewise-linear model.
+    Attributes:
+        p0, p1: (G, 3) ENU start and end points (m).
+        t0, t1: (G,) start and end times (s).
+        s0, s1: (G,) along-path distances at the ends (m).
+        w0, w1: (G,) spreads at the ends (m).
+        owner: (G,) int64 number of the trajectory (its position in the input).
     """
-    if not cell_m > 0:
-        raise ValueError(f"cell_m must be > 0, got {cell_m}")
-    if len(trajectories) == 0:
-        return []
-    for tr in trajectories:
-        _check_trajectory(tr)
 
-    # Segments of every trajectory, concatenated; a single-sample trajectory is one segment of
-    # zero length and zero duration.
+    p0: np.ndarray
+    p1: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+    s0: np.ndarray
+    s1: np.ndarray
+    w0: np.ndarray
+    w1: np.ndarray
+    owner: np.ndarray
+
+
+class _Pieces(NamedTuple):
+    """Parts of segments that each lie inside one cell, in time order per trajectory (Q pieces).
+
+    Attributes:
+        cell: (Q, 3) int64 cell index of each piece.
+        t_a, t_b: (Q,) entry and exit times (s).
+        s_a, s_b: (Q,) along-path distances at entry and exit (m).
+        w_max: (Q,) the larger spread at the piece's two ends (m).
+        length: (Q,) 3-D length of the piece (m).
+        owner: (Q,) int64 number of the trajectory.
+    """
+
+    cell: np.ndarray
+    t_a: np.ndarray
+    t_b: np.ndarray
+    s_a: np.ndarray
+    s_b: np.ndarray
+    w_max: np.ndarray
+    length: np.ndarray
+    owner: np.ndarray
+
+
+def _segments(trajectories: Sequence[Trajectory]) -> _Segments:
+    """The segments of every trajectory, concatenated (see _Segments)."""
     p0s, p1s, t0s, t1s, s0s, s1s, w0s, w1s, owner = [], [], [], [], [], [], [], [], []
     for n, tr in enumerate(trajectories):
         t = np.asarray(tr.t, dtype=float)
@@ -146,17 +173,29 @@ def traverse(
         s0s.append(s[a]); s1s.append(s[b])
         w0s.append(w[a]); w1s.append(w[b])
         owner.append(np.full(max(t.size - 1, 1), n, dtype=np.int64))
-    P0 = np.concatenate(p0s); P1 = np.concatenate(p1s)
-    T0 = np.concatenate(t0s); T1 = np.concatenate(t1s)
-    S0 = np.concatenate(s0s); S1 = np.concatenate(s1s)
-    W0 = np.concatenate(w0s); W1 = np.concatenate(w1s)
-    seg_owner = np.concatenate(owner)
-    n_seg = P0.shape[0]
-    D = P1 - P0
+    return _Segments(
+        np.concatenate(p0s), np.concatenate(p1s), np.concatenate(t0s), np.concatenate(t1s),
+        np.concatenate(s0s), np.concatenate(s1s), np.concatenate(w0s), np.concatenate(w1s),
+        np.concatenate(owner),
+    )
 
-    # Plane crossings: segment n crosses |i1 - i0| planes along each axis.
-    i0 = np.floor(P0 / cell_m).astype(np.int64)
-    i1 = np.floor(P1 / cell_m).astype(np.int64)
+
+def _plane_crossings(p0: np.ndarray, p1: np.ndarray, d: np.ndarray,
+                     cell_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every crossing of a grid plane by every segment.
+
+    Args:
+        p0, p1: (G, 3) segment ends (m); d: (G, 3) p1 - p0 (m).
+        cell_m: cell edge (m).
+
+    Returns:
+        (seg, u): (X,) segment number and (X,) position of the crossing along it, in [0, 1]
+        (fraction of the segment), grouped by segment and axis. Segment g crosses
+        |i1 - i0| planes along each axis.
+    """
+    n_seg = p0.shape[0]
+    i0 = np.floor(p0 / cell_m).astype(np.int64)
+    i1 = np.floor(p1 / cell_m).astype(np.int64)
     step = np.sign(i1 - i0)
     count = np.abs(i1 - i0).ravel()  # (n_seg * 3,), row-major: segment, axis
     total = int(count.sum())
@@ -168,18 +207,31 @@ def traverse(
     st = step.ravel()[flat]
     # Going up the j-th plane is i0 + j; going down it is i0 - j + 1.
     plane = i0.ravel()[flat] + np.where(st > 0, j, 1 - j)
-    u_c = (plane * cell_m - P0[seg_c, ax_c]) / D[seg_c, ax_c]
+    u_c = (plane * cell_m - p0[seg_c, ax_c]) / d[seg_c, ax_c]
     np.clip(u_c, 0.0, 1.0, out=u_c)
+    return seg_c, u_c
 
+
+def _breakpoints(n_seg: int, seg_c: np.ndarray, u_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sorted breakpoints of every segment: its ends (u = 0, 1) and its plane crossings.
+
+    Breakpoints closer than PIECE_EPS to the previous one (edge and corner crossings) are
+    dropped, keeping u = 0 first in every segment and moving the last kept one to u = 1, so that
+    the pieces still cover each segment exactly and no time is lost.
+
+    Args:
+        n_seg: number of segments G.
+        seg_c, u_c: (X,) the crossings (_plane_crossings).
+
+    Returns:
+        (seg, u): (B,) segment number (non-decreasing) and (B,) fraction of the segment, sorted
+        by u within each segment; every segment has at least two, 0 first and 1 last.
+    """
     seg_all = np.concatenate([np.arange(n_seg), np.arange(n_seg), seg_c])
     u_all = np.concatenate([np.zeros(n_seg), np.ones(n_seg), u_c])
     order = np.lexsort((u_all, seg_all))
     seg_b = seg_all[order]
     u_b = u_all[order]
-
-    # Drop breakpoints closer than PIECE_EPS to the previous one (edge and corner crossings),
-    # keeping u = 0 first in every segment and moving the last kept one to u = 1, so that the
-    # pieces still cover each segment exactly and no time is lost.
     first_b = np.ones(seg_b.size, dtype=bool)
     first_b[1:] = seg_b[1:] != seg_b[:-1]
     kb = first_b.copy()
@@ -189,37 +241,54 @@ def traverse(
     last_b = np.ones(seg_b.size, dtype=bool)
     last_b[:-1] = seg_b[1:] != seg_b[:-1]
     u_b[last_b] = 1.0
-    # Pieces between consecutive breakpoints of the same segment. A zero-length segment keeps its
-    # one piece [0, 1], so its duration is kept too.
+    return seg_b, u_b
+
+
+def _pieces(sg: _Segments, d: np.ndarray, seg_b: np.ndarray, u_b: np.ndarray,
+            cell_m: float) -> _Pieces:
+    """The pieces between consecutive breakpoints of the same segment, each in one cell (found
+    from its midpoint), with times, distances and spreads interpolated linearly along the
+    segment. A zero-length segment keeps its one piece [0, 1], so its duration is kept too.
+
+    Args:
+        sg: the segments; d: (G, 3) their vectors p1 - p0 (m).
+        seg_b, u_b: (B,) the breakpoints (_breakpoints).
+        cell_m: cell edge (m).
+    """
     keep = seg_b[1:] == seg_b[:-1]
     seg_p = seg_b[:-1][keep]
     ua = u_b[:-1][keep]
     ub = u_b[1:][keep]
     um = 0.5 * (ua + ub)
-    mid = P0[seg_p] + um[:, None] * D[seg_p]
+    mid = sg.p0[seg_p] + um[:, None] * d[seg_p]
     cell_p = np.floor(mid / cell_m).astype(np.int64)
-    dt = (T1 - T0)[seg_p]
-    ds = (S1 - S0)[seg_p]
-    dw = (W1 - W0)[seg_p]
-    ta = T0[seg_p] + ua * dt
-    tb = T0[seg_p] + ub * dt
-    sa = S0[seg_p] + ua * ds
-    sb = S0[seg_p] + ub * ds
-    wmax = np.maximum(W0[seg_p] + ua * dw, W0[seg_p] + ub * dw)
-    length = (ub - ua) * np.linalg.norm(D[seg_p], axis=1)
-    own_p = seg_owner[seg_p]
+    dt = (sg.t1 - sg.t0)[seg_p]
+    ds = (sg.s1 - sg.s0)[seg_p]
+    dw = (sg.w1 - sg.w0)[seg_p]
+    ta = sg.t0[seg_p] + ua * dt
+    tb = sg.t0[seg_p] + ub * dt
+    sa = sg.s0[seg_p] + ua * ds
+    sb = sg.s0[seg_p] + ub * ds
+    wmax = np.maximum(sg.w0[seg_p] + ua * dw, sg.w0[seg_p] + ub * dw)
+    length = (ub - ua) * np.linalg.norm(d[seg_p], axis=1)
+    return _Pieces(cell_p, ta, tb, sa, sb, wmax, length, sg.owner[seg_p])
 
-    # Merge consecutive pieces in the same cell of the same trajectory.
-    new = np.ones(seg_p.size, dtype=bool)
-    new[1:] = np.any(cell_p[1:] != cell_p[:-1], axis=1) | (own_p[1:] != own_p[:-1])
+
+def _cells_of_pieces(pc: _Pieces, trajectories: Sequence[Trajectory]
+                     ) -> list[tuple[CellSequence, np.ndarray]]:
+    """Merge consecutive pieces in the same cell of the same trajectory into one cell entry and
+    cut the result per trajectory: (CellSequence, (K,) largest spread in each cell, m) for each
+    trajectory, in the given order."""
+    new = np.ones(pc.owner.size, dtype=bool)
+    new[1:] = np.any(pc.cell[1:] != pc.cell[:-1], axis=1) | (pc.owner[1:] != pc.owner[:-1])
     starts = np.flatnonzero(new)
-    ends = np.append(starts[1:] - 1, seg_p.size - 1)
-    cells = cell_p[starts]
-    c_t_in, c_t_out = ta[starts], tb[ends]
-    c_s_in, c_s_out = sa[starts], sb[ends]
-    c_len = np.add.reduceat(length, starts)
-    c_w = np.maximum.reduceat(wmax, starts)
-    c_own = own_p[starts]
+    ends = np.append(starts[1:] - 1, pc.owner.size - 1)
+    cells = pc.cell[starts]
+    c_t_in, c_t_out = pc.t_a[starts], pc.t_b[ends]
+    c_s_in, c_s_out = pc.s_a[starts], pc.s_b[ends]
+    c_len = np.add.reduceat(pc.length, starts)
+    c_w = np.maximum.reduceat(pc.w_max, starts)
+    c_own = pc.owner[starts]
     bounds = np.searchsorted(c_own, np.arange(len(trajectories) + 1))
 
     out = []
@@ -239,6 +308,37 @@ def traverse(
         )
         out.append((seq, c_w[sl]))
     return out
+
+
+def traverse(
+    trajectories: Sequence[Trajectory], cell_m: float
+) -> list[tuple[CellSequence, np.ndarray]]:
+    """Cell sequences of several trajectories in one vectorised pass.
+
+    The segments between samples are cut at every grid-plane crossing into pieces that each lie
+    in one cell, and consecutive pieces in the same cell are merged (module docstring).
+
+    Args:
+        trajectories: the trajectories (any order; each is traversed on its own).
+        cell_m: cell edge (m), > 0.
+
+    Returns:
+        For each trajectory, in the given order, its CellSequence and a (K,) array with the
+        largest spread_m (m) over the time the mean is inside each cell. The spread is
+        interpolated linearly between samples, so its maximum over a cell's [t_in, t_out] is
+        attained at an end of a piece and is exact for the piecewise-linear model.
+    """
+    if not cell_m > 0:
+        raise ValueError(f"cell_m must be > 0, got {cell_m}")
+    if len(trajectories) == 0:
+        return []
+    for tr in trajectories:
+        _check_trajectory(tr)
+    sg = _segments(trajectories)
+    d = sg.p1 - sg.p0
+    seg_c, u_c = _plane_crossings(sg.p0, sg.p1, d, cell_m)
+    seg_b, u_b = _breakpoints(sg.p0.shape[0], seg_c, u_c)
+    return _cells_of_pieces(_pieces(sg, d, seg_b, u_b, cell_m), trajectories)
 
 
 def cell_sequence(traj: Trajectory, cell_m: float) -> CellSequence:
