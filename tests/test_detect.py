@@ -10,7 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from testbed.plan.detect import detect, min_distance, min_distance_check
+from testbed.config import SpreadMode, choices
+from testbed.geometry import closest_approach
+from testbed.plan.detect import detect
 from testbed.plan.grid import cell_gap
 from testbed.plan.types import Trajectory
 
@@ -42,6 +44,44 @@ def true_min(a: Trajectory, b: Trajectory, n: int = 20001) -> float:
     pa = np.stack([np.interp(t, a.t, a.pos[:, k]) for k in range(3)], axis=1)
     pb = np.stack([np.interp(t, b.t, b.pos[:, k]) for k in range(3)], axis=1)
     return float(np.linalg.norm(pa - pb, axis=1).min())
+
+
+def min_distance(a: Trajectory, b: Trajectory) -> tuple[float, float]:
+    """Exact minimum distance between two piecewise-linear mean trajectories over common times.
+
+    Both are interpolated on the union of their sample times inside the common interval; on
+    each sub-interval the relative position is linear in time, so the minimum is found in
+    closed form.
+
+    Returns:
+        (d_min_m, t_at_s); (inf, nan) when the time spans do not overlap.
+    """
+    t0 = max(a.t[0], b.t[0])
+    t1 = min(a.t[-1], b.t[-1])
+    if t0 > t1:
+        return float("inf"), float("nan")
+    tt = np.union1d(a.t[(a.t >= t0) & (a.t <= t1)], b.t[(b.t >= t0) & (b.t <= t1)])
+    tt = np.union1d(tt, [t0, t1])
+
+    def at(tr: Trajectory) -> np.ndarray:
+        return np.stack([np.interp(tt, tr.t, tr.pos[:, k]) for k in range(3)], axis=1)
+
+    r = at(a) - at(b)
+    if tt.size == 1:
+        return float(np.linalg.norm(r[0])), float(tt[0])
+    d, u = closest_approach(r)
+    k = int(np.argmin(d))
+    return float(d[k]), float(tt[k] + u[k] * (tt[k + 1] - tt[k]))
+
+
+def min_distance_check(trajectories) -> dict[tuple[str, str], tuple[float, float]]:
+    """`min_distance` of every pair (a < b by id): {(a, b): (d_min_m, t_at_s)}."""
+    trs = sorted(trajectories, key=lambda tr: tr.vehicle)
+    out = {}
+    for i in range(len(trs)):
+        for j in range(i + 1, len(trs)):
+            out[(trs[i].vehicle, trs[j].vehicle)] = min_distance(trs[i], trs[j])
+    return out
 
 
 def pair_zones(det, a, b):
@@ -230,7 +270,7 @@ def test_bad_arguments():
     a = straight("A", (0, 0, 0), 0)
     with pytest.raises(ValueError):
         detect([a, a], CELL, SAFE)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"unknown spread mode 'fast': expected one of 'paper', 'encounter'"):
         detect([a], CELL, SAFE, mode="fast")
     with pytest.raises(ValueError):
         detect([a], CELL, -1.0)
@@ -238,6 +278,12 @@ def test_bad_arguments():
 
 
 # ---------------------------------------------------------------------------- spread modes
+
+def test_every_spread_mode_of_the_config_is_a_detector_mode():
+    a = straight("A", (-300, 0, 100), 90, spread=np.linspace(0.0, 30.0, 31))
+    b = straight("B", (0, -300, 100), 0, spread=np.linspace(0.0, 30.0, 31))
+    for mode in choices(SpreadMode):
+        assert detect([a, b], CELL, SAFE, mode=mode).has_collision
 
 def test_paper_mode_uses_the_horizon_max_and_encounter_mode_the_local_spread():
     # spreads grow from 0 to 30 m over the horizon; the crossing happens at t = 5 (spread 5 m)

@@ -565,7 +565,7 @@ def test_only_directly_conflicting_pairs_are_ordered():
     trajs = predict_with_profiles(specs, res.profiles, st, 0.0, horizon_s=70.0, spread_m=35.0)
     det1 = detect(trajs, 10.0, 2, mode="paper", time_margin_s=1.0)
     assert not det1.has_collision, det1.collisions
-    from testbed.plan.detect import min_distance_check
+    from test_detect import min_distance_check
     for pair, (d, _) in min_distance_check(trajs).items():
         assert d >= 35.0 + 35.0 + 20.0, (pair, d)
 
