@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from testbed.config import SpreadMode, choices
 from testbed.plan.detect import detect
 from testbed.plan.types import Trajectory
 
@@ -38,7 +39,7 @@ def ring_trajectories(n: int, rng: np.random.Generator, radius_m: float = 500.0,
     return out
 
 
-def time_detect(trajs, mode: str, repeats: int) -> tuple[float, float, object]:
+def time_detect(trajs, mode: SpreadMode, repeats: int) -> tuple[float, float, object]:
     det = detect(trajs, 10.0, 2.0, mode=mode)  # warm-up
     times = []
     for _ in range(repeats):
@@ -58,7 +59,7 @@ def main() -> None:
     trajs = ring_trajectories(args.uavs, rng)
     print(f"{'mode':<10} {'uavs':>4} {'cells':>6} {'zones':>5} {'coll':>5} {'p50 ms':>8} {'p95 ms':>8}")
     result = {}
-    for mode in ("paper", "encounter"):
+    for mode in choices(SpreadMode):
         p50, p95, det = time_detect(trajs, mode, args.repeats)
         cells = sum(sq.cells.shape[0] for sq in det.sequences.values())
         print(f"{mode:<10} {len(trajs):>4} {cells:>6} {len(det.zones):>5} "
