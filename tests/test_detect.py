@@ -74,7 +74,7 @@ def min_distance(a: Trajectory, b: Trajectory) -> tuple[float, float]:
     return float(d[k]), float(tt[k] + u[k] * (tt[k + 1] - tt[k]))
 
 
-def min_distance_check(trajectories) -> dict[tuple[str, str], tuple[float, float]]:
+def min_distance_check(trajectories: list[Trajectory]) -> dict[tuple[str, str], tuple[float, float]]:
     """`min_distance` of every pair (a < b by id): {(a, b): (d_min_m, t_at_s)}."""
     trs = sorted(trajectories, key=lambda tr: tr.vehicle)
     out = {}

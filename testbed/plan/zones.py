@@ -145,6 +145,7 @@ def _unite_overlapping(groups: list[Group]) -> tuple[list[int], bool]:
     parent = list(range(len(groups)))
 
     def find(x: int) -> int:
+        """The root of group x (with path halving)."""
         while parent[x] != x:
             parent[x] = parent[parent[x]]
             x = parent[x]
