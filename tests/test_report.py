@@ -152,3 +152,63 @@ def test_report_with_only_failed_runs(tmp_path):
     index = write_report(out)
     assert "| x | paper | 1 | 0/0 | - |" in index.read_text()
     assert all((out / "report" / n).is_file() for n in FIGURES)
+
+
+def _wilson_closed_form(k, n, z=1.959963984540054):
+    """The Wilson score interval as written by hand before scipy's binomtest took it over."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
+
+
+def test_wilson_from_scipy_equals_the_closed_form():
+    worst = 0.0
+    for n in range(1, 121):
+        for k in range(n + 1):
+            lo, hi = wilson_interval(k, n)
+            clo, chi = _wilson_closed_form(k, n)
+            worst = max(worst, abs(lo - clo), abs(hi - chi))
+            assert isinstance(lo, float) and isinstance(hi, float)
+        assert wilson_interval(0, n)[0] == 0.0 and wilson_interval(n, n)[1] == 1.0  # exact ends
+    assert worst < 1e-12, worst
+    assert wilson_interval(3, 9, confidence=0.99)[0] < wilson_interval(3, 9)[0]  # wider at 99 %
+
+
+def test_group_with_no_finished_run_has_no_interval():
+    rows = summary_rows([_metrics("x", 0, "paper", sep=None, status="failed", delays=(), error="boom")])
+    (g,) = group_stats(rows)
+    assert g["finished"] == 0 and g["p_los"] is None and g["p_los_low"] is None and g["p_los_high"] is None
+
+
+def test_summary_csv_is_created_with_the_usual_file_mode(fabricated):
+    import os
+    import stat
+
+    out, _, _ = fabricated
+    umask = os.umask(0o022)
+    try:
+        path = write_summary_csv(out)
+    finally:
+        os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+    assert not [p for p in out.iterdir() if p.name.startswith(".summary")]  # no temporary file left
+
+
+def test_stacked_tables_hold_every_column_once_grouped_by_scenario(fabricated):
+    from testbed.report import STACKED_PARTS, TABLE_HEADERS, TEXT_COLUMNS, stacked_groups, table_cells
+
+    out, _, _ = fabricated
+    cells = table_cells(group_stats(summary_rows(load_runs(out))))
+    columns = [h for _, headers in STACKED_PARTS for h in headers]
+    assert sorted(columns) == sorted(TABLE_HEADERS[TEXT_COLUMNS:])
+    for _, headers in STACKED_PARTS:
+        groups = stacked_groups(cells, headers)
+        assert [g[0] for g in groups] == ["ring"]
+        assert groups[0][1] == [[row[1], *(row[TABLE_HEADERS.index(h)] for h in headers)] for row in cells]
+
+
+def test_markdown_table_escapes_a_pipe_in_a_name(tmp_path):
+    rows = summary_rows([_metrics("a|b", 0, "paper", sep=30.0)])
+    table = markdown_table(group_stats(rows))
+    assert "| a\\|b | paper | 1 | 0/1 |" in table

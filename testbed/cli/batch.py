@@ -13,47 +13,20 @@ Exit codes of `batch`: 0 every run finished and none lost separation; 1 some run
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
-from typing import List, Optional
+from typing import Any, List, Optional
 
 import typer
 
-from testbed.cli.common import EXIT_INTERNAL, EXIT_LOS, EXIT_OK, app, console, err_console, guarded, load_with_seed
+from testbed.cli.common import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_LOS, EXIT_OK, app, console, debug_option,
+                                debug_wanted, err_console, guarded, int_at_least, load_with_seed, note,
+                                positive_seconds, print_error, say, writable_folder)
+from testbed.cli.tables import print_stats
 from testbed.errors import InputError
 
-
-def _int_flag(text: Optional[str], key: str, minimum: int) -> Optional[int]:
-    if text is None:
-        return None
-    try:
-        value = int(str(text).strip())
-    except ValueError:
-        raise InputError(f"expected an integer >= {minimum}, got {text!r}", key=key) from None
-    if value < minimum:
-        raise InputError(f"expected an integer >= {minimum}, got {value}", key=key)
-    return value
-
-
-def _float_flag(text: Optional[str], key: str) -> Optional[float]:
-    if text is None:
-        return None
-    try:
-        value = float(str(text).strip())
-    except ValueError:
-        raise InputError(f"expected a number of seconds > 0, got {text!r}", key=key) from None
-    if not value > 0 or value == float("inf"):
-        raise InputError(f"expected a number of seconds > 0, got {text!r}", key=key)
-    return value
-
-
-def _print_table(console, table) -> None:
-    """Print the table; to a file or a pipe at 160 columns (rich would assume 80 and squeeze it)."""
-    if console.is_terminal:
-        console.print(table)
-    else:
-        from rich.console import Console
-
-        Console(file=console.file, width=160, color_system=None).print(table)
+FAILED_LINES = 10
+"""Failed runs listed after a batch (the rest are in summary.csv)."""
 
 
 def default_jobs() -> int:
@@ -64,12 +37,116 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+@dataclass(frozen=True)
+class BatchFlags:
+    """The flags of `testbed batch`, checked (jobs resolved to a count)."""
+
+    scenarios: list[str]
+    seeds: str
+    jobs: int
+    out: Path
+    backend: str
+    address: Optional[str]
+    resolvers: list[str]
+    rrd: bool
+    timeout_s: Optional[float]
+    particles: Optional[int]
+    retry_failed: bool
+
+
+def _check_flags(flags: BatchFlags) -> None:
+    from testbed.batch import BACKENDS
+
+    if flags.backend not in BACKENDS:
+        raise InputError(f"expected local or ray, got {flags.backend!r}", key="--backend")
+    if flags.address is not None and flags.backend != "ray":
+        raise InputError("--address needs --backend ray", key="--address")
+
+
+def _plan(flags: BatchFlags) -> list:
+    """The batch's run specs; every check of the input happens here, before any run or file."""
+    from testbed.batch import parse_seeds, plan_batch
+
+    seed_list = parse_seeds(flags.seeds)
+    _check_flags(flags)
+    loaded = [load_with_seed(s, None)[0] for s in flags.scenarios]
+    specs = plan_batch(loaded, seed_list, flags.resolvers, out_dir=flags.out, particles=flags.particles,
+                       rrd=flags.rrd)
+    writable_folder(flags.out)
+    return specs
+
+
+class BatchFeedback:
+    """What a batch prints while it runs: one start line, a progress bar on a terminal, and one
+    line per finished run when stderr is not a terminal (a log file)."""
+
+    def __init__(self, flags: BatchFlags, planned: int):
+        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                                   TimeRemainingColumn)
+
+        self.flags, self.planned = flags, planned
+        self.progress = Progress(TextColumn("batch"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
+                                 TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
+                                 TextColumn("{task.fields[last]}", markup=False), console=err_console,
+                                 disable=not err_console.is_terminal)
+        self.task = self.progress.add_task("batch", total=None, last="")
+
+    def on_start(self, todo: int, skipped: int) -> None:
+        """run_batch's on_start: the runs to do and the runs already done (skipped)."""
+        self.progress.update(self.task, total=todo)
+        note(f"{self.planned} runs: {todo} to run, {skipped} already done "
+             f"({self.flags.backend}, {self.flags.jobs} jobs) -> {self.flags.out}")
+
+    def on_result(self, spec: Any, metrics: dict, done: int, todo: int) -> None:
+        """run_batch's on_result: one run finished (done of todo)."""
+        line = f"{spec.stem}: {metrics['status']}"
+        if metrics["status"] == "failed":
+            line += f" ({metrics.get('error')})"
+        self.progress.update(self.task, completed=done, last=line)
+        if not err_console.is_terminal:
+            note(f"[{done}/{todo}] {line}")
+
+
+def _conclude(flags: BatchFlags, result: Any) -> int:
+    """Print the table and the totals of a finished (or interrupted) batch; its exit code."""
+    from testbed.report import group_stats, load_runs, summary_rows
+
+    rows = summary_rows(load_runs(flags.out))
+    print_stats(console, group_stats(rows), title=f"batch {flags.out}")
+    mine = {s.json_path for s in result.planned}
+    batch_rows = [r for r in rows if r["file"] and Path(r["file"]) in mine]
+    failed = [r for r in batch_rows if r["status"] == "failed"]
+    say(f"ran {len(result.executed)}, skipped {len(result.skipped)} already done, failed {len(failed)}; "
+        f"summary: {flags.out / 'summary.csv'}")
+    for r in failed[:FAILED_LINES]:
+        print_error(f"{r['scenario']} seed {r['seed']} {r['resolver']}: {r['error']}", label="failed:")
+    if result.interrupted:
+        note(f"interrupted: {len(result.executed)} runs finished and kept; rerun the same command to resume")
+        return EXIT_INTERRUPTED
+    if failed:
+        return EXIT_INTERNAL
+    return EXIT_LOS if any((r["los_events"] or 0) > 0 for r in batch_rows) else EXIT_OK
+
+
+def run_batch_command(flags: BatchFlags) -> int:
+    """The body of `testbed batch`: plan, run with feedback, conclude."""
+    from testbed.batch import run_batch
+
+    specs = _plan(flags)
+    feedback = BatchFeedback(flags, len(specs))
+    with feedback.progress:
+        result = run_batch(specs, out_dir=flags.out, backend=flags.backend, jobs=flags.jobs,
+                           timeout_s=flags.timeout_s, address=flags.address, retry_failed=flags.retry_failed,
+                           on_start=feedback.on_start, on_result=feedback.on_result)
+    return _conclude(flags, result)
+
 
 @app.command()
-def batch(scenarios: List[str] = typer.Argument(..., help="Scenario files or library names."),
+def batch(ctx: typer.Context,
+          scenarios: List[str] = typer.Argument(..., help="Scenario files or library names."),
           seeds: str = typer.Option("0:10", "--seeds", help="A:B runs seeds A..B-1; one integer N runs seed N."),
-          jobs: Optional[str] = typer.Option(None, "--jobs",
-                                             help="Parallel runs (local processes or local Ray CPUs); "
+          jobs: Optional[int] = typer.Option(None, "--jobs", parser=int_at_least(1), metavar="INTEGER",
+                                             help="Parallel runs (local processes or local Ray CPUs), >= 1; "
                                                   "default: the CPUs available."),
           out: Path = typer.Option(Path("batch"), "--out", help="Batch folder DIR (DIR/runs, DIR/summary.csv)."),
           backend: str = typer.Option("local", "--backend",
@@ -81,87 +158,38 @@ def batch(scenarios: List[str] = typer.Argument(..., help="Scenario files or lib
                                                        help="paper, fcfs or none; repeat for several "
                                                             "(default: paper)."),
           no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write Rerun recordings."),
-          timeout: Optional[str] = typer.Option(None, "--timeout",
-                                                help="Per-run wall-clock limit (s); a run past it is failed."),
-          particles: Optional[str] = typer.Option(None, "--particles", help="Particles per UAV."),
+          timeout: Optional[float] = typer.Option(None, "--timeout", parser=positive_seconds, metavar="SECONDS",
+                                                  help="Per-run wall-clock limit (s, > 0); a run past it is failed."),
+          particles: Optional[int] = typer.Option(None, "--particles", parser=int_at_least(1), metavar="INTEGER",
+                                                  help="Particles per UAV, an integer >= 1 (default: the "
+                                                       "scenario's)."),
           retry_failed: bool = typer.Option(False, "--retry-failed",
-                                            help="Also rerun runs whose JSON records a failure.")) -> None:
+                                            help="Also rerun runs whose JSON records a failure."),
+          debug: bool = debug_option()) -> None:
     """Many runs: scenarios x seeds x resolvers; resumable; DIR/summary.csv and a table."""
-    from testbed.batch import BACKENDS, parse_seeds, plan_batch, run_batch
-    from testbed.report import group_stats, load_runs, rich_table, summary_rows
+    flags = BatchFlags(scenarios=list(scenarios), seeds=seeds, jobs=jobs or default_jobs(), out=out,
+                       backend=backend, address=address, resolvers=list(resolver or []), rrd=not no_rrd,
+                       timeout_s=timeout, particles=particles, retry_failed=retry_failed)
+    guarded(lambda: run_batch_command(flags), debug_wanted(ctx, debug))
 
-    def body() -> int:
-        seed_list = parse_seeds(seeds)
-        n_jobs = _int_flag(jobs, "--jobs", 1) or default_jobs()
-        n_particles = _int_flag(particles, "--particles", 1)
-        timeout_s = _float_flag(timeout, "--timeout")
-        if backend not in BACKENDS:
-            raise InputError(f"expected local or ray, got {backend!r}", key="--backend")
-        if address is not None and backend != "ray":
-            raise InputError("--address needs --backend ray", key="--address")
-        loaded = [load_with_seed(s, None)[0] for s in scenarios]
-        specs = plan_batch(loaded, seed_list, resolver or [], out_dir=out, particles=n_particles,
-                           rrd=not no_rrd)
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                                   TimeRemainingColumn)
-
-        progress = Progress(TextColumn("batch"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
-                            TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
-                            TextColumn("{task.fields[last]}"), console=err_console,
-                            disable=not err_console.is_terminal)
-        task = progress.add_task("batch", total=None, last="")
-
-        def on_start(todo: int, skipped: int) -> None:
-            progress.update(task, total=todo)
-            err_console.print(f"{len(specs)} runs: {todo} to run, {skipped} already done "
-                              f"({backend}, {n_jobs} jobs) -> {out}", highlight=False)
-
-        def on_result(spec, metrics, done: int, todo: int) -> None:
-            line = f"{spec.stem}: {metrics['status']}"
-            if metrics["status"] == "failed":
-                line += f" ({metrics.get('error')})"
-            progress.update(task, completed=done, last=line)
-            if not err_console.is_terminal:
-                err_console.print(f"[{done}/{todo}] {line}", highlight=False, soft_wrap=True)
-
-        with progress:
-            result = run_batch(specs, out_dir=out, backend=backend, jobs=n_jobs, timeout_s=timeout_s,
-                               address=address, retry_failed=retry_failed, on_start=on_start,
-                               on_result=on_result)
-        rows = summary_rows(load_runs(out))
-        _print_table(console, rich_table(group_stats(rows), title=f"batch {out}"))
-        mine = {s.json_path for s in result.planned}
-        batch_rows = [r for r in rows if r["file"] and Path(r["file"]) in mine]
-        failed = [r for r in batch_rows if r["status"] == "failed"]
-        console.print(f"ran {len(result.executed)}, skipped {len(result.skipped)} already done, "
-                      f"failed {len(failed)}; summary: {out / 'summary.csv'}", highlight=False)
-        for r in failed[:10]:
-            err_console.print(f"[red]failed:[/red] {r['scenario']} seed {r['seed']} {r['resolver']}: "
-                              f"{r['error']}", highlight=False, soft_wrap=True)
-        if result.interrupted:
-            err_console.print(f"interrupted: {len(result.executed)} runs finished and kept; "
-                              "rerun the same command to resume", highlight=False)
-            return 130
-        if failed:
-            return EXIT_INTERNAL
-        return EXIT_LOS if any((r["los_events"] or 0) > 0 for r in batch_rows) else EXIT_OK
-
-    guarded(body)
 
 @app.command()
-def report(out_dir: Path = typer.Argument(..., help="A batch folder (the --out of testbed batch).")) -> None:
+def report(ctx: typer.Context,
+           out_dir: Path = typer.Argument(..., help="A batch folder (the --out of testbed batch)."),
+           debug: bool = debug_option()) -> None:
     """Figures (PNG) and an index page (DIR/report/index.md) comparing the runs of a batch."""
-    from testbed.report import group_stats, load_runs, rich_table, summary_rows, write_report
+    from testbed.report import group_stats, load_runs, summary_rows, write_report
 
     def body() -> int:
         if not (out_dir / "runs").is_dir():
             raise InputError("not a batch folder (no runs/ inside)", file=str(out_dir))
-        if not load_runs(out_dir):
+        runs = load_runs(out_dir)
+        if not runs:
             raise InputError("no run results in runs/", file=str(out_dir))
+        writable_folder(out_dir / "report", key="DIR")
         index = write_report(out_dir)
-        _print_table(console, rich_table(group_stats(summary_rows(load_runs(out_dir))), title=f"batch {out_dir}"))
-        console.print(f"report: {index}", highlight=False)
+        print_stats(console, group_stats(summary_rows(load_runs(out_dir))), title=f"batch {out_dir}")
+        say(f"report: {index}")
         return EXIT_OK
 
-    guarded(body)
-
+    guarded(body, debug_wanted(ctx, debug))
