@@ -22,6 +22,12 @@ collision and, by design, did nothing)."""
 RunStatus = Literal["ok", "los", "infeasible", "failed"]
 """A run's outcome, in precedence order failed > infeasible > los > ok (interfaces.md)."""
 
+GUIDANCE_STEP_S = 0.2
+"""The truth's guidance period (s): the loop's clock. GPS fixes and plans are taken at these steps,
+so the scenario loader refuses a planning period that is not a whole multiple of it and a GPS
+rate above its inverse. sim/fleet.py's DEFAULT_GUIDANCE_HZ is 1 / GUIDANCE_STEP_S (a test
+checks that they agree)."""
+
 
 def choices(literal: Any) -> tuple[str, ...]:
     """The values of a Literal type, in their written order."""

@@ -29,13 +29,21 @@ def scenarios_dir() -> Path:
 
 
 def scenario_path(name_or_path: str | Path) -> Path:
-    """Resolve a scenario argument: an existing file, or the stem of a library scenario."""
+    """Resolve a scenario argument: an existing file, or the stem of a library scenario.
+
+    Only examines paths (os.stat), never opens them: the loader refuses what is not a regular
+    file. A name the system cannot look up (too long, a NUL) is returned as it is, for the loader
+    to report.
+    """
     p = Path(name_or_path)
-    if p.is_file():
-        return p
-    lib = scenarios_dir() / f"{p.stem}.toml"
-    if lib.is_file() and p.suffix in ("", ".toml") and len(p.parts) == 1:
-        return lib
+    try:
+        if p.is_file():
+            return p
+        lib = scenarios_dir() / f"{p.stem}.toml"
+        if p.suffix in ("", ".toml") and len(p.parts) == 1 and lib.is_file():
+            return lib
+    except (OSError, ValueError):
+        pass
     return p  # the loader reports the missing file with its name
 
 

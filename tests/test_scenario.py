@@ -95,12 +95,12 @@ BAD_CASES = {
     "initial outside": (lambda s: s.replace("initial_speed_mps = 20.0", "initial_speed_mps = 35.0"),
                         "uav[0].initial_speed_mps", "within"),
     "one waypoint": (lambda s: s.replace("waypoints = [[0.0, 0.0], [500.0, 0.0]]", "waypoints = [[0.0, 0.0]]"),
-                     "uav[0].waypoints", "at least two"),
+                     "uav[0].waypoints", "expected 2 to 1000 waypoints, got 1"),
     "waypoint length": (lambda s: s.replace("[500.0, 0.0]]", "[500.0, 0.0, 1.0, 2.0]]"),
-                        "uav[0].waypoints[1]", "[east, north]"),
-    "zero cell": (lambda s: s.replace("cell_m = 10.0", "cell_m = 0.0"), "separation.cell_m", "> 0"),
+                        "uav[0].waypoints[1]", "(east, north)"),
+    "zero cell": (lambda s: s.replace("cell_m = 10.0", "cell_m = 0.0"), "separation.cell_m", "in [1, 500] m"),
     "negative particles": (lambda s: s.replace("[separation]", "[predictor]\nparticles = -5\n[separation]"),
-                           "predictor.particles", "> 0"),
+                           "predictor.particles", "got -5"),
     "turbulence level": (lambda s: s.replace("[separation]", '[environment]\nturbulence = "stormy"\n[separation]'),
                          "environment.turbulence", "moderate"),
     "unknown airframe": (lambda s: s.replace('aircraft = "rascal110"', 'aircraft = "no_such_plane"', 1),
@@ -154,3 +154,177 @@ def test_check_command_exit_codes(tmp_path):
     assert "Traceback" not in res.stderr
     assert "dup.toml" in lines[0] and "uav[1].id" in lines[0]
     assert "broken.toml" in lines[1]
+
+
+# --- one source of defaults, choices from the Literal types, limits documented ------------------
+
+FULL = textwrap.dedent("""\
+    name = "full"
+    description = "every key of the format"
+    duration_s = 60.0
+    seed = 3
+    [origin]
+    lat_deg = 37.41
+    lon_deg = -6.0
+    ground_m = 20.0
+    [environment]
+    wind_mps = [1.0, 0.5, 0.0]
+    turbulence = "light"
+    [sensors]
+    gps_position_sigma_m = 2.0
+    gps_velocity_sigma_mps = 0.3
+    rate_hz = 1.0
+    [predictor]
+    particles = 100
+    horizon_s = 30.0
+    period_s = 1.0
+    sample_s = 1.0
+    [separation]
+    cell_m = 10.0
+    safety_cells = 2
+    minimum_m = 20.0
+    spread = "paper"
+    [planner]
+    resolver = "fcfs"
+    margin_s = 1.0
+    max_nodes = 500
+    max_time_s = 1.0
+    [[uav]]
+    id = "A"
+    aircraft = "rascal110"
+    cooperative = false
+    min_speed_mps = 15.0
+    max_speed_mps = 30.0
+    initial_speed_mps = 20.0
+    nominal_speed_mps = 25.0
+    max_accel_mps2 = 1.5
+    altitude_m = 120.0
+    start_s = 2.0
+    waypoints = [[0.0, 0.0], [500.0, 0.0, 150.0]]
+    """)
+
+
+def _numeric_keys(table: dict, prefix: str = "") -> list[str]:
+    """Generic keys ("uav.altitude_m") of the numbers of a parsed file (not of lists)."""
+    out = []
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out += _numeric_keys(v, f"{prefix}{k}.")
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            out += _numeric_keys(v[0], f"{prefix}{k}.")
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out.append(f"{prefix}{k}")
+    return out
+
+
+def test_every_key_of_the_format_loads_and_every_number_has_a_documented_limit(tmp_path):
+    import tomllib
+
+    from testbed.scenario.limits import RANGES
+
+    sc = load_scenario(write(tmp_path, FULL))
+    assert (sc.planner.resolver, sc.separation.spread, sc.predictor.particles) == ("fcfs", "paper", 100)
+    assert sc.uavs[0].waypoints == ((0.0, 0.0, 120.0), (500.0, 0.0, 150.0))
+    numeric = _numeric_keys(tomllib.loads(FULL))
+    assert len(numeric) == 25
+    assert sorted(set(numeric) - set(RANGES)) == []
+    doc = (Path(__file__).parents[1] / "docs" / "interfaces.md").read_text(encoding="utf-8")
+    undocumented = [k for k in RANGES if f"`{k}`" not in doc and f"`{k.replace('uav.', 'uav[i].')}`" not in doc]
+    assert undocumented == []
+
+
+def test_uav_defaults_are_the_schema_defaults(tmp_path):
+    from testbed.config import default_of
+    from testbed.scenario import Uav
+
+    a, b = load_scenario(write(tmp_path, GOOD)).uavs
+    for u in (a, b):
+        for key in ("cooperative", "max_accel_mps2", "altitude_m", "start_s"):
+            assert getattr(u, key) == default_of(Uav, key)
+    assert (default_of(Uav, "cooperative"), default_of(Uav, "max_accel_mps2"), default_of(Uav, "altitude_m"),
+            default_of(Uav, "start_s")) == (True, 2.0, 100.0, 0.0)
+    assert b.initial_speed_mps == b.min_speed_mps == 15.0  # initial defaults to the minimum
+    assert a.nominal_speed_mps == a.initial_speed_mps == 20.0  # nominal defaults to the initial
+
+
+def test_minimum_separation_defaults_to_safety_cells_times_cell(tmp_path):
+    sc = load_scenario(write(tmp_path, GOOD.replace("cell_m = 10.0", "cell_m = 4.0\nsafety_cells = 3")))
+    assert sc.separation.minimum_m == 12.0
+    sc = load_scenario(write(tmp_path, GOOD.replace("cell_m = 10.0", "cell_m = 4.0\nminimum_m = 20.0")))
+    assert sc.separation.minimum_m == 20.0
+
+
+def test_the_choices_are_the_literal_types():
+    from typing import get_args
+
+    from testbed.config import ResolverName, SpreadMode, Turbulence
+    from testbed.scenario import SPREAD_MODES
+    from testbed.turbulence import TURBULENCE_LEVELS
+
+    assert SPREAD_MODES == get_args(SpreadMode) and TURBULENCE_LEVELS == get_args(Turbulence)
+    assert "bogus" not in get_args(ResolverName)
+
+
+@pytest.mark.parametrize("table,key", [("planner", "resolver"), ("separation", "spread"),
+                                       ("environment", "turbulence")])
+def test_check_refuses_an_unknown_choice_naming_file_and_full_key(tmp_path, table, key):
+    path = write(tmp_path, GOOD.replace("[separation]", f'[{table}]\n{key} = "bogus"\n[separation]')
+                 if table != "separation" else GOOD.replace("[separation]", '[separation]\nspread = "bogus"'),
+                 f"{key}.toml")
+    res = _cli("check", str(path))
+    assert res.returncode == 2, res.stdout + res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr
+    assert str(path) in lines[0] and f"{table}.{key}" in lines[0] and "'bogus'" in lines[0]
+
+
+def test_guidance_step_is_the_fleets():
+    from testbed.config import GUIDANCE_STEP_S
+    from testbed.sim.fleet import DEFAULT_GUIDANCE_HZ
+
+    assert GUIDANCE_STEP_S == pytest.approx(1.0 / DEFAULT_GUIDANCE_HZ, rel=1e-12)
+
+
+# --- the estimate of what a run needs -------------------------------------------------------
+
+
+def test_library_scenarios_are_far_inside_the_budget():
+    from testbed.scenario import estimate_run
+    from testbed.scenario.limits import MAX_MEMORY_BYTES, MAX_RUN_S
+
+    for name in LIBRARY:
+        est = estimate_run(load_scenario(name))
+        assert 0 < est.memory_bytes < MAX_MEMORY_BYTES / 20, name
+        assert 0 < est.time_s < MAX_RUN_S / 100, name
+
+
+def test_estimate_counts_particles_uavs_and_samples():
+    from testbed.scenario import estimate_run
+    from testbed.scenario.budget import BYTES_PER_PARTICLE, BYTES_PER_PARTICLE_SAMPLE
+
+    sc = load_scenario("paper_three_uav")  # 3 UAVs flying together, horizon 30 s sampled every 1 s
+    one, two = estimate_run(sc, particles=1000), estimate_run(sc, particles=2000)
+    grow = two.memory[0].amount - one.memory[0].amount
+    assert grow == 1000 * 3 * (31 * BYTES_PER_PARTICLE_SAMPLE + BYTES_PER_PARTICLE)
+    assert two.time[1].amount == pytest.approx(2 * one.time[1].amount)
+
+
+def test_budget_refusals_name_the_key_and_the_estimate():
+    import dataclasses
+
+    from testbed.scenario import check_budget
+
+    sc = load_scenario("paper_three_uav")
+    with pytest.raises(InputError) as exc:
+        check_budget(sc, particles=1_000_000)
+    assert exc.value.key == "predictor.particles"
+    assert "GiB of memory" in str(exc.value) and "particles x UAVs x horizon samples" in str(exc.value)
+    assert "expected at most 2 GiB" in str(exc.value)
+    slow = dataclasses.replace(sc, duration_s=3600.0, predictor=dataclasses.replace(
+        sc.predictor, horizon_s=600.0, period_s=0.2, sample_s=10.0))
+    long_paths = tuple(dataclasses.replace(u, waypoints=((-50_000.0, u.waypoints[0][1], 100.0),
+                                                         (50_000.0, u.waypoints[0][1], 100.0)))
+                       for u in slow.uavs)
+    with pytest.raises(InputError) as exc:
+        check_budget(dataclasses.replace(slow, uavs=long_paths), particles=20_000)
+    assert exc.value.key == "predictor.particles" and "of wall time" in str(exc.value)

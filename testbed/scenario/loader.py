@@ -1,133 +1,41 @@
 """Scenario files (TOML): loaded once, validated, returned as frozen dataclasses (schema.py).
 
 Nothing else in the testbed reads TOML scenarios. The format is the contract of
-`interfaces.md`; every error is an `InputError` naming the file, the key and what was expected.
-Units are SI (m, m/s, s); angles in files are degrees.
+`interfaces.md`; every error is an `InputError` naming the file, the full key, what was expected
+and the value received. Units are SI (m, m/s, s); angles in files are degrees. The defaults come
+from the dataclasses (`default_of`), the limits from limits.py, the rules relating several keys
+from checks.py, the estimate of what a run needs from budget.py.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any
 
+from testbed.config import (GUIDANCE_STEP_S, Environment, Origin, PlannerConfig, PredictorConfig, ResolverName,
+                            SeparationConfig, Sensors, choices, default_of)
 from testbed.errors import InputError
 from testbed.resources import scenario_path
-from testbed.config import (Environment, Origin, PlannerConfig, PredictorConfig, ResolverName, SeparationConfig,
-                            Sensors, choices, default_of)
+from testbed.scenario.budget import check_budget
+from testbed.scenario.checks import check_heights, check_start_times, check_wind
+from testbed.scenario.limits import (MAX_DESCRIPTION_CHARS, MAX_FILE_BYTES, MAX_HORIZONTAL_M, MAX_UAVS,
+                                     MAX_WAYPOINTS, MIN_WAYPOINT_SPACING_M, NAME_PATTERN, NAME_RULE)
+from testbed.scenario.reader import TableReader, describe, is_finite_number, show
 from testbed.scenario.schema import SPREAD_MODES, Scenario, Uav
 from testbed.turbulence import TURBULENCE_LEVELS
-
-
-# --- validation helpers -------------------------------------------------------------------
-
-
-class _Reader:
-    """Reads one TOML table, tracking which keys were used so unknown keys can be reported."""
-
-    def __init__(self, file: str, table: dict[str, Any], prefix: str):
-        self.file = file
-        self.table = table
-        self.prefix = prefix
-
-    def key(self, name: str) -> str:
-        return f"{self.prefix}{name}"
-
-    def error(self, name: str, message: str) -> InputError:
-        return InputError(message, file=self.file, key=self.key(name))
-
-    def check_known(self, known: set[str]) -> None:
-        unknown = sorted(set(self.table) - known)
-        if unknown:
-            raise self.error(unknown[0], f"unknown key; expected one of {', '.join(sorted(known))}")
-
-    def _get(self, name: str, default: Any, required: bool) -> Any:
-        if name not in self.table:
-            if required:
-                raise self.error(name, "missing required key")
-            return default
-        return self.table[name]
-
-    def number(self, name: str, default: float | None = None, *, required: bool = False,
-               positive: bool = False, nonneg: bool = False) -> float:
-        value = self._get(name, default, required)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(name, f"expected a number, got {_describe(value)}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.error(name, f"expected a finite number, got {value}")
-        if positive and value <= 0:
-            raise self.error(name, f"expected a number > 0, got {value:g}")
-        if nonneg and value < 0:
-            raise self.error(name, f"expected a number >= 0, got {value:g}")
-        return value
-
-    def integer(self, name: str, default: int | None = None, *, required: bool = False,
-                positive: bool = False, nonneg: bool = False) -> int:
-        value = self._get(name, default, required)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(name, f"expected an integer, got {_describe(value)}")
-        if positive and value <= 0:
-            raise self.error(name, f"expected an integer > 0, got {value}")
-        if nonneg and value < 0:
-            raise self.error(name, f"expected an integer >= 0, got {value}")
-        return value
-
-    def string(self, name: str, default: str | None = None, *, required: bool = False,
-               choices: tuple[str, ...] | None = None) -> str:
-        value = self._get(name, default, required)
-        if not isinstance(value, str):
-            raise self.error(name, f"expected a string, got {_describe(value)}")
-        if choices is not None and value not in choices:
-            raise self.error(name, f"expected one of {', '.join(repr(c) for c in choices)}, got {value!r}")
-        return value
-
-    def boolean(self, name: str, default: bool | None = None, *, required: bool = False) -> bool:
-        value = self._get(name, default, required)
-        if not isinstance(value, bool):
-            raise self.error(name, f"expected true or false, got {_describe(value)}")
-        return value
-
-    def vector(self, name: str, length: int, default: tuple[float, ...] | None = None) -> tuple[float, ...]:
-        value = self._get(name, default, False)
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise self.error(name, f"expected a list of {length} numbers, got {_describe(value)}")
-        out = []
-        for x in value:
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
-                raise self.error(name, f"expected a list of {length} finite numbers, got {value!r}")
-            out.append(float(x))
-        return tuple(out)
-
-    def table_of(self, name: str) -> "_Reader":
-        value = self.table.get(name, {})
-        if not isinstance(value, dict):
-            raise self.error(name, f"expected a table [{name}], got {_describe(value)}")
-        return _Reader(self.file, value, f"{self.key(name)}.")
-
-
-def _describe(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"boolean {str(value).lower()}"
-    if isinstance(value, (int, float)):
-        return f"number {value!r}"
-    if isinstance(value, str):
-        return f"string {value!r}"
-    if isinstance(value, list):
-        return f"a list of {len(value)} items"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__
-
-
-# --- loading ------------------------------------------------------------------------------
 
 _TOP_KEYS = {"name", "description", "duration_s", "seed", "origin", "environment", "sensors",
              "predictor", "separation", "planner", "uav"}
 _UAV_KEYS = {"id", "aircraft", "cooperative", "min_speed_mps", "max_speed_mps",
              "initial_speed_mps", "nominal_speed_mps", "max_accel_mps2", "altitude_m", "start_s",
              "waypoints"}
+
+
+# --- the file -------------------------------------------------------------------------------
 
 
 def load_scenario(path: str | Path, *, check_aircraft: bool = True) -> Scenario:
@@ -142,142 +50,266 @@ def load_scenario(path: str | Path, *, check_aircraft: bool = True) -> Scenario:
     """
     p = scenario_path(path)
     file = str(p)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("no such scenario file (nor a library scenario of that name)", file=file) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read the file: {exc}", file=file) from None
+    text = read_text(p)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML: {exc}", file=file) from None
+    except RecursionError:
+        raise InputError("not valid TOML: nested too deeply", file=file) from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise InputError(f"not valid TOML: {exc}", file=file) from None
     return parse_scenario(data, file=file, default_name=p.stem, check_aircraft=check_aircraft)
+
+
+def read_text(path: Path) -> str:
+    """The text of a scenario file: a regular file of at most MAX_FILE_BYTES, UTF-8.
+
+    The file is examined (os.stat) before it is opened, and opened without blocking, so that a
+    device (/dev/zero) or a FIFO is refused at once instead of read for ever.
+    """
+    file = str(path)
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise InputError("no such scenario file (nor a library scenario of that name)", file=file) from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read the file: {_reason(exc)}", file=file) from None
+    _check_regular(file, info)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+        with os.fdopen(fd, "rb") as f:
+            _check_regular(file, os.fstat(f.fileno()))  # the file opened is the one examined
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise InputError(f"cannot read the file: {_reason(exc)}", file=file) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise InputError(f"expected a file of at most {MAX_FILE_BYTES} bytes, got more", file=file)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"expected UTF-8 text, got byte 0x{data[exc.start]:02x} at offset {exc.start}",
+                         file=file) from None
+
+
+def _check_regular(file: str, info: os.stat_result) -> None:
+    if not stat.S_ISREG(info.st_mode):
+        kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                 (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+        kind = next((name for test, name in kinds if test(info.st_mode)), "not a regular file")
+        raise InputError(f"expected a regular file, got {kind}", file=file)
+    if info.st_size > MAX_FILE_BYTES:
+        raise InputError(f"expected a file of at most {MAX_FILE_BYTES} bytes, got {info.st_size}", file=file)
+
+
+def _reason(exc: Exception) -> str:
+    return exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+
+
+# --- the tables -----------------------------------------------------------------------------
 
 
 def parse_scenario(data: dict[str, Any], *, file: str = "<memory>", default_name: str = "scenario",
                    check_aircraft: bool = True) -> Scenario:
     """Validate a scenario already parsed from TOML (see `load_scenario`)."""
-    top = _Reader(file, data, "")
+    top = TableReader(file, data)
     top.check_known(_TOP_KEYS)
+    name = _name(top, default_name)
+    description = _description(top)
+    duration = top.number("duration_s", required=True)
+    seed = top.integer("seed", default_of(Scenario, "seed"))
+    origin = _origin(top.table_of("origin"))
+    environment = _environment(top.table_of("environment"))
+    sensors = _sensors(top.table_of("sensors"))
+    predictor = _predictor(top.table_of("predictor"))
+    separation = _separation(top.table_of("separation"))
+    planner = _planner(top.table_of("planner"))
+    uavs = _uavs(top, check_aircraft)
+    check_start_times(file, duration, uavs)
+    check_heights(file, origin, uavs)
+    check_wind(file, environment, uavs)
+    scenario = Scenario(name=name, description=description, duration_s=duration, seed=seed, origin=origin,
+                        environment=environment, sensors=sensors, predictor=predictor, separation=separation,
+                        planner=planner, uavs=uavs, source=file)
+    check_budget(scenario, file=file)
+    return scenario
 
+
+def check_name(r: TableReader, key: str, value: str, note: str = "") -> str:
+    """`value` if it is a safe name (limits.NAME_PATTERN), else an InputError on `key`."""
+    if NAME_PATTERN.fullmatch(value) is None or ".." in value:
+        raise r.error(key, f"expected a name of {NAME_RULE}{note}, got {show(value)}")
+    return value
+
+
+def _name(top: TableReader, default_name: str) -> str:
     name = top.string("name", default_name)
-    if not name or any(c in name for c in "/\\ "):
-        raise top.error("name", f"expected a non-empty name without spaces or slashes, got {name!r}")
-    description = top.string("description", "")
-    duration = top.number("duration_s", required=True, positive=True)
-    seed = top.integer("seed", 0, nonneg=True)
+    return check_name(top, "name", name, "" if "name" in top.table else "; the default is the file's stem")
 
-    r = top.table_of("origin")
+
+def _description(top: TableReader) -> str:
+    text = top.string("description", default_of(Scenario, "description"))
+    if len(text) > MAX_DESCRIPTION_CHARS:
+        raise top.error("description", f"expected at most {MAX_DESCRIPTION_CHARS} characters, got {len(text)}")
+    bad = next((c for c in text if (ord(c) < 32 and c not in "\t\n") or 127 <= ord(c) < 160), None)
+    if bad is not None:
+        raise top.error("description", f"expected text without control characters, got {bad!r} in {show(text)}")
+    return text
+
+
+def _origin(r: TableReader) -> Origin:
     r.check_known({"lat_deg", "lon_deg", "ground_m"})
-    origin = Origin(*(r.number(k, default_of(Origin, k)) for k in ("lat_deg", "lon_deg", "ground_m")))
-    if not -89.0 <= origin.lat_deg <= 89.0:
-        raise r.error("lat_deg", f"expected a latitude in [-89, 89] degrees, got {origin.lat_deg:g}")
-    if not -180.0 <= origin.lon_deg <= 360.0:
-        raise r.error("lon_deg", f"expected a longitude in [-180, 360] degrees, got {origin.lon_deg:g}")
+    return Origin(*(r.number(k, default_of(Origin, k)) for k in ("lat_deg", "lon_deg", "ground_m")))
 
-    r = top.table_of("environment")
+
+def _environment(r: TableReader) -> Environment:
     r.check_known({"wind_mps", "turbulence"})
-    environment = Environment(r.vector("wind_mps", 3, default_of(Environment, "wind_mps")),  # type: ignore[arg-type]
-                              r.string("turbulence", default_of(Environment, "turbulence"),  # type: ignore[arg-type]
-                                       choices=TURBULENCE_LEVELS))
+    wind = r.vector("wind_mps", 3, default_of(Environment, "wind_mps"))
+    turbulence = r.string("turbulence", default_of(Environment, "turbulence"), choices=TURBULENCE_LEVELS)
+    return Environment(wind, turbulence)  # type: ignore[arg-type]
 
-    r = top.table_of("sensors")
-    r.check_known({"gps_position_sigma_m", "gps_velocity_sigma_mps", "rate_hz"})
-    sensors = Sensors(r.number("gps_position_sigma_m", default_of(Sensors, "gps_position_sigma_m"), nonneg=True),
-                      r.number("gps_velocity_sigma_mps", default_of(Sensors, "gps_velocity_sigma_mps"), nonneg=True),
-                      r.number("rate_hz", default_of(Sensors, "rate_hz"), positive=True))
 
-    r = top.table_of("predictor")
+def _sensors(r: TableReader) -> Sensors:
+    keys = ("gps_position_sigma_m", "gps_velocity_sigma_mps", "rate_hz")
+    r.check_known(set(keys))
+    return Sensors(*(r.number(k, default_of(Sensors, k)) for k in keys))
+
+
+def _predictor(r: TableReader) -> PredictorConfig:
+    """Particles and times; the horizon a whole multiple of sample_s (the predictor samples it so)
+    and at least one period; the period a whole multiple of the guidance step."""
     r.check_known({"particles", "horizon_s", "period_s", "sample_s"})
-    predictor = PredictorConfig(r.integer("particles", default_of(PredictorConfig, "particles"), positive=True),
-                                *(r.number(k, default_of(PredictorConfig, k), positive=True)
-                                  for k in ("horizon_s", "period_s", "sample_s")))
-    if predictor.sample_s > predictor.horizon_s:
-        raise r.error("sample_s", f"expected at most horizon_s ({predictor.horizon_s:g}), got {predictor.sample_s:g}")
+    particles = r.integer("particles", default_of(PredictorConfig, "particles"))
+    horizon, period, sample = (r.number(k, default_of(PredictorConfig, k))
+                               for k in ("horizon_s", "period_s", "sample_s"))
+    if sample > horizon:
+        raise r.error("sample_s", f"expected at most horizon_s ({horizon:g} s), got {show(sample)}")
+    if not _is_multiple(horizon, sample):
+        raise r.error("horizon_s", f"expected a whole multiple of sample_s ({sample:g} s), got {show(horizon)}")
+    if period > horizon:
+        raise r.error("period_s", f"expected at most horizon_s ({horizon:g} s): a plan must reach the next one, "
+                                  f"got {show(period)}")
+    if not _is_multiple(period, GUIDANCE_STEP_S):
+        raise r.error("period_s", f"expected a whole multiple of the guidance step {GUIDANCE_STEP_S:g} s (plans "
+                                  f"are made at guidance steps), got {show(period)}")
+    return PredictorConfig(particles, horizon, period, sample)
 
-    r = top.table_of("separation")
+
+def _is_multiple(x: float, step: float) -> bool:
+    n = round(x / step)
+    return n >= 1 and abs(n * step - x) <= 1e-6 * x
+
+
+def _separation(r: TableReader) -> SeparationConfig:
+    """Cells and thresholds; minimum_m defaults to safety_cells x cell_m (so a file that sets
+    cell_m without minimum_m moves the threshold with it)."""
     r.check_known({"cell_m", "safety_cells", "minimum_m", "spread"})
-    cell = r.number("cell_m", default_of(SeparationConfig, "cell_m"), positive=True)
-    safety = r.number("safety_cells", default_of(SeparationConfig, "safety_cells"), nonneg=True)
-    separation = SeparationConfig(cell, safety, r.number("minimum_m", safety * cell, positive=True),
-                                  r.string("spread", default_of(SeparationConfig, "spread"),  # type: ignore[arg-type]
-                                           choices=SPREAD_MODES))
+    cell = r.number("cell_m", default_of(SeparationConfig, "cell_m"))
+    safety = r.number("safety_cells", default_of(SeparationConfig, "safety_cells"))
+    if "minimum_m" in r.table:
+        minimum = r.number("minimum_m")
+    else:
+        minimum = safety * cell
+        rng = r.limit("minimum_m")
+        if rng is not None and not rng.contains(minimum):
+            raise r.error("minimum_m", f"expected a threshold in {rng.text()}, got the default safety_cells x "
+                                       f"cell_m = {safety:g} x {cell:g} = {minimum:g} m: set minimum_m")
+    spread = r.string("spread", default_of(SeparationConfig, "spread"), choices=SPREAD_MODES)
+    return SeparationConfig(cell, safety, minimum, spread)  # type: ignore[arg-type]
 
-    r = top.table_of("planner")
+
+def _planner(r: TableReader) -> PlannerConfig:
     r.check_known({"resolver", "margin_s", "max_nodes", "max_time_s"})
-    planner = PlannerConfig(
+    return PlannerConfig(
         resolver=r.string("resolver", default_of(PlannerConfig, "resolver"),  # type: ignore[arg-type]
                           choices=choices(ResolverName)),
-        margin_s=r.number("margin_s", default_of(PlannerConfig, "margin_s"), nonneg=True),
-        max_nodes=r.integer("max_nodes", default_of(PlannerConfig, "max_nodes"), positive=True),
-        max_time_s=r.number("max_time_s", default_of(PlannerConfig, "max_time_s"), positive=True))
+        margin_s=r.number("margin_s", default_of(PlannerConfig, "margin_s")),
+        max_nodes=r.integer("max_nodes", default_of(PlannerConfig, "max_nodes")),
+        max_time_s=r.number("max_time_s", default_of(PlannerConfig, "max_time_s")))
 
-    raw_uavs = data.get("uav")
-    if raw_uavs is None:
-        raise top.error("uav", "missing required key: expected one or more [[uav]] tables")
-    if not isinstance(raw_uavs, list) or not all(isinstance(u, dict) for u in raw_uavs):
-        raise top.error("uav", "expected an array of tables [[uav]]")
-    if not raw_uavs:
-        raise top.error("uav", "expected at least one [[uav]] table")
-    uavs = tuple(_parse_uav(file, i, u, check_aircraft) for i, u in enumerate(raw_uavs))
+
+# --- the UAVs -------------------------------------------------------------------------------
+
+
+def _uavs(top: TableReader, check_aircraft: bool) -> tuple[Uav, ...]:
+    raw = top.table.get("uav")
+    if raw is None:
+        raise top.error("uav", "missing required key: expected one or more UAVs, an array of tables named uav")
+    if not isinstance(raw, list) or not all(isinstance(u, dict) for u in raw):
+        raise top.error("uav", f"expected an array of tables named uav, got {describe(raw)}")
+    if not 1 <= len(raw) <= MAX_UAVS:
+        raise top.error("uav", f"expected 1 to {MAX_UAVS} UAVs, got {len(raw)}")
+    uavs = tuple(_uav(TableReader(top.file, u, f"uav[{i}].", "uav."), check_aircraft) for i, u in enumerate(raw))
     seen: set[str] = set()
     for i, u in enumerate(uavs):
         if u.id in seen:
-            raise InputError(f"duplicate id {u.id!r}; expected every UAV id to be unique",
-                             file=file, key=f"uav[{i}].id")
+            raise InputError(f"duplicate id {u.id!r}; expected every UAV id to be unique", file=top.file,
+                             key=f"uav[{i}].id")
         seen.add(u.id)
-
-    return Scenario(name, description, duration, seed, origin, environment, sensors, predictor,
-                    separation, planner, uavs, file)
+    return uavs
 
 
-def _parse_uav(file: str, index: int, table: dict[str, Any], check_aircraft: bool) -> Uav:
-    r = _Reader(file, table, f"uav[{index}].")
+def _uav(r: TableReader, check_aircraft: bool) -> Uav:
     r.check_known(_UAV_KEYS)
-    uav_id = r.string("id", required=True)
-    if not uav_id.strip():
-        raise r.error("id", "expected a non-empty string")
-    aircraft = r.string("aircraft", required=True)
-    cooperative = r.boolean("cooperative", True)
-    v_min = r.number("min_speed_mps", required=True, positive=True)
-    v_max = r.number("max_speed_mps", required=True, positive=True)
-    if v_min > v_max:
-        raise r.error("min_speed_mps", f"expected at most max_speed_mps ({v_max:g}), got {v_min:g}")
-    v0 = r.number("initial_speed_mps", v_min)
-    if not v_min <= v0 <= v_max:
-        raise r.error("initial_speed_mps", f"expected a speed within [{v_min:g}, {v_max:g}] m/s, got {v0:g}")
-    v_nom = r.number("nominal_speed_mps", v0)
-    if not v_min <= v_nom <= v_max:
-        raise r.error("nominal_speed_mps", f"expected a speed within [{v_min:g}, {v_max:g}] m/s, got {v_nom:g}")
-    a_max = r.number("max_accel_mps2", 2.0, positive=True)
-    altitude = r.number("altitude_m", 100.0)
-    start = r.number("start_s", 0.0, nonneg=True)
+    uav_id = check_name(r, "id", r.string("id", required=True))
+    aircraft = check_name(r, "aircraft", r.string("aircraft", required=True))
+    speeds = _speeds(r)
+    altitude = r.number("altitude_m", default_of(Uav, "altitude_m"))
+    if check_aircraft:
+        _check_airframe(r, aircraft, speeds["min_speed_mps"], speeds["max_speed_mps"])
+    return Uav(id=uav_id, aircraft=aircraft, **speeds,
+               cooperative=r.boolean("cooperative", default_of(Uav, "cooperative")),
+               max_accel_mps2=r.number("max_accel_mps2", default_of(Uav, "max_accel_mps2")),
+               altitude_m=altitude, start_s=r.number("start_s", default_of(Uav, "start_s")),
+               waypoints=_waypoints(r, altitude))
 
-    raw_wp = r._get("waypoints", None, True)
-    if not isinstance(raw_wp, list):
-        raise r.error("waypoints", f"expected a list of [east, north] or [east, north, up] points, got {_describe(raw_wp)}")
-    if len(raw_wp) < 2:
-        raise r.error("waypoints", f"expected at least two waypoints, got {len(raw_wp)}")
+
+def _speeds(r: TableReader) -> dict[str, float]:
+    """The four speeds of a UAV; initial and nominal inside [min, max], defaulted by the Uav rules."""
+    v_min = r.number("min_speed_mps", required=True)
+    v_max = r.number("max_speed_mps", required=True)
+    if v_min > v_max:
+        raise r.error("min_speed_mps", f"expected at most max_speed_mps ({v_max:g}), got {show(v_min)}")
+    v0 = r.number("initial_speed_mps", Uav.initial_speed_default(v_min))
+    if not v_min <= v0 <= v_max:
+        raise r.error("initial_speed_mps", f"expected a speed within [{v_min:g}, {v_max:g}] m/s, "
+                                           f"got {show(v0)}")
+    v_nom = r.number("nominal_speed_mps", Uav.nominal_speed_default(v0))
+    if not v_min <= v_nom <= v_max:
+        raise r.error("nominal_speed_mps", f"expected a speed within [{v_min:g}, {v_max:g}] m/s, "
+                                           f"got {show(v_nom)}")
+    return {"min_speed_mps": v_min, "max_speed_mps": v_max, "initial_speed_mps": v0, "nominal_speed_mps": v_nom}
+
+
+def _waypoints(r: TableReader, altitude: float) -> tuple[tuple[float, float, float], ...]:
+    """2 to MAX_WAYPOINTS points (east, north) or (east, north, up) in metres, inside the local
+    frame, consecutive ones at least MIN_WAYPOINT_SPACING_M apart horizontally. Heights are
+    checked against the ground with the origin (checks.check_heights)."""
+    raw = r.raw("waypoints", required=True)
+    if not isinstance(raw, list):
+        raise r.error("waypoints", f"expected a list of (east, north) or (east, north, up) points, got {describe(raw)}")
+    if not 2 <= len(raw) <= MAX_WAYPOINTS:
+        raise r.error("waypoints", f"expected 2 to {MAX_WAYPOINTS} waypoints, got {len(raw)}")
     points = []
-    for j, w in enumerate(raw_wp):
+    for j, w in enumerate(raw):
+        key = f"waypoints[{j}]"
         if not isinstance(w, list) or len(w) not in (2, 3):
-            raise InputError(f"expected [east, north] or [east, north, up] in metres, got {w!r}",
-                             file=file, key=f"uav[{index}].waypoints[{j}]")
-        if any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)) for x in w):
-            raise InputError(f"expected finite numbers, got {w!r}", file=file, key=f"uav[{index}].waypoints[{j}]")
+            raise r.error(key, f"expected (east, north) or (east, north, up) in metres, got {show(w)}")
+        if not all(is_finite_number(x) for x in w):
+            raise r.error(key, f"expected finite numbers, got {show(w)}")
+        if max(abs(float(w[0])), abs(float(w[1]))) > MAX_HORIZONTAL_M:
+            raise r.error(key, f"expected east and north within +-{MAX_HORIZONTAL_M:g} m of the origin (the flat "
+                               f"local frame), got {show(w)}")
         points.append((float(w[0]), float(w[1]), float(w[2]) if len(w) == 3 else altitude))
     for j in range(1, len(points)):
-        if math.hypot(points[j][0] - points[j - 1][0], points[j][1] - points[j - 1][1]) < 1.0:
-            raise InputError("expected consecutive waypoints at least 1 m apart horizontally",
-                             file=file, key=f"uav[{index}].waypoints[{j}]")
-
-    if check_aircraft:
-        _check_airframe(r, aircraft, v_min, v_max)
-    return Uav(uav_id, aircraft, cooperative, v_min, v_max, v0, v_nom, a_max, altitude, start, tuple(points))
+        if math.dist(points[j][:2], points[j - 1][:2]) < MIN_WAYPOINT_SPACING_M:
+            raise r.error(f"waypoints[{j}]", f"expected consecutive waypoints at least {MIN_WAYPOINT_SPACING_M:g} m "
+                                             f"apart horizontally, got {show(list(points[j]))} after "
+                                             f"{show(list(points[j - 1]))}")
+    return tuple(points)
 
 
-def _check_airframe(r: _Reader, aircraft: str, v_min: float, v_max: float) -> None:
+def _check_airframe(r: TableReader, aircraft: str, v_min: float, v_max: float) -> None:
     """The airframe must exist, and the UAV's speed range must lie in its flight envelope."""
     from testbed.scenario.catalogue import airframe_exists, airframe_limits, available_aircraft, has_testbed_autopilot
 
