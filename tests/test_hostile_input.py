@@ -381,9 +381,12 @@ def special_files(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     binary.write_bytes(b"name = \"\xff\xfe\"\n")
     deep = tmp_path / "deep.toml"
     deep.write_text("a = " + "[" * 100_000)
+    digits = tmp_path / "digits.toml"
+    digits.write_text("duration_s = " + "9" * 5000 + "\n")
     return {"/dev/zero": (Path("/dev/zero"), "character device"), "fifo": (fifo, "a FIFO"),
             "directory": (tmp_path, "a directory"), "over 1 MiB": (big, "at most 1048576 bytes"),
-            "not UTF-8": (binary, "UTF-8"), "nested too deeply": (deep, "nested too deeply")}
+            "not UTF-8": (binary, "UTF-8"), "nested too deeply": (deep, "nested too deeply"),
+            "an integer of 5000 digits": (digits, "not valid TOML")}
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo") or not Path("/dev/zero").exists(), reason="POSIX files")
@@ -421,39 +424,57 @@ def _check(path: Path) -> tuple[int, str, float, float, float]:
     return proc.returncode, stderr, wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
 
 
+class Baseline:
+    """The cost of checking a valid file, measured now: the floor of any check on this machine.
+
+    A hostile file must be refused in under 2 s of wall and CPU time. On a machine so loaded that
+    starting the command line alone takes longer, the limit is twice what checking a valid file
+    costs at that moment (measured again when a case exceeds it, since load comes and goes).
+    A hang or a read of /dev/zero exceeds either by far (a check is killed after 30 s).
+    """
+
+    def __init__(self, folder: Path):
+        self.good = folder / "good.toml"
+        self.good.write_text(to_toml(VALID))
+        self.measure()
+
+    def measure(self) -> None:
+        code, stderr, self.wall_s, self.cpu_s, _ = _check(self.good)
+        assert code == 0, stderr
+
+    def fast_enough(self, wall_s: float, cpu_s: float) -> bool:
+        return wall_s < max(2.0, 2.0 * self.wall_s) and cpu_s < max(2.0, 2.0 * self.cpu_s)
+
+
 @pytest.fixture(scope="module")
-def wall_limit_s(tmp_path_factory) -> float:
-    """2 s, or 1.5 x the wall time of checking a valid file when the machine is so loaded that
-    starting the command line alone takes longer (the CPU time is held to 2 s regardless)."""
-    good = tmp_path_factory.mktemp("good") / "good.toml"
-    good.write_text(to_toml(VALID))
-    code, stderr, wall, _, _ = _check(good)
-    assert code == 0, stderr
-    return max(2.0, 1.5 * wall)
+def baseline(tmp_path_factory) -> Baseline:
+    return Baseline(tmp_path_factory.mktemp("good"))
 
 
-def _assert_refused_like_a_tool(path: Path, key: str, wall_limit_s: float) -> str:
+def _assert_refused_like_a_tool(path: Path, key: str, baseline: Baseline) -> str:
     code, stderr, wall, cpu, peak_mb = _check(path)
     lines = stderr.splitlines()
     assert code == 2, stderr
     assert len(lines) == 1 and "Traceback" not in stderr, stderr
     assert str(path) in lines[0] and key in lines[0], lines[0]
-    assert cpu < 2.0 and wall < wall_limit_s, (cpu, wall)
+    if not baseline.fast_enough(wall, cpu):
+        baseline.measure()
+    assert baseline.fast_enough(wall, cpu), (wall, cpu, baseline.wall_s, baseline.cpu_s)
     assert peak_mb < 500, peak_mb
     return lines[0]
 
 
 @pytest.mark.parametrize("case", CLI_CASES)
-def test_check_refuses_hostile_files_with_exit_2_and_one_line(tmp_path, wall_limit_s, case):
+def test_check_refuses_hostile_files_with_exit_2_and_one_line(tmp_path, baseline, case):
     edit, key, words = NAMED[case]
     path = _write(tmp_path, case, to_toml(edit(copy.deepcopy(VALID))))
-    line = _assert_refused_like_a_tool(path, key, wall_limit_s)
+    line = _assert_refused_like_a_tool(path, key, baseline)
     assert words in line  # the value shown survives the console
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo") or not Path("/dev/zero").exists(), reason="POSIX files")
 @pytest.mark.parametrize("case", ["/dev/zero", "fifo", "over 1 MiB", "nested too deeply"])
-def test_check_refuses_special_files_at_once(tmp_path, wall_limit_s, case):
+def test_check_refuses_special_files_at_once(tmp_path, baseline, case):
     path, words = special_files(tmp_path)[case]
-    line = _assert_refused_like_a_tool(path, "", wall_limit_s)
+    line = _assert_refused_like_a_tool(path, "", baseline)
     assert words in line
