@@ -9,11 +9,10 @@ the conventional values are 15 / 30 / 45 kt for light / moderate / severe.
 from __future__ import annotations
 
 from testbed.config import Turbulence, choices
+from testbed.units import MPS_PER_KT  # noqa: F401  (its former home; the name stays importable)
 
 TURBULENCE_LEVELS = choices(Turbulence)
 """The turbulence levels a scenario may name."""
 
 W20_KT = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}
 """Wind speed at 20 ft above ground (kt) per level."""
-
-MPS_PER_KT = 1852.0 / 3600.0

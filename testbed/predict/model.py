@@ -40,6 +40,7 @@ from scipy.linalg import expm
 
 from testbed.errors import InputError
 from testbed.turbulence import W20_KT
+from testbed.units import M_PER_FT, MPS_PER_KT_CALIBRATED
 
 F32 = np.float32
 
@@ -107,8 +108,7 @@ def load_params(aircraft_folder: str | Path) -> ModelParams:
 
 # --- turbulence levels -> gust intensity -----------------------------------------------------
 
-# 0.5144 m/s per kt (rounded): the value the gust factors of `for_turbulence` were calibrated with
-_W20_MPS = {level: kt * 0.5144 for level, kt in W20_KT.items()}
+_W20_MPS = {level: kt * MPS_PER_KT_CALIBRATED for level, kt in W20_KT.items()}
 """Wind speed at 20 ft per turbulence level (MIL-F-8785C low-altitude model: 15/30/45 kt)."""
 
 
@@ -193,10 +193,10 @@ class ProcessNoise:
         """
         if level not in _W20_MPS:
             raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")
-        h_ft = max(float(altitude_m), 10.0) / 0.3048
+        h_ft = max(float(altitude_m), 10.0) / M_PER_FT
         k = 0.177 + 0.000823 * min(h_ft, 1000.0)
         sigma_u = 0.1 * _W20_MPS[level] / k ** 0.4
-        length_m = min(h_ft, 1000.0) / k ** 1.2 * 0.3048
+        length_m = min(h_ft, 1000.0) / k ** 1.2 * M_PER_FT
         tau = GUST_TAU_FACTOR * length_m / max(airspeed_mps, 1.0)
         kw = dict(gust_sigma=GUST_SIGMA_FACTOR * sigma_u, gust_tau=max(tau, 1.0))
         kw.update(overrides)

@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 from testbed.errors import InputError
-from testbed.turbulence import MPS_PER_KT, TURBULENCE_LEVELS, W20_KT
+from testbed.turbulence import TURBULENCE_LEVELS, W20_KT
+from testbed.units import FT_PER_M, MPS_PER_KT
 
-FT_PER_M = 1.0 / 0.3048
 KT_TO_FPS = MPS_PER_KT * FT_PER_M
 
 _MILSPEC = 3  # atmosphere/turb-type: ttMilspec (Dryden spectra)

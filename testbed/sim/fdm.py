@@ -25,12 +25,11 @@ from testbed.errors import InputError
 from testbed.scenario.catalogue import AirframeLimits, airframe_limits, available_aircraft, jsbsim_root
 from testbed.sim.atmosphere import apply_turbulence, apply_wind, check_seed, check_turbulence
 from testbed.sim.frames import LocalFrame
+from testbed.units import FT_PER_M, M_PER_FT
 
 __all__ = ["AirframeLimits", "FdmState", "UavFdm", "airframe_limits", "available_aircraft"]
 
-M_PER_FT = 0.3048
 _TWO_PI = 2.0 * math.pi
-FT_PER_M = 1.0 / M_PER_FT
 
 # the autopilot's set-point properties (aircraft/<name>/autopilot.xml)
 AP_HEADING = "ap/heading-setpoint-rad"
