@@ -75,7 +75,7 @@ def naive_predict(filters: list[ParticleFilter], rng: np.random.Generator, dt: f
     leg = np.concatenate([s.leg + f0 for s, f0 in zip(st, first)])
     profiles = [f.profile for f in filters]
     bounds = np.cumsum([0] + counts)
-    wind_est = np.repeat(np.array([f.model.wind_estimate for f in filters]), counts, axis=0)
+    wind_est = np.repeat(np.array([f.particle_vehicle.wind_estimate for f in filters]), counts, axis=0)
     v_min = np.repeat([f.v_min for f in filters], counts)
     v_max = np.repeat([f.v_max for f in filters], counts)
     noise = filters[0].noise

@@ -13,12 +13,13 @@ from testbed.predict.filter import ParticleFilter
 from testbed.predict.model import (
     ModelParams,
     ParticleState,
+    ParticleVehicle,
     ProcessNoise,
     altitude_transition,
     heading_error_step,
     load_params,
 )
-from testbed.predict.propagate import StackedGuidance, VehicleModel
+from testbed.predict.stacked_guidance import StackedGuidance
 from testbed.profile import SpeedProfile
 
 P = ModelParams()
@@ -131,7 +132,7 @@ def test_stacked_guidance_gives_the_commands_of_guide(winds):
     rng = np.random.default_rng(3)
     paths = [path_geometry(np.array([[0, 0, 100], [0, 300, 120], [400, 300, 80], [400, -200, 80.]])),
              path_geometry(np.array([[-500, 0, 50], [500, 10, 50.]]))]
-    vm = [VehicleModel(g, P, ProcessNoise(), 15, 40, w) for g, w in zip(paths, winds)]
+    vm = [ParticleVehicle(g, P, ProcessNoise(), 15, 40, w) for g, w in zip(paths, winds)]
     m = 400
     sg = StackedGuidance(vm, [m, m])
     assert sg.crab_clip == (winds[0][0] > 10)  # the strong wind takes the clipping branch

@@ -17,8 +17,15 @@ import numpy as np
 
 from testbed.guidance import PathGeometry
 from testbed.contracts import Trajectory
-from testbed.predict.model import F32, ModelParams, ParticleState, ProcessNoise, draw_wind
-from testbed.predict.propagate import FleetPropagator, VehicleModel
+from testbed.predict.model import (
+    F32,
+    ModelParams,
+    ParticleState,
+    ParticleVehicle,
+    ProcessNoise,
+    draw_wind,
+)
+from testbed.predict.propagate import FleetPropagator
 from testbed.predict.resample import RESAMPLERS, effective_size, systematic_resample
 from testbed.profile import SpeedProfile
 
@@ -199,7 +206,7 @@ class ParticleFilter:
         self.v_min, self.v_max = float(v_min), float(v_max)
         self.wind_mean = np.asarray(wind_mean, dtype=float).reshape(2)
         we = self.wind_mean if wind_estimate is None else np.asarray(wind_estimate, float)
-        self.model = VehicleModel(geom, self.params, self.noise, self.v_min, self.v_max,
+        self.particle_vehicle = ParticleVehicle(geom, self.params, self.noise, self.v_min, self.v_max,
                                   (float(we[0]), float(we[1])))
         self.profile = profile or SpeedProfile.constant(self.v_max)
         self.dt_model = float(dt_model)
@@ -265,7 +272,7 @@ class ParticleFilter:
     def _propagator(self, h: float, profile: SpeedProfile) -> FleetPropagator:
         key = (h, id(profile))
         if self._prop_key != key:
-            self._prop = FleetPropagator([self.model], [self.m], h, [profile])
+            self._prop = FleetPropagator([self.particle_vehicle], [self.m], h, [profile])
             self._prop_key = key
             self._prop_profile = profile  # keep it alive so id() stays unique
         return self._prop
@@ -347,7 +354,7 @@ _PROPAGATORS: OrderedDict = OrderedDict()
 _PROPAGATOR_CACHE_SIZE = 8
 
 
-def _fleet_propagator(models: list[VehicleModel], counts: list[int], h: float,
+def _fleet_propagator(models: list[ParticleVehicle], counts: list[int], h: float,
                       profiles: list[SpeedProfile]) -> FleetPropagator:
     """A FleetPropagator, reused while the same vehicles are predicted with the same profiles.
 
@@ -412,7 +419,7 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
             copies.append(st.copy())
     counts = [f.m for f in filters]
     stacked = ParticleState.concat(copies)
-    prop = _fleet_propagator([f.model for f in filters], counts, h, list(profiles))
+    prop = _fleet_propagator([f.particle_vehicle for f in filters], counts, h, list(profiles))
     # the position records are reused by the next prediction: everything kept from them below
     # is a copy (means, spreads, the particle subsample); s_particles views the fresh s record
     east, north, up, s = prop.run(stacked, n_samples * per, [f.rng for f in filters],

@@ -39,6 +39,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from testbed.errors import InputError
+from testbed.guidance import PathGeometry
 from testbed.turbulence import W20_KT
 from testbed.units import M_PER_FT, MPS_PER_KT_CALIBRATED
 
@@ -207,6 +208,26 @@ GUST_SIGMA_FACTOR = 1.2
 """Particle gust std over the Milspec sigma_u (fitted, see `ProcessNoise.for_turbulence`)."""
 GUST_TAU_FACTOR = 0.5
 """Particle gust correlation time over L_u / airspeed (fitted, see `ProcessNoise.for_turbulence`)."""
+
+
+@dataclass(frozen=True)
+class ParticleVehicle:
+    """One vehicle as its particles see it: what the propagation needs to know about it.
+
+    Attributes:
+        geom: the vehicle's single (unstacked) path.
+        params: its model parameters.
+        noise: its wind/gust noise.
+        v_min, v_max: airspeed limits (m/s).
+        wind_estimate: (2,) wind (east, north) that its autopilot uses for the crab angle (m/s).
+    """
+
+    geom: PathGeometry
+    params: ModelParams
+    noise: ProcessNoise
+    v_min: float
+    v_max: float
+    wind_estimate: tuple[float, float] = (0.0, 0.0)
 
 
 # --- exact one-step solutions of the lags ----------------------------------------------------

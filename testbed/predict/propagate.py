@@ -1,57 +1,31 @@
 """Propagation of particle sets of several vehicles in one array (the predictor's inner loop).
 
 All vehicles' particles are stacked along one axis (vehicle 0's particles first, then vehicle
-1's, ...); vehicle i's path is the i-th block of a `testbed.guidance.stack_paths` stack.
-
-The guidance law is `testbed.guidance.guide`, restated here in float32 with each particle's
-active-leg data cached between steps (`StackedGuidance`): the float64 `guide` costs about
-1.4 ms per call for 10 000 particles, more than the whole step budget. tests/test_predict_model.py
-checks that both give the same commands (to float32 rounding) across leg switches, arrival
-and crab-angle correction. A model step in which a particle crosses its leg's end plane is
-split at the crossing (see `StackedGuidance.__call__` and `FleetPropagator.run`).
+1's, ...); vehicle i's path is the i-th block of a `testbed.guidance.stack_paths` stack, and the
+guidance law is `StackedGuidance` (testbed/predict/stacked_guidance.py), `testbed.guidance.guide`
+in float32. A model step in which a particle crosses its leg's end plane is split at the
+crossing (see `StackedGuidance.__call__` and `FleetPropagator._heading_change`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from testbed.guidance import DEFAULT_CHI_INF_RAD, DEFAULT_K_PATH, PathGeometry, stack_paths
 from testbed.predict.model import (
     F32,
-    ModelParams,
     ParticleState,
-    ProcessNoise,
+    ParticleVehicle,
     altitude_transition,
     heading_decay_factor,
     wrap_pi32,
 )
+from testbed.predict.stacked_guidance import StackedGuidance
 from testbed.profile import SpeedProfile
 
 PROFILE_DS_M = 0.5
 """Grid step (m) on which non-constant speed profiles are tabulated for the inner loop."""
-
-
-@dataclass(frozen=True)
-class VehicleModel:
-    """What the propagation needs to know about one vehicle.
-
-    Attributes:
-        geom: the vehicle's single (unstacked) path.
-        params: its model parameters.
-        noise: its wind/gust noise.
-        v_min, v_max: airspeed limits (m/s).
-        wind_estimate: (2,) wind (east, north) that its autopilot uses for the crab angle (m/s).
-    """
-
-    geom: PathGeometry
-    params: ModelParams
-    noise: ProcessNoise
-    v_min: float
-    v_max: float
-    wind_estimate: tuple[float, float] = (0.0, 0.0)
 
 
 def _spread(values: list[float], counts: np.ndarray):
@@ -59,153 +33,6 @@ def _spread(values: list[float], counts: np.ndarray):
     if all(v == values[0] for v in values):
         return float(values[0])
     return np.repeat(np.asarray(values, dtype=F32), counts)
-
-
-class StackedGuidance:
-    """`testbed.guidance.guide` over stacked paths in float32, with per-particle leg caches.
-
-    Args:
-        vehicles: the vehicles (their `geom` is stacked in this order).
-        counts: (V,) particles per vehicle.
-        chi_inf, k_path: the law's gains (as in `guide`).
-    """
-
-    def __init__(self, vehicles: list[VehicleModel], counts: np.ndarray,
-                 chi_inf: float = DEFAULT_CHI_INF_RAD, k_path: float = DEFAULT_K_PATH):
-        geom, first = stack_paths([v.geom for v in vehicles])
-        self.geom = geom
-        self.first = first
-        self.counts = np.asarray(counts, dtype=np.int64)
-        self.vid = np.repeat(np.arange(len(vehicles)), self.counts)
-        self.k_path = float(k_path)
-        self.gain = float(chi_inf * 2.0 / np.pi)
-        g = geom
-        switch = np.where(np.arange(g.n_legs) < g.last_leg, g.length_h, np.inf)
-        # per-leg tables (float32), gathered per particle on a leg change
-        self._tab = {
-            "se": g.start[:, 0], "sn": g.start[:, 1], "ue": g.unit_h[:, 0], "un": g.unit_h[:, 1],
-            "L": g.length_h, "Lsw": switch, "chi": g.course, "s0": g.s0, "z0": g.start[:, 2],
-            "dz": g.end[:, 2] - g.start[:, 2],
-        }
-        self._tab = {k: np.asarray(v, dtype=F32) for k, v in self._tab.items()}
-        self.flat = bool(np.all(self._tab["dz"] == 0))
-        west = np.array([v.wind_estimate[0] for v in vehicles], dtype=F32)
-        wnest = np.array([v.wind_estimate[1] for v in vehicles], dtype=F32)
-        self.calm = bool(np.all(west == 0) and np.all(wnest == 0))
-        # guide() clips the crab ratio to +-0.95 and the airspeed to >= 1 mm/s; a propagated
-        # airspeed never leaves [v_min, v_max], so when every wind estimate is below
-        # 0.95 v_min neither clip can act and both are skipped (same result, fewer passes)
-        self.crab_clip = any(math.hypot(*v.wind_estimate) >= 0.95 * v.v_min for v in vehicles)
-        self.west = np.repeat(west, self.counts)
-        self.wnest = np.repeat(wnest, self.counts)
-        # west cos(c) - wnest sin(c) = |w| cos(c + phi_w): one cosine instead of two trig calls
-        self.wmag = np.repeat(np.hypot(west, wnest), self.counts)
-        self.wphi = np.repeat(np.arctan2(wnest, west), self.counts)
-        self.set_lookahead(0.0)
-        self.gleg = np.zeros(int(self.counts.sum()), dtype=np.int64)
-        self.c = {}
-
-    def set_lookahead(self, reach_m: float) -> None:
-        """Bound (m) on how far past its lead point a particle gets within one step: legs are
-        only tested for a switch inside the step when a particle is that close to an end."""
-        self._tab["Lpre"] = (self._tab["Lsw"] - F32(reach_m)).astype(F32)
-
-    def attach(self, local_leg: np.ndarray) -> None:
-        """Set each particle's active leg from its local leg index (N,) and fill the caches."""
-        self.gleg = self.first[self.vid] + np.asarray(local_leg, dtype=np.int64)
-        self.c = {k: t[self.gleg] for k, t in self._tab.items()}
-
-    def local_leg(self) -> np.ndarray:
-        return self.gleg - self.first[self.vid]
-
-    def _advance(self, idx: np.ndarray, east: np.ndarray, north: np.ndarray) -> None:
-        """Switch the particles idx to their next leg, and on while (east, north) is past it."""
-        c = self.c
-        for _ in range(self.geom.n_legs):
-            if idx.size == 0:
-                return
-            self.gleg[idx] += 1
-            gl = self.gleg[idx]
-            for k, t in self._tab.items():
-                c[k][idx] = t[gl]
-            # only the particles that just switched can be past their new leg's end too
-            a = (east[idx] - c["se"][idx]) * c["ue"][idx] + (north[idx] - c["sn"][idx]) * c["un"][idx]
-            idx = idx[a >= c["Lsw"][idx]]
-
-    def s_at(self, east: np.ndarray, north: np.ndarray) -> np.ndarray:
-        """(N,) along-path distance (m) of the particles on their cached legs (no switching)."""
-        c = self.c
-        along = (east - c["se"]) * c["ue"] + (north - c["sn"]) * c["un"]
-        return c["s0"] + np.minimum(np.maximum(along, F32(0)), c["L"])
-
-    def _heading(self, c: dict, rel_e, rel_n, v, wmag, wphi):
-        """The law's heading command from leg caches c and positions relative to the legs."""
-        cross = rel_e * c["un"] - rel_n * c["ue"]
-        course = c["chi"] - self.gain * np.arctan(self.k_path * cross)
-        if self.calm:
-            return course
-        w_right = wmag * np.cos(course + wphi)
-        if self.crab_clip:
-            r = np.minimum(np.maximum(w_right / np.maximum(v, F32(1e-3)), F32(-0.95)), F32(0.95))
-        else:
-            r = w_right / v
-        return course - np.arcsin(r)
-
-    def __call__(self, east: np.ndarray, north: np.ndarray, v: np.ndarray, step=None):
-        """Commands for the particles at (east, north) (N,) flying at airspeed v (N,).
-
-        Args:
-            east, north, v: (N,) float32 positions (m) and airspeeds (m/s).
-            step: None (switch legs at this position, as `guide`), or (d_e, d_n, lead_h) when
-                (east, north) is the lead point of a model step whose displacement is about
-                (d_e, d_n) (N,) and which lies lead_h of the way through the step. Legs then
-                switch when the end of the step is past the end plane, and for those particles
-                `switched` holds (idx, fraction of the step at the crossing, heading command of
-                the old leg), so the step can be split at the crossing.
-
-        Returns (heading_c, altitude_c, s): (N,) float32 commanded heading (rad, not wrapped),
-        commanded height (m) and along-path distance (m), as `guide` gives them.
-        """
-        c = self.c
-        rel_e = east - c["se"]
-        rel_n = north - c["sn"]
-        along = rel_e * c["ue"] + rel_n * c["un"]
-        self.switched = None
-        if step is None:
-            test = along
-        elif np.any(along >= c["Lpre"]):
-            d_e, d_n, lead_h = step
-            test = along + (d_e * c["ue"] + d_n * c["un"]) * F32(1.0 - lead_h)
-        else:
-            test = None  # no particle within reach of its leg's end
-        if test is not None and np.any(test >= c["Lsw"]):
-            idx = np.nonzero(test >= c["Lsw"])[0]
-            if step is None:
-                end_e, end_n = east, north
-            else:
-                a_lead, a_end = along[idx], test[idx]
-                lh = lead_h[idx] if isinstance(lead_h, np.ndarray) else lead_h
-                a_start = a_lead - (a_end - a_lead) * (lh / (1.0 - lh))
-                frac = (c["L"][idx] - a_start) / np.maximum(a_end - a_start, F32(1e-6))
-                frac = np.minimum(np.maximum(frac, F32(0)), F32(1))
-                old = {k: c[k][idx] for k in ("un", "ue", "chi")}
-                head_old = self._heading(old, rel_e[idx], rel_n[idx], v[idx], self.wmag[idx],
-                                         self.wphi[idx])
-                self.switched = (idx, frac, head_old)
-                end_e = east + d_e * F32(1.0 - lead_h)
-                end_n = north + d_n * F32(1.0 - lead_h)
-            self._advance(idx, end_e, end_n)
-            rel_e = east - c["se"]
-            rel_n = north - c["sn"]
-            along = rel_e * c["ue"] + rel_n * c["un"]
-        heading = self._heading(c, rel_e, rel_n, v, self.wmag, self.wphi)
-        clipped = np.minimum(np.maximum(along, F32(0)), c["L"])
-        s = c["s0"] + clipped
-        if self.flat:
-            alt = c["z0"]
-        else:
-            alt = c["z0"] + (clipped / c["L"]) * c["dz"]
-        return heading, alt, s
 
 
 class FleetPropagator:
@@ -218,7 +45,7 @@ class FleetPropagator:
         profiles: (V) speed profiles (the commanded airspeed over along-path distance).
     """
 
-    def __init__(self, vehicles: list[VehicleModel], counts, h: float,
+    def __init__(self, vehicles: list[ParticleVehicle], counts, h: float,
                  profiles: list[SpeedProfile]):
         if len(profiles) != len(vehicles):
             raise ValueError("one speed profile per vehicle")
@@ -240,16 +67,22 @@ class FleetPropagator:
         self.v_min = _spread([v.v_min for v in vehicles], cnt)
         self.v_max = _spread([v.v_max for v in vehicles], cnt)
         self._setup_profiles(profiles)
-        self._pos_buf = None
+        self._setup_heading_lag()
+        self._pos_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        """(T, N) float32 east, north and up records kept for `run(reuse_positions=True)`."""
 
     def _setup_profiles(self, profiles: list[SpeedProfile]) -> None:
+        """The commanded airspeed as `v_command` looks it up: v_const (N,) float32 (m/s) when
+        every profile is constant, else `table`, the profiles (clipped to the limits) on a
+        PROFILE_DS_M grid, one block per vehicle, and `t_off` (N,) each particle's block offset
+        (grid nodes, plus 0.5 to round to the nearest node)."""
         cnt = self.counts
         vmin = [v.v_min for v in self.vehicles]
         vmax = [v.v_max for v in self.vehicles]
         if all(p.is_constant for p in profiles):
             vals = [min(max(float(p.v_mps[0]), lo), hi) for p, lo, hi in zip(profiles, vmin, vmax)]
             self.v_const = np.repeat(np.asarray(vals, dtype=F32), cnt)
-            self.table = None
+            self.table = self.t_off = None
             return
         # nearest-node lookup on a PROFILE_DS_M grid: error <= slope * PROFILE_DS_M / 2. The
         # guidance clips s to [0, path length], so with one spare node at the end the index
@@ -265,6 +98,28 @@ class FleetPropagator:
         self.v_const = None
         self.table = np.concatenate(tables).astype(F32)
         self.t_off = np.repeat(np.asarray(offs, dtype=F32), cnt)
+
+    def _setup_heading_lag(self) -> None:
+        """Per-step constants of the heading lag and of the lead point, each a Python float when
+        all vehicles share a_psi and c, else (N,) float32.
+
+        lin = 1 - exp(-a_psi h): the share of the error the linear lag closes in one step.
+        thr = c / a_psi (rad): the error above which the rate limit c acts.
+        lead (s), lead_h = lead / h: commands are held over a step. Evaluating the guidance at
+        the position the particle reaches `lead` seconds into the step,
+        lead = h / (1 - exp(-a h)) - 1 / a (about h/2), makes the held command give the exact
+        lag response to a command that varies linearly in time. (Leg switches inside a step
+        split the step instead: see `_heading_change`.)
+        """
+        h, a_psi, rate = self.h, self.a_psi, self.rate
+        per_a = isinstance(a_psi, np.ndarray) or isinstance(rate, np.ndarray)
+        self.lin = (1.0 - np.exp(-a_psi * h)).astype(F32) if per_a else 1.0 - math.exp(-a_psi * h)
+        self.thr = (rate / a_psi).astype(F32) if per_a else rate / a_psi
+        lead = h / self.lin - 1.0 / a_psi
+        if per_a:
+            lead = lead.astype(F32)
+        self.lead = lead
+        self.lead_h = lead / h
 
     def v_command(self, s: np.ndarray) -> np.ndarray:
         """(N,) commanded airspeed (m/s), clipped to each vehicle's limits, at s (N,) (m)."""
@@ -295,7 +150,13 @@ class FleetPropagator:
         return apply(np.linalg.matrix_power(mats, n_steps))
 
     def _gust_plan(self, n_steps: int, rngs: list[np.random.Generator]):
-        """Knot steps and the gust values at the knots: (knots,), (K+1, N) east and north."""
+        """The gust's knots and the normals of its transitions, or None when no gust is on.
+
+        Returns (knots, xi, sig, tau): the knot steps (K+1 ints, 0 first, n_steps last), xi
+        (K, 2, N) float32 standard normals (east, north) of the K knot-to-knot transitions,
+        drawn from each vehicle's own Generator (zeros for a vehicle without gust), sig (N,)
+        the stationary gust std (m/s, 0 without gust) and tau (N,) its correlation time (s).
+        """
         noises = [v.noise for v in self.vehicles]
         if not any(nz.gust_on for nz in noises):
             return None
@@ -332,98 +193,78 @@ class FleetPropagator:
             T = n_steps // sample_every + 1; s is made non-decreasing over the samples.
         """
         g = self.guid
-        h = self.h
-        dec_v, a_psi, rate = self.dec_v, self.a_psi, self.rate
-        kap_v = self.kap_v
-        p11, p12, p21, p22 = self.phi
-        per_a = isinstance(a_psi, np.ndarray) or isinstance(rate, np.ndarray)
-        lin = (1.0 - np.exp(-a_psi * h)).astype(F32) if per_a else 1.0 - math.exp(-a_psi * h)
-        thr = (rate / a_psi).astype(F32) if per_a else rate / a_psi
-        # Commands are held over a step. Evaluating the guidance at the position the particle
-        # reaches `lead` seconds into the step, lead = h / (1 - exp(-a h)) - 1 / a (about h/2),
-        # makes the held command give the exact lag response to a command that varies linearly
-        # in time. (Leg switches inside a step split the step instead: see `switched`.)
-        lead = h / lin - 1.0 / a_psi
-        if per_a:
-            lead = lead.astype(F32)
-        rec = None
-        if sample_every is not None:
-            if n_steps % sample_every:
-                raise ValueError("n_steps must be a multiple of sample_every")
-            n_rec = n_steps // sample_every + 1
-            shape = (n_rec, len(st))
-            if reuse_positions:
-                # fresh memory costs page faults on first touch (about 0.3 ms per array here)
-                if self._pos_buf is None or self._pos_buf[0].shape != shape:
-                    self._pos_buf = tuple(np.empty(shape, dtype=F32) for _ in range(3))
-                rec = self._pos_buf + (np.empty(shape, dtype=F32),)
-            else:
-                rec = tuple(np.empty(shape, dtype=F32) for _ in range(4))
+        rec = self._records(n_steps, len(st), sample_every, reuse_positions)
         plan = self._gust_plan(n_steps, rngs)
-        # how far a particle can get past its lead point in one step (6 sigma of the gust)
+        wind = _SteadyWind(st, self.h) if plan is None else _GustWind(st, self.h, *plan)
+        self._prepare_guidance(st)
+        # On level paths the altitude command is a constant per particle and the vertical
+        # channel does not feed back into the horizontal one: solve it in closed form at the
+        # recorded steps only, instead of stepping it.
+        if g.flat:
+            z_cmd = g.c["z0"].copy()
+            dz0, climb0 = st.up - z_cmd, st.climb
+        e, n, up, climb, psi, v = self._integrate(st, n_steps, wind, rec, sample_every)
+        if g.flat:
+            up, climb = self._vertical_closed_form(z_cmd, dz0, climb0, n_steps,
+                                                   rec[2] if rec is not None else None,
+                                                   sample_every)
+        psi = wrap_pi32(psi)  # only sin/cos of psi matter; keep it from drifting by turns of 2 pi
+        st.east, st.north, st.up, st.climb, st.psi, st.v = e, n, up, climb, psi, v
+        st.gust_e, st.gust_n = wind.gust_e, wind.gust_n
+        if rec is not None:
+            g(e, n, v)  # leg switches up to the final position
+            _record_end(rec, e, n, up, g.s_at(e, n))
+        st.leg = g.local_leg()
+        return rec
+
+    def _records(self, n_steps: int, n: int, sample_every: int | None,
+                 reuse_positions: bool) -> tuple[np.ndarray, ...] | None:
+        """The (T, n) float32 east, north, up and s records of `run`, or None (sample_every None)."""
+        if sample_every is None:
+            return None
+        if n_steps % sample_every:
+            raise ValueError("n_steps must be a multiple of sample_every")
+        shape = (n_steps // sample_every + 1, n)
+        if reuse_positions:
+            # fresh memory costs page faults on first touch (about 0.3 ms per array here)
+            if self._pos_buf is None or self._pos_buf[0].shape != shape:
+                self._pos_buf = tuple(np.empty(shape, dtype=F32) for _ in range(3))
+            return self._pos_buf + (np.empty(shape, dtype=F32),)
+        return tuple(np.empty(shape, dtype=F32) for _ in range(4))
+
+    def _prepare_guidance(self, st: ParticleState) -> None:
+        """Attach the guidance to the particles' legs, with a lookahead (m) bounding how far a
+        particle gets past its lead point in one step (its fastest ground speed, the gust at
+        6 sigma, times the rest of the step, with a margin)."""
+        g, h = self.guid, self.h
         gust_sig = max((v.noise.gust_sigma for v in self.vehicles if v.noise.gust_on), default=0.0)
         speed_max = (max(v.v_max for v in self.vehicles)
                      + float(np.hypot(st.wind_e, st.wind_n).max())
                      + float(np.abs(st.gust_e).max() + np.abs(st.gust_n).max()) + 6.0 * gust_sig)
-        g.set_lookahead(speed_max * h * (1.0 - float(np.min(lead)) / h) * 1.5 + 1.0)
+        g.set_lookahead(speed_max * h * (1.0 - float(np.min(self.lead)) / h) * 1.5 + 1.0)
         g.attach(st.leg)
-        # On level paths the altitude command is a constant per particle and the vertical
-        # channel does not feed back into the horizontal one: solve it in closed form at the
-        # recorded steps only, instead of stepping it.
+
+    def _integrate(self, st: ParticleState, n_steps: int, wind, rec, sample_every):
+        """The model steps of `run`: returns the final east, north, up, climb, psi, v (N,)
+        float32 (up and climb unchanged on level paths, solved afterwards in closed form)."""
+        g, h = self.guid, self.h
         level = g.flat
+        kap_v, dec_v, lead_h = self.kap_v, self.dec_v, self.lead_h
+        p11, p12, p21, p22 = self.phi
         e, n, up, climb, psi, v = st.east, st.north, st.up, st.climb, st.psi, st.v
-        if level:
-            z_cmd = g.c["z0"].copy()
-            dz0, climb0 = up - z_cmd, climb
-        we, wn, ge, gn = st.wind_e, st.wind_n, st.gust_e, st.gust_n
-        h_we, h_wn = we * F32(h), wn * F32(h)
         sn, cs = np.sin(psi), np.cos(psi)
         # displacement of the last step, for the lead position (the first: from the state)
-        de = (v * sn + we + ge) * F32(h)
-        dn = (v * cs + wn + gn) * F32(h)
-        lead_h = lead / h
+        de = (v * sn + st.wind_e + st.gust_e) * F32(h)
+        dn = (v * cs + st.wind_n + st.gust_n) * F32(h)
         half_h = 0.5 * h
-        ki = 0
-        db_e = db_n = gi_e = gi_n = None
         for k in range(n_steps):
             if rec is not None and k % sample_every == 0:
                 # before this step's guidance call, which may already switch legs for a
                 # crossing later in the step
-                j = k // sample_every
-                rec[0][j], rec[1][j] = e, n
-                rec[3][j] = g.s_at(e, n)
-                if j:
-                    np.maximum(rec[3][j], rec[3][j - 1], out=rec[3][j])
-                if not level:
-                    rec[2][j] = up
+                _record_sample(rec, k // sample_every, e, n, None if level else up, g.s_at(e, n))
             heading_c, alt_c, s_lead = g(e + de * lead_h, n + dn * lead_h, v, (de, dn, lead_h))
             v_c = self.v_command(s_lead)
-            # heading: the linear lag for all, then the exact rate-limited solution for the
-            # (few) particles whose error exceeds c / a_psi. Only those can need wrapping:
-            # an error below c / a_psi < pi is already in [-pi, pi).
-            err = heading_c - psi
-            dpsi = err * lin
-            sat = np.abs(err) > thr
-            if sat.any():
-                idx = np.nonzero(sat)[0]
-                a_s = a_psi[idx] if isinstance(a_psi, np.ndarray) else a_psi
-                c_s = rate[idx] if isinstance(rate, np.ndarray) else rate
-                e_s = wrap_pi32(err[idx])
-                dpsi[idx] = e_s * (1.0 - heading_decay_factor(np.abs(e_s), a_s, c_s, h))
-            if g.switched is not None:
-                # a leg switch inside the step: the old leg's command up to the crossing, the
-                # new one after it, both phases exact
-                idx, frac, head_old = g.switched
-                a_s = a_psi[idx] if isinstance(a_psi, np.ndarray) else a_psi
-                c_s = rate[idx] if isinstance(rate, np.ndarray) else rate
-                h1 = frac * F32(h)
-                p_i = psi[idx]
-                e1 = wrap_pi32(head_old - p_i)
-                p_i = p_i + e1 * (1.0 - heading_decay_factor(np.abs(e1), a_s, c_s, h1))
-                e2 = wrap_pi32(heading_c[idx] - p_i)
-                p_i = p_i + e2 * (1.0 - heading_decay_factor(np.abs(e2), a_s, c_s, F32(h) - h1))
-                dpsi[idx] = p_i - psi[idx]
-            psi = psi + dpsi
+            psi = psi + self._heading_change(heading_c, psi)
             # speed: exact end value, and its exact mean over the step for the distance flown
             dv = v - v_c
             v_mean_hh = (v_c + dv * kap_v) * F32(half_h)
@@ -434,44 +275,130 @@ class FleetPropagator:
                 climb = p21 * dh + p22 * climb
             sn1, cs1 = np.sin(psi), np.cos(psi)
             # position: exact mean airspeed along the mean of the start and end directions
-            # (trapezoid on the direction only), plus the wind, plus the gust's exact integral
-            if plan is not None:
-                knots, xi, sig, tau = plan
-                if k == knots[ki]:
-                    # exact OU transition to the next knot; in between the gust is linear, so
-                    # the wind-plus-gust displacement of step k_a + j is
-                    # h (wind + g_a) + db (j + 1/2), db the gust's change per step times h
-                    span = knots[ki + 1] - knots[ki]
-                    dec = np.exp(-span * h / tau)
-                    q = sig * np.sqrt(1.0 - dec * dec)
-                    gb_e = (dec * ge + q * xi[ki, 0]).astype(F32)
-                    gb_n = (dec * gn + q * xi[ki, 1]).astype(F32)
-                    db_e = (gb_e - ge) * F32(h / span)
-                    db_n = (gb_n - gn) * F32(h / span)
-                    gi_e = ge * F32(h) + h_we + db_e * F32(0.5)
-                    gi_n = gn * F32(h) + h_wn + db_n * F32(0.5)
-                    ge, gn = gb_e, gb_n
-                    ki += 1
-                de = v_mean_hh * (sn + sn1) + gi_e
-                dn = v_mean_hh * (cs + cs1) + gi_n
-                gi_e = gi_e + db_e
-                gi_n = gi_n + db_n
-            else:
-                de = v_mean_hh * (sn + sn1) + h_we
-                dn = v_mean_hh * (cs + cs1) + h_wn
+            # (trapezoid on the direction only), plus the wind and gust displacement
+            w_e, w_n = wind.step(k)
+            de = v_mean_hh * (sn + sn1) + w_e
+            dn = v_mean_hh * (cs + cs1) + w_n
             e = e + de
             n = n + dn
             sn, cs = sn1, cs1
-        if level:
-            up, climb = self._vertical_closed_form(z_cmd, dz0, climb0, n_steps,
-                                                   rec[2] if rec is not None else None,
-                                                   sample_every)
-        psi = wrap_pi32(psi)  # only sin/cos of psi matter; keep it from drifting by turns of 2 pi
-        st.east, st.north, st.up, st.climb, st.psi, st.v = e, n, up, climb, psi, v
-        st.gust_e, st.gust_n = ge, gn
-        if rec is not None:
-            g(e, n, v)  # leg switches up to the final position
-            rec[0][-1], rec[1][-1], rec[2][-1] = e, n, up
-            np.maximum(g.s_at(e, n), rec[3][-2], out=rec[3][-1])
-        st.leg = g.local_leg()
-        return rec
+        return e, n, up, climb, psi, v
+
+    def _heading_change(self, heading_c: np.ndarray, psi: np.ndarray) -> np.ndarray:
+        """(N,) float32 heading change (rad) over one step toward the commands heading_c (N,).
+
+        The linear lag for all, then the exact rate-limited solution for the (few) particles
+        whose error exceeds c / a_psi. Only those can need wrapping: an error below
+        c / a_psi < pi is already in [-pi, pi). Particles that switched legs inside the step
+        (`StackedGuidance.switched`) follow the old leg's command up to the crossing and the
+        new one after it, both phases exact.
+        """
+        a_psi, rate, h = self.a_psi, self.rate, self.h
+        err = heading_c - psi
+        dpsi = err * self.lin
+        sat = np.abs(err) > self.thr
+        if sat.any():
+            idx = np.nonzero(sat)[0]
+            a_s = a_psi[idx] if isinstance(a_psi, np.ndarray) else a_psi
+            c_s = rate[idx] if isinstance(rate, np.ndarray) else rate
+            e_s = wrap_pi32(err[idx])
+            dpsi[idx] = e_s * (1.0 - heading_decay_factor(np.abs(e_s), a_s, c_s, h))
+        if self.guid.switched is not None:
+            idx, frac, head_old = self.guid.switched
+            a_s = a_psi[idx] if isinstance(a_psi, np.ndarray) else a_psi
+            c_s = rate[idx] if isinstance(rate, np.ndarray) else rate
+            h1 = frac * F32(h)
+            p_i = psi[idx]
+            e1 = wrap_pi32(head_old - p_i)
+            p_i = p_i + e1 * (1.0 - heading_decay_factor(np.abs(e1), a_s, c_s, h1))
+            e2 = wrap_pi32(heading_c[idx] - p_i)
+            p_i = p_i + e2 * (1.0 - heading_decay_factor(np.abs(e2), a_s, c_s, F32(h) - h1))
+            dpsi[idx] = p_i - psi[idx]
+        return dpsi
+
+
+def _record_sample(rec: tuple[np.ndarray, ...], j: int, e: np.ndarray, n: np.ndarray,
+                   up: np.ndarray | None, s: np.ndarray) -> None:
+    """Write sample j of the (T, N) records from the (N,) positions (m) and along-path
+    distances s (m), s kept non-decreasing; up None leaves the height record to the caller."""
+    rec[0][j], rec[1][j] = e, n
+    rec[3][j] = s
+    if j:
+        np.maximum(rec[3][j], rec[3][j - 1], out=rec[3][j])
+    if up is not None:
+        rec[2][j] = up
+
+
+def _record_end(rec: tuple[np.ndarray, ...], e: np.ndarray, n: np.ndarray, up: np.ndarray,
+                s: np.ndarray) -> None:
+    """Write the last sample of the records from the final (N,) state (m)."""
+    rec[0][-1], rec[1][-1], rec[2][-1] = e, n, up
+    np.maximum(s, rec[3][-2], out=rec[3][-1])
+
+
+class _SteadyWind:
+    """Each particle's wind displacement per step when no gust is on: h (wind_e, wind_n).
+
+    Attributes:
+        gust_e, gust_n: (N,) float32 gust (m/s), unchanged (the state's).
+    """
+
+    def __init__(self, st: ParticleState, h: float):
+        self.gust_e, self.gust_n = st.gust_e, st.gust_n
+        self._step = (st.wind_e * F32(h), st.wind_n * F32(h))
+
+    def step(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) float32 east and north displacement (m) of wind over step k."""
+        return self._step
+
+
+class _GustWind:
+    """Each particle's wind-plus-gust displacement per step, with a Gauss-Markov gust.
+
+    The gust takes an exact OU transition from knot to knot (`FleetPropagator._gust_plan`); in
+    between it is linear, so the wind-plus-gust displacement of step k_a + j is
+    h (wind + g_a) + db (j + 1/2), db the gust's change per step times h.
+
+    Args:
+        st: the state at the start (wind and gust (N,) float32, m/s).
+        h: model step (s).
+        knots, xi, sig, tau: as `FleetPropagator._gust_plan` returns them.
+
+    Attributes:
+        gust_e, gust_n: (N,) float32 gust (m/s) at the latest knot reached: after the last
+            step, the gust at the end.
+    """
+
+    def __init__(self, st: ParticleState, h: float, knots: list[int], xi: np.ndarray,
+                 sig: np.ndarray, tau: np.ndarray):
+        self.gust_e, self.gust_n = st.gust_e, st.gust_n
+        self._h = h
+        self._h_wind = (st.wind_e * F32(h), st.wind_n * F32(h))
+        self._knots, self._xi, self._sig, self._tau = knots, xi, sig, tau
+        self._ki = 0
+        self._db = self._gi = None
+
+    def step(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) float32 east and north displacement (m) of wind and gust over step k (steps
+        are taken in order from 0)."""
+        if k == self._knots[self._ki]:
+            self._next_knot()
+        out = self._gi
+        self._gi = (self._gi[0] + self._db[0], self._gi[1] + self._db[1])
+        return out
+
+    def _next_knot(self) -> None:
+        """Draw the gust at the next knot (exact OU transition) and set the per-step increments."""
+        h, ki, ge, gn = self._h, self._ki, self.gust_e, self.gust_n
+        span = self._knots[ki + 1] - self._knots[ki]
+        dec = np.exp(-span * h / self._tau)
+        q = self._sig * np.sqrt(1.0 - dec * dec)
+        gb_e = (dec * ge + q * self._xi[ki, 0]).astype(F32)
+        gb_n = (dec * gn + q * self._xi[ki, 1]).astype(F32)
+        db_e = (gb_e - ge) * F32(h / span)
+        db_n = (gb_n - gn) * F32(h / span)
+        self._gi = (ge * F32(h) + self._h_wind[0] + db_e * F32(0.5),
+                    gn * F32(h) + self._h_wind[1] + db_n * F32(0.5))
+        self._db = (db_e, db_n)
+        self.gust_e, self.gust_n = gb_e, gb_n
+        self._ki = ki + 1
