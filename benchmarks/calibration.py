@@ -39,8 +39,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from testbed.predict import model as predict_model  # noqa: E402
 from testbed.predict.filter import predict_horizon_batch  # noqa: E402
+from testbed.predict.model import GustCalibration  # noqa: E402
 from testbed.scenario import Scenario, load_scenario  # noqa: E402
 from testbed.sim.fleet import Fleet  # noqa: E402
 from testbed.run.tracking import FleetTracker  # noqa: E402  (the loop's GPS + filters, make_filter)
@@ -77,7 +77,7 @@ class Samples:
 
 
 def fly(scenario: Scenario, seed: int, particles: int | None = None,
-        duration_s: float | None = None) -> Samples:
+        duration_s: float | None = None, gust: GustCalibration = GustCalibration()) -> Samples:
     """Fly one scenario open loop (nominal profiles) and score its predictions.
 
     Args:
@@ -85,6 +85,7 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
         seed: the run's seed; truth, GPS and particles derive from it as in the loop.
         particles: particles per UAV (default: the scenario's).
         duration_s: simulated time (default: the scenario's duration).
+        gust: the gust factors of the filters' process noise (default: the fitted ones).
 
     Returns:
         Samples with one row per scored (prediction, horizon); group = "<scenario>/<uid>/s<seed>".
@@ -93,7 +94,7 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
     duration = scenario.duration_s if duration_s is None else float(duration_s)
     pr = scenario.predictor
     fleet = Fleet(scenario, seed)
-    tracker = FleetTracker(scenario, fleet, seed, n_particles)  # the loop's GPS and filters
+    tracker = FleetTracker(scenario, fleet, seed, n_particles, gust)  # the loop's GPS and filters
     made = []  # (uid, t, age, t_rel (T,), mean (T, 3), spread_q (T,)) per scored prediction
     next_pred = 0.0
     while fleet.t_s < duration - 1e-9 and not fleet.finished:
@@ -107,7 +108,7 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
                 # law over 0-30 s, at half the cost
                 preds = predict_horizon_batch([tracker.filters[i] for i in tracked], max(HORIZONS_S),
                                               pr.sample_s, [fleet.profiles[i] for i in tracked],
-                                              n_keep=1)
+                                              n_keep=1, cache=tracker.propagators)
                 for uid, p in zip(tracked, preds):
                     age = t - tracker.first_fix_s[uid]
                     if age >= WARMUP_S - 1e-9:
@@ -160,14 +161,14 @@ def summarise(samples: Samples, prefix: str = "") -> dict[str, dict[str, float]]
 
 
 def run_level(names: list[str], level: str, seeds: list[int], particles: int | None,
-              duration_s: float | None) -> tuple[Samples, float]:
+              duration_s: float | None, gust: GustCalibration) -> tuple[Samples, float]:
     all_s = Samples()
     t0 = time.perf_counter()
     for name in names:
         sc = load_scenario(name)
         sc = dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence=level))
         for seed in seeds:
-            all_s.extend(fly(sc, seed, particles, duration_s))
+            all_s.extend(fly(sc, seed, particles, duration_s, gust))
     return all_s, time.perf_counter() - t0
 
 
@@ -181,19 +182,19 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--quick", action="store_true",
                     help="reduced run (< 1 min): seeds 0-3, 300 particles")
     ap.add_argument("--factors", nargs=2, type=float, metavar=("SIGMA", "TAU"), default=None,
-                    help="replace the fitted GUST_SIGMA_FACTOR and GUST_TAU_FACTOR of "
-                         "testbed.predict.model for this run (e.g. 1 1: the uncalibrated Milspec values)")
+                    help="gust factors instead of the fitted GustCalibration() of "
+                         "testbed.predict.model (e.g. 1 1: the uncalibrated Milspec values)")
     args = ap.parse_args(argv)
-    if args.factors is not None:
-        predict_model.GUST_SIGMA_FACTOR, predict_model.GUST_TAU_FACTOR = args.factors
+    gust = GustCalibration() if args.factors is None else GustCalibration(*args.factors)
     if args.quick:
         args.seeds = [0, 1, 2, 3]
         args.particles = args.particles or 300
     out: dict = {"scenarios": args.scenarios, "seeds": args.seeds, "particles": args.particles,
-                 "gust_sigma_factor": predict_model.GUST_SIGMA_FACTOR,
-                 "gust_tau_factor": predict_model.GUST_TAU_FACTOR, "levels": {}}
+                 "gust_sigma_factor": gust.sigma_factor, "gust_tau_factor": gust.tau_factor,
+                 "levels": {}}
     for level in args.turbulence:
-        samples, wall = run_level(args.scenarios, level, args.seeds, args.particles, args.duration)
+        samples, wall = run_level(args.scenarios, level, args.seeds, args.particles, args.duration,
+                                  gust)
         res = summarise(samples)
         print(f"\n{level} turbulence: {', '.join(args.scenarios)}; seeds {args.seeds}; "
               f"{len(set(samples.group))} UAV flights; {wall:.0f} s wall")

@@ -20,6 +20,7 @@ import numpy as np
 from testbed.guidance import guide, path_geometry, stack_paths
 from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.predict.model import ModelParams, ProcessNoise
+from testbed.predict.propagate import PropagatorCache
 from testbed.profile import SpeedProfile
 
 N_UAV = 10
@@ -128,12 +129,13 @@ def main() -> None:
     args = ap.parse_args()
 
     rows = []
+    cache = PropagatorCache()  # as a run's FleetTracker.propagators
     fast = fleet(args.dt)
-    predict_horizon_batch(fast)  # warm-up
-    t_fast = timed(lambda: predict_horizon_batch(fast), args.repeats)
+    predict_horizon_batch(fast, cache=cache)  # warm-up
+    t_fast = timed(lambda: predict_horizon_batch(fast, cache=cache), args.repeats)
     rows.append((f"batched float32, exact steps of {args.dt:g} s", t_fast))
     coarse = fleet(1.0)
-    t_coarse = timed(lambda: predict_horizon_batch(coarse), max(5, args.repeats // 3))
+    t_coarse = timed(lambda: predict_horizon_batch(coarse, cache=cache), max(5, args.repeats // 3))
     rows.append(("batched float32, exact steps of 1 s", t_coarse))
     one = fleet(args.dt)
     t_loop = timed(lambda: [f.predict_horizon() for f in one], max(3, args.repeats // 5))

@@ -120,3 +120,25 @@ def test_errors_grow_with_the_horizon_and_stay_along_track(flights):
     along = np.std(np.asarray(samples.along)[sel])
     cross = np.std(np.asarray(samples.cross)[sel])
     assert cross < 0.25 * along, (along, cross)
+
+
+def test_gust_factors_reach_the_filters_as_a_parameter():
+    """`--factors` travels as a GustCalibration through FleetTracker to each filter's noise;
+    nothing module-level changes."""
+    import dataclasses
+
+    from testbed.predict.model import GustCalibration, ProcessNoise
+    from testbed.run.tracking import FleetTracker
+    from testbed.sim.fleet import Fleet
+
+    sc = load_scenario("crossing_two")
+    sc = dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence="light"))
+    milspec = GustCalibration(1.0, 1.0)
+    for gust in (milspec, GustCalibration()):
+        tracker = FleetTracker(sc, Fleet(sc, 0), 0, 50, gust)
+        assert tracker.measure()
+        for uid, f in tracker.filters.items():
+            u = sc.uav(uid)
+            assert f.noise == ProcessNoise.for_turbulence("light", u.altitude_m, u.nominal_speed_mps,
+                                                          gust)
+    assert ProcessNoise.for_turbulence("light") != ProcessNoise.for_turbulence("light", gust=milspec)

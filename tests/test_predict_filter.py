@@ -260,3 +260,42 @@ def test_batch_with_different_airframes_matches_one_by_one():
         np.testing.assert_allclose(ps.s_particles, pb.s_particles, atol=1e-3)
     # the slower airframe turns later and wider
     assert not np.allclose(batch[0].mean, batch[1].mean, atol=1.0)
+
+
+def _prediction_arrays(preds):
+    return [getattr(p, k) for p in preds for k in ("mean", "particles", "spread_q", "s_particles")]
+
+
+def test_propagator_cache_is_keyed_by_value_and_changes_no_result():
+    from testbed.predict.propagate import PropagatorCache
+
+    cache = PropagatorCache(size=2)
+    ramp = SpeedProfile(np.array([0.0, 400.0]), np.array([25.0, 17.0]))
+    same_ramp = SpeedProfile(np.array([0.0, 400.0]), np.array([25.0, 17.0]))
+    cached = [make_filter(seed=i, path=TURN, m=300) for i in (0, 1)]
+    fresh = [make_filter(seed=i, path=TURN, m=300) for i in (0, 1)]
+    for profiles in ([ramp, ramp], [same_ramp, same_ramp], None):
+        with_cache = predict_horizon_batch(cached, 30.0, 1.0, profiles, cache=cache)
+        without = predict_horizon_batch(fresh, 30.0, 1.0, profiles)
+        for a, b in zip(_prediction_arrays(with_cache), _prediction_arrays(without)):
+            assert np.array_equal(a, b)
+    # equal profiles (new objects) shared one entry; the filters' own constant profile another
+    assert len(cache) == 2
+    prop = cache.get([f.particle_vehicle for f in cached], [300, 300], 0.5, [ramp, ramp])
+    assert cache.get([f.particle_vehicle for f in fresh], [300, 300], 0.5,
+                     [same_ramp, same_ramp]) is prop
+    assert cache.get([f.particle_vehicle for f in cached], [300, 300], 0.25, [ramp, ramp]) is not prop
+    assert len(cache) == 2  # least recently used entry dropped
+    slower = SpeedProfile(np.array([0.0, 400.0]), np.array([25.0, 16.0]))
+    assert cache.get([f.particle_vehicle for f in cached], [300, 300], 0.5, [ramp, slower]) is not prop
+
+
+def test_filter_state_is_declared_in_init():
+    f = make_filter(path=TURN, m=200)
+    names = set(vars(f))
+    f.predict(1.0)
+    f.predict(0.3)
+    f.set_profile(SpeedProfile.constant(25.0))
+    f.predict(1.0)
+    f.predict_horizon(10.0, 1.0)
+    assert set(vars(f)) == names

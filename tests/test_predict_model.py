@@ -13,6 +13,7 @@ from testbed.predict.filter import ParticleFilter
 from testbed.predict.model import (
     ModelParams,
     ParticleState,
+    GustCalibration,
     ParticleVehicle,
     ProcessNoise,
     altitude_transition,
@@ -285,3 +286,16 @@ def test_gust_has_the_gauss_markov_statistics():
     f.predict(t_end)
     assert np.std(f.state.gust_e) == pytest.approx(sigma, rel=0.06)
     assert np.std(pred.particles[-1, :, 1]) < 0.5 * math.sqrt(var_along)
+
+
+def test_gust_calibration_scales_the_milspec_gust():
+    fitted = ProcessNoise.for_turbulence("moderate", 120.0, 22.0)
+    milspec = ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration(1.0, 1.0))
+    assert fitted == ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration())
+    assert fitted.gust_sigma == pytest.approx(1.2 * milspec.gust_sigma, rel=1e-12)
+    assert fitted.gust_tau == pytest.approx(max(0.5 * milspec.gust_tau, 1.0), rel=1e-12)
+    doubled = ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration(2.4, 1.0))
+    assert doubled.gust_sigma == pytest.approx(2.0 * fitted.gust_sigma, rel=1e-12)
+    for bad in ((-1.0, 0.5), (1.2, 0.0), (float("nan"), 0.5)):
+        with pytest.raises(ValueError):
+            GustCalibration(*bad)

@@ -10,7 +10,6 @@ copy of the particles without measurements and summarises it as a `Prediction`.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,9 +24,23 @@ from testbed.predict.model import (
     ProcessNoise,
     draw_wind,
 )
-from testbed.predict.propagate import FleetPropagator
+from testbed.predict.propagate import FleetPropagator, PropagatorCache
 from testbed.predict.resample import RESAMPLERS, effective_size, systematic_resample
 from testbed.profile import SpeedProfile
+
+STEP_COUNT_TOL = 1e-9
+"""Slack on an interval over the model step before rounding up to a step count, so that a ratio
+a rounding error above an integer (1.0000000001) does not add a step."""
+HORIZON_MULTIPLE_RTOL = 1e-6
+"""Relative tolerance on the horizon being a whole number of sample intervals."""
+UNIFORM_LOG_WEIGHT_TOL = 1e-9
+"""Log-weights spanning less than this are uniform: the prediction copies the set unresampled."""
+PATH_END_TOL_M = 1e-6
+"""An along-path query further than this beyond the path's end has no arrival time (m)."""
+ARRIVED_TOL_M = 0.01
+"""A particle within this of its path's end (m) has arrived."""
+FILTER_PROPAGATORS = 4
+"""Propagators a filter keeps for reuse (its model steps and profiles, its own predictions)."""
 
 
 @dataclass(frozen=True)
@@ -84,8 +97,8 @@ class Prediction:
 
     @property
     def arrived_fraction(self) -> np.ndarray:
-        """(T,) fraction of the particles that have reached the path's end (within 1 cm)."""
-        return np.mean(self.s_particles >= self.path_m - 0.01, axis=1)
+        """(T,) fraction of the particles that have reached the path's end (within ARRIVED_TOL_M)."""
+        return np.mean(self.s_particles >= self.path_m - ARRIVED_TOL_M, axis=1)
 
     def arrival_times(self, s_query: float) -> np.ndarray:
         """(M,) each particle's time of reaching along-path distance s_query (s).
@@ -96,7 +109,7 @@ class Prediction:
         """
         s = self.s_particles
         m = s.shape[1]
-        if s_query > self.path_m + 1e-6:
+        if s_query > self.path_m + PATH_END_TOL_M:
             return np.full(m, np.nan)
         k = np.sum(s < s_query, axis=0)
         out = np.empty(m)
@@ -217,8 +230,7 @@ class ParticleFilter:
         self.log_w = np.full(self.m, -math.log(self.m))
         self.t = 0.0
         self.n_resamples = 0
-        self._prop_key = None
-        self._prop = None
+        self._propagators = PropagatorCache(FILTER_PROPAGATORS)
 
     # -- filter steps ------------------------------------------------------------------------
 
@@ -269,21 +281,14 @@ class ParticleFilter:
             raise RuntimeError("the filter has not been initialised (call initialize first)")
         return self.state
 
-    def _propagator(self, h: float, profile: SpeedProfile) -> FleetPropagator:
-        key = (h, id(profile))
-        if self._prop_key != key:
-            self._prop = FleetPropagator([self.particle_vehicle], [self.m], h, [profile])
-            self._prop_key = key
-            self._prop_profile = profile  # keep it alive so id() stays unique
-        return self._prop
-
     def predict(self, dt: float) -> None:
         """Propagate the particles by dt (s) with the model, in steps of at most dt_model."""
         st = self._require()
         if dt <= 0:
             raise ValueError(f"dt must be > 0, got {dt!r}")
-        n = max(1, math.ceil(dt / self.dt_model - 1e-9))
-        self._propagator(dt / n, self.profile).run(st, n, [self.rng])
+        n = max(1, math.ceil(dt / self.dt_model - STEP_COUNT_TOL))
+        prop = self._propagators.get([self.particle_vehicle], [self.m], dt / n, [self.profile])
+        prop.run(st, n, [self.rng])
         self.t += dt
 
     @property
@@ -345,47 +350,27 @@ class ParticleFilter:
     def predict_horizon(self, horizon_s: float = 30.0, sample_s: float = 1.0,
                         profile: SpeedProfile | None = None, n_keep: int = 100,
                         quantile: float = 0.95) -> Prediction:
-        """Propagate a copy of the particles to the horizon; see `predict_horizon_batch`."""
+        """Propagate a copy of the particles to the horizon; see `predict_horizon_batch` (the
+        filter's own propagator cache serves)."""
         return predict_horizon_batch([self], horizon_s, sample_s,
-                                     None if profile is None else [profile], n_keep, quantile)[0]
-
-
-_PROPAGATORS: OrderedDict = OrderedDict()
-_PROPAGATOR_CACHE_SIZE = 8
-
-
-def _fleet_propagator(models: list[ParticleVehicle], counts: list[int], h: float,
-                      profiles: list[SpeedProfile]) -> FleetPropagator:
-    """A FleetPropagator, reused while the same vehicles are predicted with the same profiles.
-
-    Models and profiles are frozen, so identity is a safe key; the entry keeps them alive so
-    that their ids cannot be reused by other objects.
-    """
-    key = (tuple(map(id, models)), tuple(counts), h, tuple(map(id, profiles)))
-    hit = _PROPAGATORS.get(key)
-    if hit is not None:
-        _PROPAGATORS.move_to_end(key)
-        return hit[0]
-    prop = FleetPropagator(models, counts, h, profiles)
-    _PROPAGATORS[key] = (prop, list(models), list(profiles))
-    if len(_PROPAGATORS) > _PROPAGATOR_CACHE_SIZE:
-        _PROPAGATORS.popitem(last=False)
-    return prop
+                                     None if profile is None else [profile], n_keep, quantile,
+                                     cache=self._propagators)[0]
 
 
 def _horizon_steps(horizon_s: float, sample_s: float, dt_model: float) -> tuple[int, int, float]:
     if not (horizon_s > 0 and sample_s > 0):
         raise ValueError("horizon_s and sample_s must be > 0")
     n_samples = int(round(horizon_s / sample_s))
-    if n_samples < 1 or abs(n_samples * sample_s - horizon_s) > 1e-6 * horizon_s:
+    if n_samples < 1 or abs(n_samples * sample_s - horizon_s) > HORIZON_MULTIPLE_RTOL * horizon_s:
         raise ValueError(f"horizon_s ({horizon_s}) must be a multiple of sample_s ({sample_s})")
-    per = max(1, math.ceil(sample_s / dt_model - 1e-9))
+    per = max(1, math.ceil(sample_s / dt_model - STEP_COUNT_TOL))
     return n_samples, per, sample_s / per
 
 
 def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0,
                           sample_s: float = 1.0, profiles: list[SpeedProfile] | None = None,
-                          n_keep: int = 100, quantile: float = 0.95) -> list[Prediction]:
+                          n_keep: int = 100, quantile: float = 0.95,
+                          cache: PropagatorCache | None = None) -> list[Prediction]:
     """Predict several vehicles at once (one stacked array), without measurements.
 
     The filters' own particles are not changed: a copy is propagated (resampled first with the
@@ -398,6 +383,13 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
         profiles: one speed profile per filter to predict with (default: each filter's own).
         n_keep: about how many particles to keep in Prediction.particles.
         quantile: order of the spread_q quantile.
+        cache: propagators to reuse (the caller's, e.g. the run's `FleetTracker.propagators`:
+            repeated predictions of the same vehicles and profiles then skip building the
+            propagator and its buffers); None builds a new one. The result is the same.
+
+    Horizon and sample interval are plain numbers rather than a `PredictorConfig`: the function
+    needs only these two of its fields, and callers predict other horizons than the scenario's
+    (the calibration scores 30 s on scenarios planned over 60 s).
 
     Returns:
         One Prediction per filter, in order; T = horizon_s / sample_s + 1 samples.
@@ -413,15 +405,19 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
     for f in filters:
         st = f._require()
         w = f.weights
-        if np.ptp(f.log_w) > 1e-9:
+        if np.ptp(f.log_w) > UNIFORM_LOG_WEIGHT_TOL:
             copies.append(st.take(systematic_resample(w, f.rng)))
         else:
             copies.append(st.copy())
     counts = [f.m for f in filters]
     stacked = ParticleState.concat(copies)
-    prop = _fleet_propagator([f.particle_vehicle for f in filters], counts, h, list(profiles))
-    # the position records are reused by the next prediction: everything kept from them below
-    # is a copy (means, spreads, the particle subsample); s_particles views the fresh s record
+    vehicles = [f.particle_vehicle for f in filters]
+    if cache is None:
+        prop = FleetPropagator(vehicles, counts, h, list(profiles))
+    else:
+        prop = cache.get(vehicles, counts, h, list(profiles))
+    # the position records are reused by the propagator's next run: everything kept from them
+    # below is a copy (means, spreads, the particle subsample); s_particles views the fresh s record
     east, north, up, s = prop.run(stacked, n_samples * per, [f.rng for f in filters],
                                   sample_every=per, reuse_positions=True)
     t_rel = sample_s * np.arange(n_samples + 1)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import functools
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +47,11 @@ F32 = np.float32
 
 MODEL_FILE = "model.toml"
 """Name of the file `testbed identify` writes into an aircraft folder."""
+
+CALM_WIND_MPS = 1e-6
+"""A mean wind below this modulus (m/s) has no direction: particle wind directions are uniform."""
+_ERROR_FLOOR_RAD = 1e-30
+"""Floor on |heading error| (rad) divided by in `heading_decay_factor` (a zero error gives 0)."""
 
 
 @dataclass(frozen=True)
@@ -114,13 +119,36 @@ _W20_MPS = {level: kt * MPS_PER_KT_CALIBRATED for level, kt in W20_KT.items()}
 
 
 @dataclass(frozen=True)
+class GustCalibration:
+    """The two factors that turn the Milspec gust into the particles' (`ProcessNoise.for_turbulence`).
+
+    Attributes:
+        sigma_factor: particle gust std over the Milspec sigma_u.
+        tau_factor: particle gust correlation time over L_u / airspeed.
+
+    The defaults are the values fitted with benchmarks/calibration.py (see `for_turbulence`);
+    `GustCalibration(1.0, 1.0)` is the uncalibrated Milspec gust.
+    """
+
+    sigma_factor: float = 1.2
+    tau_factor: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.sigma_factor) and self.sigma_factor >= 0):
+            raise ValueError(f"GustCalibration.sigma_factor must be finite and >= 0, "
+                             f"got {self.sigma_factor!r}")
+        if not (math.isfinite(self.tau_factor) and self.tau_factor > 0):
+            raise ValueError(f"GustCalibration.tau_factor must be finite and > 0, got {self.tau_factor!r}")
+
+
+@dataclass(frozen=True)
 class ProcessNoise:
     """Wind uncertainty and gusts of the particles.
 
     Attributes:
         wind_speed_sigma: std of each particle's wind modulus about the mean wind's (m/s).
         wind_dir_sigma: std of each particle's wind direction about the mean wind's (rad).
-            With a calm mean wind (modulus < 1e-6 m/s) the direction is drawn uniformly.
+            With a calm mean wind (modulus < CALM_WIND_MPS) the direction is drawn uniformly.
         gust_sigma: stationary std of the horizontal gust, per axis (m/s); 0 switches it off.
         gust_tau: correlation time of the Gauss-Markov gust (s).
         gust_step_s: the gust is drawn exactly (OU transition) every gust_step_s and linearly
@@ -169,7 +197,7 @@ class ProcessNoise:
 
     @classmethod
     def for_turbulence(cls, level: str, altitude_m: float = 100.0, airspeed_mps: float = 20.0,
-                       **overrides) -> "ProcessNoise":
+                       gust: GustCalibration = GustCalibration()) -> "ProcessNoise":
         """Gust intensity and time scale for a turbulence level, calibrated against the truth.
 
         Physics: the truth flies JSBSim's MIL-F-8785C Dryden turbulence, whose low-altitude
@@ -177,7 +205,7 @@ class ProcessNoise:
         L_u = h / (0.177 + 0.000823 h)^1.2 (h in feet, capped at 1000 ft; W20 = 15/30/45 kt for
         light/moderate/severe), so the gust seen by the aircraft has std sigma_u and a
         correlation time L_u / airspeed. The particles' gust is
-        gust_sigma = GUST_SIGMA_FACTOR sigma_u and gust_tau = GUST_TAU_FACTOR L_u / airspeed
+        gust_sigma = gust.sigma_factor sigma_u and gust_tau = gust.tau_factor L_u / airspeed
         (at least 1 s), both proportional to the Milspec values, so the spread scales with
         W20, altitude and speed the way the turbulence does.
 
@@ -190,7 +218,8 @@ class ProcessNoise:
         and which decorrelates faster than L_u / airspeed (autocorrelation about 0.2 after
         5 s): the autopilot's speed and path loops act on the gust. Hence sigma a little above
         and tau half the Milspec values. The same factors hold in light turbulence (the truth's
-        ground-speed deviation scales with W20). Keyword overrides replace any field.
+        ground-speed deviation scales with W20). The other fields keep their defaults
+        (`dataclasses.replace` changes them).
         """
         if level not in _W20_MPS:
             raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")
@@ -198,16 +227,8 @@ class ProcessNoise:
         k = 0.177 + 0.000823 * min(h_ft, 1000.0)
         sigma_u = 0.1 * _W20_MPS[level] / k ** 0.4
         length_m = min(h_ft, 1000.0) / k ** 1.2 * M_PER_FT
-        tau = GUST_TAU_FACTOR * length_m / max(airspeed_mps, 1.0)
-        kw = dict(gust_sigma=GUST_SIGMA_FACTOR * sigma_u, gust_tau=max(tau, 1.0))
-        kw.update(overrides)
-        return cls(**kw)
-
-
-GUST_SIGMA_FACTOR = 1.2
-"""Particle gust std over the Milspec sigma_u (fitted, see `ProcessNoise.for_turbulence`)."""
-GUST_TAU_FACTOR = 0.5
-"""Particle gust correlation time over L_u / airspeed (fitted, see `ProcessNoise.for_turbulence`)."""
+        tau = gust.tau_factor * length_m / max(airspeed_mps, 1.0)
+        return cls(gust_sigma=gust.sigma_factor * sigma_u, gust_tau=max(tau, 1.0))
 
 
 @dataclass(frozen=True)
@@ -220,6 +241,9 @@ class ParticleVehicle:
         noise: its wind/gust noise.
         v_min, v_max: airspeed limits (m/s).
         wind_estimate: (2,) wind (east, north) that its autopilot uses for the crab angle (m/s).
+        key: all of the above by value as one hashable tuple (the geometry's arrays as dtype,
+            shape and bytes), computed once at construction; `PropagatorCache` compares
+            vehicles by it. (A PathGeometry's arrays are never written after construction.)
     """
 
     geom: PathGeometry
@@ -228,6 +252,14 @@ class ParticleVehicle:
     v_min: float
     v_max: float
     wind_estimate: tuple[float, float] = (0.0, 0.0)
+    key: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        g = self.geom
+        arrays = tuple((a.dtype.str, a.shape, a.tobytes())
+                       for a in (getattr(g, f.name) for f in fields(g)))
+        object.__setattr__(self, "key", (arrays, self.params, self.noise, float(self.v_min),
+                                         float(self.v_max), tuple(map(float, self.wind_estimate))))
 
 
 # --- exact one-step solutions of the lags ----------------------------------------------------
@@ -264,7 +296,7 @@ def heading_decay_factor(ab: np.ndarray, a_psi, rate_max, h) -> np.ndarray:
     t1 = np.minimum(np.maximum((ab - thr) * (1.0 / rate_max), 0.0), h)
     # |e| left after the saturated phase: |e| itself if never saturated, else max(c/a, |e| - c h)
     left = np.minimum(ab, np.maximum(ab - rate_max * h, thr))
-    return left / np.maximum(ab, 1e-30) * np.exp(-a_psi * (h - t1))
+    return left / np.maximum(ab, _ERROR_FLOOR_RAD) * np.exp(-a_psi * (h - t1))
 
 
 def altitude_transition(a_h: float, a_hdot: float, h: float) -> np.ndarray:
@@ -371,7 +403,7 @@ def draw_wind(mean_en: np.ndarray, noise: ProcessNoise, n: int,
     if noise.wind_speed_sigma == 0 and noise.wind_dir_sigma == 0:
         return np.full(n, mean_en[0], F32), np.full(n, mean_en[1], F32)
     rho = rho0 + noise.wind_speed_sigma * rng.standard_normal(n)
-    if rho0 < 1e-6:
+    if rho0 < CALM_WIND_MPS:
         phi = rng.uniform(-np.pi, np.pi, n)
     else:
         phi = math.atan2(mean_en[0], mean_en[1]) + noise.wind_dir_sigma * rng.standard_normal(n)

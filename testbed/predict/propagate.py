@@ -402,3 +402,49 @@ class _GustWind:
         self._db = (db_e, db_n)
         self.gust_e, self.gust_n = gb_e, gb_n
         self._ki = ki + 1
+
+
+class PropagatorCache:
+    """FleetPropagators kept for reuse, keyed by the values they were built from.
+
+    Building a FleetPropagator (stacked guidance tables, speed-profile tables) costs time, and
+    its position buffers (`run(reuse_positions=True)`) save page faults only when reused. What
+    it computes depends only on its vehicles, particle counts, step and profiles, so one built
+    from equal values (`ParticleVehicle.key`, the profiles' arrays; never identity) serves
+    again; beyond `size` entries the least recently used one is dropped. The owner (a filter,
+    the tracker of a run, a benchmark) passes it explicitly: there is no module-level cache.
+    """
+
+    def __init__(self, size: int = 8):
+        if size < 1:
+            raise ValueError(f"cache size must be >= 1, got {size!r}")
+        self.size = int(size)
+        self._entries: list[tuple[tuple, FleetPropagator]] = []
+        """(key, propagator), least recently used first."""
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def get(self, vehicles: list[ParticleVehicle], counts, h: float,
+            profiles: list[SpeedProfile]) -> FleetPropagator:
+        """A FleetPropagator(vehicles, counts, h, profiles): the cached one built from equal
+        values, else a new one (then cached)."""
+        key = (tuple(v.key for v in vehicles), tuple(int(c) for c in counts), float(h),
+               tuple(map(_profile_key, profiles)))
+        # a linear scan of a few entries compares the keys without hashing them: comparing a
+        # vehicle's key with itself stops at identity, hashing it would walk its arrays' bytes
+        for i in range(len(self._entries) - 1, -1, -1):
+            if self._entries[i][0] == key:
+                entry = self._entries.pop(i)
+                self._entries.append(entry)
+                return entry[1]
+        prop = FleetPropagator(list(vehicles), counts, h, list(profiles))
+        self._entries.append((key, prop))
+        if len(self._entries) > self.size:
+            del self._entries[0]
+        return prop
+
+
+def _profile_key(p: SpeedProfile) -> tuple:
+    """A SpeedProfile's value as a hashable key (its arrays are 1-D float64 by construction)."""
+    return p.s_m.tobytes(), p.v_mps.tobytes()

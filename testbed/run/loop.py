@@ -177,7 +177,8 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
                     tracker.catch_up(tracked)
                     c0 = time.perf_counter()
                     preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
-                                                  [fleet.profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED)
+                                                  [fleet.profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED,
+                                                  cache=tracker.propagators)
                     log.predictor_ms.append((time.perf_counter() - c0) * 1e3)
                     log.phase_s["prediction"] += time.perf_counter() - c0
                     by_id = dict(zip(tracked, preds))

@@ -9,25 +9,33 @@ from __future__ import annotations
 import numpy as np
 
 from testbed.predict.filter import ParticleFilter, SensorModel
-from testbed.predict.model import ProcessNoise, load_params
+from testbed.predict.model import GustCalibration, ProcessNoise, load_params
+from testbed.predict.propagate import PropagatorCache
 from testbed.resources import aircraft_dir
 from testbed.scenario import Scenario
 from testbed.seeding import seed_streams
 from testbed.sim.fleet import Fleet
 from testbed.sim.sensors import Gps
 
+SENSOR_SIGMA_FLOOR = 1e-3
+"""Floor on the GPS sigmas (m, m/s) the filters weight with: a scenario may declare a noiseless
+GPS (sigma 0), and the likelihood needs sigmas > 0."""
+CATCH_UP_TOL_S = 1e-9
+"""A filter less than this behind the fleet's time (s) is not propagated."""
+
 
 def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Generator,
-                particles: int) -> ParticleFilter:
+                particles: int, gust: GustCalibration = GustCalibration()) -> ParticleFilter:
     """The particle filter of UAV `uid`: its airframe's identified model (aircraft/<name>/model.toml,
-    else the draft's values), process noise for the scenario's turbulence, the scenario's GPS."""
+    else the draft's values), process noise for the scenario's turbulence (its gust scaled by
+    `gust`, by default the fitted factors), the scenario's GPS."""
     u = scenario.uav(uid)
     folder = aircraft_dir() / u.aircraft
     params = load_params(folder) if folder.is_dir() else None
     noise = ProcessNoise.for_turbulence(scenario.environment.turbulence, altitude_m=u.altitude_m,
-                                        airspeed_mps=u.nominal_speed_mps)
-    sensor = SensorModel(max(scenario.sensors.gps_position_sigma_m, 1e-3),
-                         max(scenario.sensors.gps_velocity_sigma_mps, 1e-3))
+                                        airspeed_mps=u.nominal_speed_mps, gust=gust)
+    sensor = SensorModel(max(scenario.sensors.gps_position_sigma_m, SENSOR_SIGMA_FLOOR),
+                         max(scenario.sensors.gps_velocity_sigma_mps, SENSOR_SIGMA_FLOOR))
     return ParticleFilter(fleet.geoms[uid], rng, n_particles=particles, params=params, noise=noise,
                           sensor=sensor, v_min=u.min_speed_mps, v_max=u.max_speed_mps,
                           wind_mean=scenario.environment.wind_mps[:2], profile=fleet.profiles[uid],
@@ -43,19 +51,28 @@ class FleetTracker:
         seed: the run's seed; the GPS and the filters draw from its "sensors" and "predictor"
             streams (`testbed.seeding.seed_streams`), one Generator per UAV for the filters.
         particles: particles per UAV.
+        gust: the gust factors of the filters' process noise (default: the fitted ones).
+
+    Attributes:
+        filters: the filter of each UAV that has had its first fix.
+        first_fix_s: the time of each UAV's first fix (s).
+        propagators: the run's propagator cache, for `predict_horizon_batch(..., cache=)`.
     """
 
-    def __init__(self, scenario: Scenario, fleet: Fleet, seed: int, particles: int):
+    def __init__(self, scenario: Scenario, fleet: Fleet, seed: int, particles: int,
+                 gust: GustCalibration = GustCalibration()):
         streams = seed_streams(seed)
         self.scenario = scenario
         self.fleet = fleet
         self.particles = int(particles)
+        self.gust = gust
         self.gps = Gps(scenario.sensors.gps_position_sigma_m, scenario.sensors.gps_velocity_sigma_mps,
                        scenario.sensors.rate_hz, np.random.default_rng(streams["sensors"]))
         self._rngs = {uid: np.random.default_rng(ss)
                       for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
         self.filters: dict[str, ParticleFilter] = {}
         self.first_fix_s: dict[str, float] = {}
+        self.propagators = PropagatorCache()
 
     def measure(self) -> bool:
         """At the fleet's current time: take a GPS fix if one is due and feed it to the filters
@@ -69,11 +86,12 @@ class FleetTracker:
         for k, uid in enumerate(active):
             f = self.filters.get(uid)
             if f is None:
-                f = self.filters[uid] = make_filter(self.scenario, fleet, uid, self._rngs[uid], self.particles)
+                f = self.filters[uid] = make_filter(self.scenario, fleet, uid, self._rngs[uid],
+                                                    self.particles, self.gust)
                 f.initialize(fix.pos_m[k], fix.vel_mps[k], t=t, leg=fleet.leg_of(uid))
                 self.first_fix_s[uid] = t
             else:
-                if t > f.t + 1e-9:
+                if t > f.t + CATCH_UP_TOL_S:
                     f.predict(t - f.t)
                 f.update(fix.pos_m[k], fix.vel_mps[k])
         return True
@@ -87,5 +105,5 @@ class FleetTracker:
         t = self.fleet.t_s
         for uid in uids:
             f = self.filters[uid]
-            if t > f.t + 1e-9:
+            if t > f.t + CATCH_UP_TOL_S:
                 f.predict(t - f.t)
