@@ -48,6 +48,12 @@ from testbed.run.tracking import FleetTracker  # noqa: E402  (the loop's GPS + f
 HORIZONS_S = (10.0, 20.0, 30.0)
 WARMUP_S = 5.0
 """Seconds of a UAV's flight before its predictions are scored."""
+TIME_TOL_S = 1e-9
+"""Slack on comparisons of the simulation clock (s)."""
+SAMPLE_TOL_S = 1e-6
+"""A prediction sample or a truth record within this of t + H (s) is the one at t + H."""
+MIN_STEP_M = 1e-9
+"""Floor on the predicted mean's displacement over a sample (m) that gives its direction."""
 
 
 @dataclasses.dataclass
@@ -97,10 +103,10 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
     tracker = FleetTracker(scenario, fleet, seed, n_particles, gust)  # the loop's GPS and filters
     made = []  # (uid, t, age, t_rel (T,), mean (T, 3), spread_q (T,)) per scored prediction
     next_pred = 0.0
-    while fleet.t_s < duration - 1e-9 and not fleet.finished:
+    while fleet.t_s < duration - TIME_TOL_S and not fleet.finished:
         t = fleet.t_s
         tracker.measure()
-        if t >= next_pred - 1e-9:
+        if t >= next_pred - TIME_TOL_S:
             tracked = tracker.tracked()
             if tracked:
                 tracker.catch_up(tracked)
@@ -111,7 +117,7 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
                                               n_keep=1, cache=tracker.propagators)
                 for uid, p in zip(tracked, preds):
                     age = t - tracker.first_fix_s[uid]
-                    if age >= WARMUP_S - 1e-9:
+                    if age >= WARMUP_S - TIME_TOL_S:
                         made.append((uid, t, age, p.t - t, p.mean, p.spread_q))
             next_pred += pr.period_s
         fleet.step()
@@ -122,15 +128,15 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None,
         tr = tracks[uid]
         for hz in HORIZONS_S:
             j = int(np.argmin(np.abs(t_rel - hz)))
-            if abs(t_rel[j] - hz) > 1e-6:
+            if abs(t_rel[j] - hz) > SAMPLE_TOL_S:
                 continue
-            k = int(np.searchsorted(tr["t"], t0 + hz - 1e-6))
-            if k >= tr["t"].shape[0] or abs(tr["t"][k] - (t0 + hz)) > 1e-6:
+            k = int(np.searchsorted(tr["t"], t0 + hz - SAMPLE_TOL_S))
+            if k >= tr["t"].shape[0] or abs(tr["t"][k] - (t0 + hz)) > SAMPLE_TOL_S:
                 continue  # arrived (or the run ended) before t0 + H
             out.horizon.append(hz)
             d = tr["pos"][k] - mean[j]
             vel = mean[j] - mean[j - 1]
-            u = vel[:2] / max(float(np.hypot(vel[0], vel[1])), 1e-9)
+            u = vel[:2] / max(float(np.hypot(vel[0], vel[1])), MIN_STEP_M)
             out.error.append(float(np.linalg.norm(d)))
             out.along.append(float(d[0] * u[0] + d[1] * u[1]))
             out.cross.append(float(d[0] * u[1] - d[1] * u[0]))

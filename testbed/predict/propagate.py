@@ -39,7 +39,7 @@ class FleetPropagator:
     """Propagates the stacked particles of several vehicles with the simplified model.
 
     Args:
-        vehicles: (V) vehicle models.
+        vehicles: (V) the vehicles (`ParticleVehicle`).
         counts: (V,) particles per vehicle.
         h: model step (s).
         profiles: (V) speed profiles (the commanded airspeed over along-path distance).
