@@ -219,8 +219,8 @@ class ParticleFilter:
         self.v_min, self.v_max = float(v_min), float(v_max)
         self.wind_mean = np.asarray(wind_mean, dtype=float).reshape(2)
         we = self.wind_mean if wind_estimate is None else np.asarray(wind_estimate, float)
-        self.particle_vehicle = ParticleVehicle(geom, self.params, self.noise, self.v_min, self.v_max,
-                                  (float(we[0]), float(we[1])))
+        self.particle_vehicle = ParticleVehicle(geom, self.params, self.noise, self.v_min,
+                                                self.v_max, (float(we[0]), float(we[1])))
         self.profile = profile or SpeedProfile.constant(self.v_max)
         self.dt_model = float(dt_model)
         self.resample_threshold = float(resample_threshold)

@@ -241,9 +241,9 @@ class ParticleVehicle:
         noise: its wind/gust noise.
         v_min, v_max: airspeed limits (m/s).
         wind_estimate: (2,) wind (east, north) that its autopilot uses for the crab angle (m/s).
-        key: all of the above by value as one hashable tuple (the geometry's arrays as dtype,
-            shape and bytes), computed once at construction; `PropagatorCache` compares
-            vehicles by it. (A PathGeometry's arrays are never written after construction.)
+        key: all of the above by value as one tuple (the geometry's arrays as dtype, shape and
+            bytes), computed once at construction; `PropagatorCache` compares vehicles by it
+            with ==. (A PathGeometry's arrays are never written after construction.)
     """
 
     geom: PathGeometry
