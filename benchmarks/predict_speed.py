@@ -20,6 +20,7 @@ import numpy as np
 from testbed.guidance import guide, path_geometry, stack_paths
 from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.predict.model import ModelParams, ProcessNoise
+from testbed.predict.propagate import PropagatorCache
 from testbed.profile import SpeedProfile
 
 N_UAV = 10
@@ -75,7 +76,7 @@ def naive_predict(filters: list[ParticleFilter], rng: np.random.Generator, dt: f
     leg = np.concatenate([s.leg + f0 for s, f0 in zip(st, first)])
     profiles = [f.profile for f in filters]
     bounds = np.cumsum([0] + counts)
-    wind_est = np.repeat(np.array([f.model.wind_estimate for f in filters]), counts, axis=0)
+    wind_est = np.repeat(np.array([f.particle_vehicle.wind_estimate for f in filters]), counts, axis=0)
     v_min = np.repeat([f.v_min for f in filters], counts)
     v_max = np.repeat([f.v_max for f in filters], counts)
     noise = filters[0].noise
@@ -128,12 +129,13 @@ def main() -> None:
     args = ap.parse_args()
 
     rows = []
+    cache = PropagatorCache()  # as a run's FleetTracker.propagators
     fast = fleet(args.dt)
-    predict_horizon_batch(fast)  # warm-up
-    t_fast = timed(lambda: predict_horizon_batch(fast), args.repeats)
+    predict_horizon_batch(fast, cache=cache)  # warm-up
+    t_fast = timed(lambda: predict_horizon_batch(fast, cache=cache), args.repeats)
     rows.append((f"batched float32, exact steps of {args.dt:g} s", t_fast))
     coarse = fleet(1.0)
-    t_coarse = timed(lambda: predict_horizon_batch(coarse), max(5, args.repeats // 3))
+    t_coarse = timed(lambda: predict_horizon_batch(coarse, cache=cache), max(5, args.repeats // 3))
     rows.append(("batched float32, exact steps of 1 s", t_coarse))
     one = fleet(args.dt)
     t_loop = timed(lambda: [f.predict_horizon() for f in one], max(3, args.repeats // 5))

@@ -13,12 +13,14 @@ from testbed.predict.filter import ParticleFilter
 from testbed.predict.model import (
     ModelParams,
     ParticleState,
+    GustCalibration,
+    ParticleVehicle,
     ProcessNoise,
     altitude_transition,
     heading_error_step,
     load_params,
 )
-from testbed.predict.propagate import StackedGuidance, VehicleModel
+from testbed.predict.stacked_guidance import StackedGuidance
 from testbed.profile import SpeedProfile
 
 P = ModelParams()
@@ -131,7 +133,7 @@ def test_stacked_guidance_gives_the_commands_of_guide(winds):
     rng = np.random.default_rng(3)
     paths = [path_geometry(np.array([[0, 0, 100], [0, 300, 120], [400, 300, 80], [400, -200, 80.]])),
              path_geometry(np.array([[-500, 0, 50], [500, 10, 50.]]))]
-    vm = [VehicleModel(g, P, ProcessNoise(), 15, 40, w) for g, w in zip(paths, winds)]
+    vm = [ParticleVehicle(g, P, ProcessNoise(), 15, 40, w) for g, w in zip(paths, winds)]
     m = 400
     sg = StackedGuidance(vm, [m, m])
     assert sg.crab_clip == (winds[0][0] > 10)  # the strong wind takes the clipping branch
@@ -284,3 +286,16 @@ def test_gust_has_the_gauss_markov_statistics():
     f.predict(t_end)
     assert np.std(f.state.gust_e) == pytest.approx(sigma, rel=0.06)
     assert np.std(pred.particles[-1, :, 1]) < 0.5 * math.sqrt(var_along)
+
+
+def test_gust_calibration_scales_the_milspec_gust():
+    fitted = ProcessNoise.for_turbulence("moderate", 120.0, 22.0)
+    milspec = ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration(1.0, 1.0))
+    assert fitted == ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration())
+    assert fitted.gust_sigma == pytest.approx(1.2 * milspec.gust_sigma, rel=1e-12)
+    assert fitted.gust_tau == pytest.approx(max(0.5 * milspec.gust_tau, 1.0), rel=1e-12)
+    doubled = ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration(2.4, 1.0))
+    assert doubled.gust_sigma == pytest.approx(2.0 * fitted.gust_sigma, rel=1e-12)
+    for bad in ((-1.0, 0.5), (1.2, 0.0), (float("nan"), 0.5)):
+        with pytest.raises(ValueError):
+            GustCalibration(*bad)
