@@ -49,6 +49,7 @@ def fly(scenario: Scenario, seed: int, out_dir: str | Path = "runs", rrd: bool =
         rec.close()
         rrd_path = str(out / f"{stem}.rrd")
     metrics = build_metrics(scenario=scenario, seed=seed, resolver="none", avoidance=False, tracks=tracks,
-                            arrival_s=fleet.arrival_s, sim_time_s=fleet.t_s, wall_time_s=wall, rrd=rrd_path)
+                            arrival_s=fleet.arrival_s, sim_time_s=fleet.t_s, wall_time_s=wall,
+                            rrd=rrd_path).to_dict()
     write_json_atomic(out / f"{stem}.json", metrics)
     return metrics

@@ -24,12 +24,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from testbed.config import ResolverName, choices
 from testbed.errors import InputError
 from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
+from testbed.run.results import LoopStats, PlanEvent, RunSettings
 from testbed.plan.detect import detect
 from testbed.plan.planner import plan
 from testbed.plan.qp import QPSolver
-from testbed.plan.resolvers import get_resolver
 from testbed.plan.types import Detection, PlanResult, VehicleState
 from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.profile import SpeedProfile
@@ -46,6 +47,8 @@ predicted to start within this many seconds after the next planning period: no l
 remove it any more. Earlier infeasible answers (a conflict seen at the edge of the horizon, with
 the spreads of 30 s ahead) are counted in metrics["infeasible_periods"] and flown with the
 planner's fallback; the loop keeps planning as the encounter comes closer and the spreads shrink."""
+
+RESOLVERS = choices(ResolverName)
 
 PARTICLES_LOGGED = 100
 """About how many particles per UAV the recording keeps per period (the stride is logged)."""
@@ -118,6 +121,22 @@ def run(scenario: Scenario, seed: int, **kwargs) -> dict[str, Any]:
     return simulate(scenario, seed, **kwargs).metrics
 
 
+@dataclass
+class _Run:
+    """The state of one closed-loop run between planning periods."""
+
+    scenario: Scenario
+    fleet: Fleet
+    tracker: FleetTracker
+    recorder: Any  # a testbed.run.record.Recorder, or None without a recording
+    qp_solver: QPSolver  # one per run: its cache warm-starts the replans of this run only
+    resolver: ResolverName
+    avoidance: bool
+    log: LoopLog
+    next_plan_s: float = 0.0
+    colliding_before: set[tuple[str, str]] = field(default_factory=set)
+
+
 def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance: bool = True,
              particles: int | None = None, out_dir: str | Path = "runs", rrd: bool = True,
              stem: str | None = None, progress: Callable[[float], None] | None = None,
@@ -139,116 +158,182 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
 
     Returns:
         A RunOutcome; its metrics dict follows interfaces.md, plus "particles",
-        "infeasible_periods", "first_collision_predicted_s", "plan_events" and "phase_wall_s".
+        "infeasible_periods", "first_collision_predicted_s", "plan_events", "phase_wall_s" and
+        "settings". A run that raises anything but InputError or KeyboardInterrupt is returned
+        (and written) with status "failed" and the error; what it computed so far is kept.
+
+    Raises:
+        InputError: an unknown resolver, a particle count < 1, or bad input found while flying.
     """
-    resolver = resolver or scenario.planner.resolver
-    get_resolver(resolver)  # an unknown name is an InputError before anything runs
-    n_particles = scenario.predictor.particles if particles is None else int(particles)
-    if n_particles < 1:
-        raise InputError(f"expected a particle count > 0, got {n_particles}", key="--particles")
+    resolver, n_particles = _checked(scenario, resolver, particles)
     out = Path(out_dir)
     stem = stem or f"{scenario.name}-s{seed}"
+    rrd_path = out / f"{stem}.rrd" if rrd else None
     wall0 = time.perf_counter()
-
-    fleet = Fleet(scenario, seed)
-    tracker = FleetTracker(scenario, fleet, seed, n_particles)
-    filters = tracker.filters
     log = LoopLog()
-    recorder = None
-    if rrd:
-        from testbed.run.record import Recorder
-
-        recorder = Recorder(out / f"{stem}.rrd", scenario, recording_id=stem)
-    pr = scenario.predictor
-    sep = scenario.separation
-    next_plan_s = 0.0
-    colliding_before: set[tuple[str, str]] = set()
-    qp_solver = QPSolver()  # one per run: its cache warm-starts the replans of this run only
-    error = None
+    state, error = None, None
     try:
-        while fleet.t_s < scenario.duration_s - 1e-9 and not fleet.finished:
-            t = fleet.t_s
-            c_filter = time.perf_counter()
-            tracker.measure()
-            log.phase_s["filter"] += time.perf_counter() - c_filter
-            if t >= next_plan_s - 1e-9:
-                tracked = tracker.tracked()
-                if tracked:
-                    tracker.catch_up(tracked)
-                    c0 = time.perf_counter()
-                    preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
-                                                  [fleet.profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED)
-                    log.predictor_ms.append((time.perf_counter() - c0) * 1e3)
-                    log.phase_s["prediction"] += time.perf_counter() - c0
-                    by_id = dict(zip(tracked, preds))
-                    trajectories = [p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
-                                                    scenario.uav(uid).max_speed_mps,
-                                                    scenario.uav(uid).cooperative, sep.spread)
-                                    for uid, p in by_id.items()]
-                    c0 = time.perf_counter()
-                    detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
-                                       time_margin_s=scenario.planner.margin_s)
-                    log.phase_s["detection"] += time.perf_counter() - c0
-                    pairs_now = {(c.a, c.b) for c in detection.collisions}
-                    for a, b in sorted(pairs_now - colliding_before):
-                        log.event(t, f"collision predicted {a}-{b}", "WARN")
-                        if log.first_collision_s is None:
-                            log.first_collision_s = t
-                    if pairs_now - colliding_before:
-                        log.zone_snapshots.append((t, detection))
-                    colliding_before = pairs_now
-                    result = None
-                    if avoidance and detection.has_collision:
-                        result = _replan(scenario, fleet, filters, by_id, detection, tracked, t, resolver, log,
-                                         qp_solver)
-                    for i, a in enumerate(tracked):
-                        for b in tracked[i + 1:]:
-                            key = tuple(sorted((a, b)))
-                            log.required_sep_m.setdefault(key, []).append(
-                                (t, _required_separation_m(by_id[a], by_id[b], scenario)))
-                    if recorder is not None:
-                        c0 = time.perf_counter()
-                        recorder.period(t, by_id, detection, sep.cell_m, result)
-                        log.phase_s["recording"] += time.perf_counter() - c0
-                next_plan_s += pr.period_s
-                if progress is not None:
-                    progress(t)
-            c0 = time.perf_counter()
-            fleet.step()
-            log.phase_s["truth"] += time.perf_counter() - c0
+        state = _start(scenario, seed, n_particles, resolver, avoidance, log, rrd_path, stem)
+        _fly(state, progress)
     except InputError:
         raise
     except Exception as exc:  # recorded as a failed run; what was computed so far is kept
         error = f"{type(exc).__name__}: {exc}"
-        log.event(fleet.t_s, f"run failed: {error}", "ERROR")
-
-    tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
-    for p in all_pairs(tracks):
-        if p.los_events(sep.minimum_m):
-            log.event(p.at_s, f"loss of separation {p.a}-{p.b}: {p.min_m:.1f} m < {sep.minimum_m:g} m", "ERROR")
-    rrd_path = None
-    if recorder is not None:
-        c0 = time.perf_counter()
-        recorder.truth_tracks(tracks)
-        recorder.separation(tracks, log.required_sep_m, sep.minimum_m)
-        for t_ev, text, level in sorted(log.events, key=lambda e: e[0]):
-            recorder.event(t_ev, text, level)
-        recorder.close()
-        log.phase_s["recording"] += time.perf_counter() - c0
-        rrd_path = str(out / f"{stem}.rrd")
+        log.event(state.fleet.t_s if state is not None else 0.0, f"run failed: {error}", "ERROR")
+    tracks = {} if state is None else {uid: tr.arrays() for uid, tr in state.fleet.tracks.items()}
+    _log_losses(log, tracks, scenario.separation.minimum_m)
+    recorded, recording_error = _finish_recording(state, tracks)
     wall = time.perf_counter() - wall0
-    metrics = build_metrics(
-        scenario=scenario, seed=seed, resolver=resolver if avoidance else "none", avoidance=avoidance,
-        tracks=tracks, arrival_s=fleet.arrival_s, sim_time_s=fleet.t_s, wall_time_s=wall, error=error,
-        infeasible=log.infeasible, planner_calls=log.planner_calls, replans=log.replans,
-        planner_ms=log.planner_ms, predictor_ms=log.predictor_ms, rrd=rrd_path,
-        extra={"particles": n_particles, "infeasible_periods": log.infeasible_periods,
-               "first_collision_predicted_s": log.first_collision_s,
-               "plan_events": [{"t_s": round(t, 3), "status": s} for t, s in log.plan_statuses],
-               "phase_wall_s": {k: round(v, 4) for k, v in log.phase_s.items()}})
+    settings = RunSettings.of(scenario, seed, resolver if avoidance else "none", n_particles, rrd)
+    metrics = _metrics(scenario, seed, avoidance, state.fleet if state is not None else None, log, tracks, wall,
+                       error or recording_error, str(rrd_path) if recorded else None, settings)
     if write:
         write_json_atomic(out / f"{stem}.json", metrics)
     return RunOutcome(metrics, tracks, log)
+
+
+def _checked(scenario: Scenario, resolver: str | None, particles: int | None) -> tuple[ResolverName, int]:
+    """The resolver and the particle count of a run (the scenario's unless given), or InputError."""
+    name = resolver or scenario.planner.resolver
+    if name not in RESOLVERS:  # before anything runs
+        raise InputError(f"expected one of {', '.join(RESOLVERS)}, got {name!r}", key="resolver")
+    n_particles = scenario.predictor.particles if particles is None else int(particles)
+    if n_particles < 1:
+        raise InputError(f"expected a particle count > 0, got {n_particles}", key="particles")
+    return name, n_particles
+
+
+def _start(scenario: Scenario, seed: int, n_particles: int, resolver: ResolverName, avoidance: bool,
+           log: LoopLog, rrd_path: Path | None, stem: str) -> _Run:
+    """The truth, the filters, the recording (if `rrd_path`) and the QP solver of a new run."""
+    fleet = Fleet(scenario, seed)
+    tracker = FleetTracker(scenario, fleet, seed, n_particles)
+    recorder = None
+    if rrd_path is not None:
+        from testbed.run.record import Recorder
+
+        recorder = Recorder(rrd_path, scenario, recording_id=stem)
+    return _Run(scenario, fleet, tracker, recorder, QPSolver(), resolver, avoidance, log)
+
+
+def _fly(state: _Run, progress: Callable[[float], None] | None) -> None:
+    """Step the truth to the end of the scenario (or of every flight), planning once per period."""
+    scenario, fleet, log = state.scenario, state.fleet, state.log
+    while fleet.t_s < scenario.duration_s - 1e-9 and not fleet.finished:
+        t = fleet.t_s
+        c_filter = time.perf_counter()
+        state.tracker.measure()
+        log.phase_s["filter"] += time.perf_counter() - c_filter
+        if t >= state.next_plan_s - 1e-9:
+            _planning_period(state, t)
+            state.next_plan_s += scenario.predictor.period_s
+            if progress is not None:
+                progress(t)
+        c0 = time.perf_counter()
+        fleet.step()
+        log.phase_s["truth"] += time.perf_counter() - c0
+
+
+def _planning_period(state: _Run, t: float) -> None:
+    """Steps 2-5 of the module docstring at time t (s), for the UAVs that have a filter."""
+    scenario, log, sep = state.scenario, state.log, state.scenario.separation
+    tracked = state.tracker.tracked()
+    if not tracked:
+        return
+    state.tracker.catch_up(tracked)
+    by_id = _predict(state, tracked)
+    detection = _detect(state, t, by_id)
+    result = None
+    if state.avoidance and detection.has_collision:
+        result = _replan(scenario, state.fleet, state.tracker.filters, by_id, detection, tracked, t,
+                         state.resolver, log, state.qp_solver)
+    for i, a in enumerate(tracked):
+        for b in tracked[i + 1:]:
+            key = tuple(sorted((a, b)))
+            log.required_sep_m.setdefault(key, []).append(
+                (t, _required_separation_m(by_id[a], by_id[b], scenario)))
+    if state.recorder is not None:
+        c0 = time.perf_counter()
+        state.recorder.period(t, by_id, detection, sep.cell_m, result)
+        log.phase_s["recording"] += time.perf_counter() - c0
+
+
+def _predict(state: _Run, tracked: list[str]) -> dict:
+    """One batched prediction of the tracked UAVs to the horizon, by UAV id."""
+    fleet, filters, log, pr = state.fleet, state.tracker.filters, state.log, state.scenario.predictor
+    c0 = time.perf_counter()
+    preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
+                                  [fleet.profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED)
+    log.predictor_ms.append((time.perf_counter() - c0) * 1e3)
+    log.phase_s["prediction"] += time.perf_counter() - c0
+    return dict(zip(tracked, preds))
+
+
+def _detect(state: _Run, t: float, by_id: dict) -> Detection:
+    """Conflict zones and collisions of the predictions; logs each newly predicted collision."""
+    scenario, log, sep = state.scenario, state.log, state.scenario.separation
+    trajectories = [p.to_trajectory(uid, scenario.uav(uid).min_speed_mps, scenario.uav(uid).max_speed_mps,
+                                    scenario.uav(uid).cooperative, sep.spread)
+                    for uid, p in by_id.items()]
+    c0 = time.perf_counter()
+    detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
+                       time_margin_s=scenario.planner.margin_s)
+    log.phase_s["detection"] += time.perf_counter() - c0
+    pairs_now = {(c.a, c.b) for c in detection.collisions}
+    for a, b in sorted(pairs_now - state.colliding_before):
+        log.event(t, f"collision predicted {a}-{b}", "WARN")
+        if log.first_collision_s is None:
+            log.first_collision_s = t
+    if pairs_now - state.colliding_before:
+        log.zone_snapshots.append((t, detection))
+    state.colliding_before = pairs_now
+    return detection
+
+
+def _log_losses(log: LoopLog, tracks: dict[str, dict[str, np.ndarray]], minimum_m: float) -> None:
+    """One ERROR event per pair that lost separation, at its closest approach."""
+    for p in all_pairs(tracks):
+        if p.los_events(minimum_m):
+            log.event(p.at_s, f"loss of separation {p.a}-{p.b}: {p.min_m:.1f} m < {minimum_m:g} m", "ERROR")
+
+
+def _finish_recording(state: _Run | None, tracks: dict[str, dict[str, np.ndarray]]) -> tuple[bool, str | None]:
+    """The recording's end of run: truth tracks, separations, the event log; then close it.
+
+    Returns:
+        (whether a complete recording was written, the error that stopped it or None).
+    """
+    if state is None or state.recorder is None:
+        return False, None
+    recorder, log = state.recorder, state.log
+    c0 = time.perf_counter()
+    try:
+        recorder.truth_tracks(tracks)
+        recorder.separation(tracks, log.required_sep_m, state.scenario.separation.minimum_m)
+        for t_ev, text, level in sorted(log.events, key=lambda e: e[0]):
+            recorder.event(t_ev, text, level)
+        recorder.close()
+    except Exception as exc:  # the run's metrics are still written, the run marked failed
+        return False, f"recording failed: {type(exc).__name__}: {exc}"
+    finally:
+        log.phase_s["recording"] += time.perf_counter() - c0
+    return True, None
+
+
+def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None, log: LoopLog,
+             tracks: dict[str, dict[str, np.ndarray]], wall_s: float, error: str | None, rrd: str | None,
+             settings: RunSettings) -> dict[str, Any]:
+    """The metrics dict of the run (interfaces.md) from the loop's log and the truth (`fleet`
+    None: the run failed before its truth was built)."""
+    loop = LoopStats(infeasible_periods=log.infeasible_periods, first_collision_predicted_s=log.first_collision_s,
+                     plan_events=tuple(PlanEvent(round(t, 3), s) for t, s in log.plan_statuses),
+                     phase_wall_s=tuple((k, round(v, 4)) for k, v in log.phase_s.items()))
+    return build_metrics(
+        scenario=scenario, seed=seed, resolver=settings.resolver, avoidance=avoidance, tracks=tracks,
+        arrival_s=fleet.arrival_s if fleet is not None else {}, sim_time_s=fleet.t_s if fleet is not None else 0.0,
+        wall_time_s=wall_s, error=error, infeasible=log.infeasible, planner_calls=log.planner_calls,
+        replans=log.replans, planner_ms=log.planner_ms, predictor_ms=log.predictor_ms, rrd=rrd,
+        particles=settings.particles, loop=loop, settings=settings).to_dict()
 
 
 def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter], by_id: dict,

@@ -1,22 +1,27 @@
-"""Separation, losses of separation, arrivals and timings -> the run's metrics dict.
+"""Separation, losses of separation, arrivals and timings -> the run's metrics record.
 
-The metrics file format is the contract of `interfaces.md` ("Run metrics").
+The record's types and its file format (the contract of `interfaces.md`, "Run metrics") are in
+results.py; this module computes the values, rounded as documented.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Iterable
+from typing import Iterable
 
 import numpy as np
 
+from testbed.config import ResolverName, RunStatus
 from testbed.geometry import closest_approach
+from testbed.run.files import write_json_atomic, write_text_atomic
+from testbed.run.results import (LoopStats, PairMetrics, PlannerStats, PredictorStats, RunMetrics, RunSettings,
+                                 UavMetrics)
+from testbed.scenario import Scenario, Uav
 
-STATUS_PRECEDENCE = ("failed", "infeasible", "los", "ok")
+__all__ = ["PairSeparation", "STATUS_PRECEDENCE", "all_pairs", "build_metrics", "failed_record", "pair_separation",
+           "status_of", "write_json_atomic", "write_text_atomic"]
+
+STATUS_PRECEDENCE: tuple[RunStatus, ...] = ("failed", "infeasible", "los", "ok")
 
 
 @dataclass(frozen=True)
@@ -92,7 +97,7 @@ def all_pairs(tracks: dict[str, dict[str, np.ndarray]]) -> list[PairSeparation]:
     return out
 
 
-def status_of(failed: bool, infeasible: bool, los_events: int) -> str:
+def status_of(failed: bool, infeasible: bool, los_events: int) -> RunStatus:
     """The run status by the documented precedence: failed, infeasible, los, ok."""
     if failed:
         return "failed"
@@ -111,64 +116,63 @@ def _ms_stats(samples_ms: Iterable[float], keys: tuple[str, ...]) -> dict[str, f
     return {k: round(float(values[k]), 3) for k in keys}
 
 
-def build_metrics(*, scenario, seed: int, resolver: str, avoidance: bool,
+def _pair_metrics(p: PairSeparation) -> PairMetrics:
+    return PairMetrics(p.a, p.b, round(p.min_m, 3) if np.isfinite(p.min_m) else None,
+                       round(p.at_s, 3) if p.at_s is not None else None)
+
+
+def _uav_metrics(u: Uav, arrival_s: float | None) -> UavMetrics:
+    nominal = u.start_s + u.nominal_duration_s
+    return UavMetrics(u.id, round(arrival_s, 3) if arrival_s is not None else None, round(nominal, 3),
+                      round(arrival_s - nominal, 3) if arrival_s is not None else None, round(u.path_length_m, 3))
+
+
+def build_metrics(*, scenario: Scenario, seed: int, resolver: ResolverName, avoidance: bool,
                   tracks: dict[str, dict[str, np.ndarray]], arrival_s: dict[str, float | None],
                   sim_time_s: float, wall_time_s: float, error: str | None = None,
                   infeasible: bool = False, planner_calls: int = 0, replans: int = 0,
                   planner_ms: Iterable[float] = (), predictor_ms: Iterable[float] = (),
-                  rrd: str | None = None, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Assemble the metrics dict of one run (see interfaces.md)."""
+                  rrd: str | None = None, particles: int | None = None, loop: LoopStats | None = None,
+                  settings: RunSettings | None = None) -> RunMetrics:
+    """The metrics record of one flown run (see interfaces.md).
+
+    Args:
+        tracks: truth per UAV id ({"t": (T,), "pos": (T, 3)}, s and ENU m).
+        arrival_s: arrival time per UAV id (s), None if not arrived.
+        sim_time_s, wall_time_s: simulated and wall-clock duration (s).
+        error: why the run could not finish (status "failed"), None if it did.
+        infeasible: the planner gave up on an imminent collision (status "infeasible").
+        planner_ms, predictor_ms: wall time of each planner call / prediction (ms).
+        particles, loop, settings: the closed loop's extension keys (None: not written).
+    """
     threshold = scenario.separation.minimum_m
     pairs = all_pairs(tracks)
     los = sum(p.los_events(threshold) for p in pairs)
     finite = [p.min_m for p in pairs if np.isfinite(p.min_m)]
-    metrics: dict[str, Any] = {
-        "scenario": scenario.name,
-        "seed": int(seed),
-        "resolver": resolver,
-        "avoidance": bool(avoidance),
-        "status": status_of(error is not None, infeasible, los),
-        "error": error,
-        "sim_time_s": round(float(sim_time_s), 6),
-        "wall_time_s": round(float(wall_time_s), 3),
-        "minimum_separation_m": threshold,
-        "min_separation_m": round(min(finite), 3) if finite else None,
-        "los_events": int(los),
-        "pairs": [{"a": p.a, "b": p.b,
-                   "min_separation_m": round(p.min_m, 3) if np.isfinite(p.min_m) else None,
-                   "at_s": round(p.at_s, 3) if p.at_s is not None else None} for p in pairs],
-        "planner": {"calls": int(planner_calls), "replans": int(replans),
-                    **_ms_stats(planner_ms, ("p50_ms", "p95_ms", "max_ms"))},
-        "predictor": _ms_stats(predictor_ms, ("p50_ms", "p95_ms")),
-        "uavs": [],
-        "rrd": rrd,
-    }
-    for u in scenario.uavs:
-        arr = arrival_s.get(u.id)
-        nominal = u.start_s + u.nominal_duration_s
-        metrics["uavs"].append({
-            "id": u.id,
-            "arrival_s": round(arr, 3) if arr is not None else None,
-            "nominal_arrival_s": round(nominal, 3),
-            "delay_s": round(arr - nominal, 3) if arr is not None else None,
-            "path_m": round(u.path_length_m, 3),
-        })
-    if extra:
-        metrics.update(extra)
-    return metrics
+    return RunMetrics(
+        scenario=scenario.name, seed=int(seed), resolver=resolver, avoidance=bool(avoidance),
+        status=status_of(error is not None, infeasible, los), error=error,
+        sim_time_s=round(float(sim_time_s), 6), wall_time_s=round(float(wall_time_s), 3),
+        minimum_separation_m=threshold, min_separation_m=round(min(finite), 3) if finite else None,
+        los_events=int(los), pairs=tuple(_pair_metrics(p) for p in pairs),
+        planner=PlannerStats(int(planner_calls), int(replans), **_ms_stats(planner_ms, ("p50_ms", "p95_ms", "max_ms"))),
+        predictor=PredictorStats(**_ms_stats(predictor_ms, ("p50_ms", "p95_ms"))),
+        uavs=tuple(_uav_metrics(u, arrival_s.get(u.id)) for u in scenario.uavs),
+        rrd=rrd, particles=particles, loop=loop, settings=settings)
 
 
-def write_json_atomic(path: str | Path, data: dict[str, Any]) -> Path:
-    """Write JSON to `path` atomically (a temporary file in the same folder, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+def failed_record(scenario: Scenario, seed: int, resolver: ResolverName, error: str,
+                  wall_time_s: float | None, particles: int, settings: RunSettings | None) -> RunMetrics:
+    """The record of a run that produced no metrics (it raised, died or timed out).
+
+    Keeps every key of interfaces.md: unknown values are null, counts are 0; avoidance is on
+    unless the resolver is "none".
+    """
+    return RunMetrics(
+        scenario=scenario.name, seed=int(seed), resolver=resolver, avoidance=resolver != "none",
+        status="failed", error=error, sim_time_s=None,
+        wall_time_s=None if wall_time_s is None else round(float(wall_time_s), 3),
+        minimum_separation_m=scenario.separation.minimum_m, min_separation_m=None, los_events=0, pairs=(),
+        planner=PlannerStats(), predictor=PredictorStats(),
+        uavs=tuple(_uav_metrics(u, None) for u in scenario.uavs), rrd=None, particles=int(particles),
+        settings=settings)
