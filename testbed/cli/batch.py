@@ -111,10 +111,9 @@ def batch(scenarios: List[str] = typer.Argument(..., help="Scenario files or lib
                             disable=not err_console.is_terminal)
         task = progress.add_task("batch", total=None, last="")
 
-        def on_start(todo: int, skipped: int) -> None:
-            progress.update(task, total=todo)
-            err_console.print(f"{len(specs)} runs: {todo} to run, {skipped} already done "
-                              f"({backend}, {n_jobs} jobs) -> {out}", highlight=False)
+        def on_start(plan) -> None:
+            progress.update(task, total=len(plan.todo))
+            err_console.print(f"{plan.describe()} ({backend}, {n_jobs} jobs) -> {out}", highlight=False)
 
         def on_result(spec, metrics, done: int, todo: int) -> None:
             line = f"{spec.stem}: {metrics['status']}"
