@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from testbed.batch import execute, parse_seeds, plan_batch, run_batch, run_stem
+from testbed.batch import execute, parse_seeds, plan_batch, plan_resume, run_batch, run_stem
 from testbed.errors import InputError
 from testbed.scenario import load_scenario
 
@@ -30,10 +30,10 @@ waypoints = [{wp}]
 """
 
 
-def _scenario(tmp_path: Path, name: str, duration_s: float, half_m: float) -> Path:
-    """Two UAVs crossing at the origin, legs of 2 * half_m metres."""
+def _scenario(tmp_path: Path, name: str, duration_s: float, half_m: float, tables: str = "") -> Path:
+    """Two UAVs crossing at the origin, legs of 2 * half_m metres (`tables`: more TOML tables)."""
     text = (f'name = "{name}"\nduration_s = {duration_s}\n[environment]\nturbulence = "light"\n'
-            f'[predictor]\nparticles = 50\nhorizon_s = 15.0\n'
+            f'[predictor]\nparticles = 50\nhorizon_s = 15.0\n' + tables
             + UAV.format(id="A", wp=f"[{-half_m}, 0.0], [{half_m}, 0.0]")
             + UAV.format(id="B", wp=f"[0.0, {-half_m}], [0.0, {half_m}]"))
     path = tmp_path / f"{name}.toml"
@@ -177,26 +177,152 @@ def test_rrd_lands_next_to_the_json(tiny, tmp_path):
     assert Path(m["rrd"]).is_file()
 
 
-def test_ctrl_c_stops_cleanly_and_keeps_what_finished(tmp_path):
+def _rows(out: Path) -> dict[str, dict]:
+    with open(out / "summary.csv", newline="") as fh:
+        return {Path(r["file"]).stem: r for r in csv.DictReader(fh)}
+
+
+def _mode(path: Path) -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+    return path.stat().st_mode & 0o777
+
+
+def test_resume_reruns_unreadable_results_and_a_stopped_batch_lists_them_as_failed(tiny, tmp_path, monkeypatch):
+    import testbed.batch.runner as runner
+
+    out = tmp_path / "b"
+    specs = plan_batch([tiny], [0, 1, 2], ["fcfs"], out_dir=out, rrd=False)
+    run_batch(specs, out_dir=out, backend="inline")
+    _mode(out / "runs" / "tiny-s0-fcfs.json")
+    _mode(out / "summary.csv")
+    kept = (out / "runs" / "tiny-s0-fcfs.json").read_bytes()
+    s1, s2 = out / "runs" / "tiny-s1-fcfs.json", out / "runs" / "tiny-s2-fcfs.json"
+    s1.write_bytes(s1.read_bytes()[:300])  # truncated
+    incomplete = json.loads(s2.read_text())
+    del incomplete["los_events"]
+    s2.write_text(json.dumps(incomplete))
+    plan = plan_resume(specs)
+    assert [(spec.seed, why) for spec, why in plan.todo] == [(1, "unreadable"), (2, "unreadable")]
+    assert plan.describe() == "3 runs: 2 to run (2 unreadable), 1 already done"
+
+    # Ctrl-C before the reruns finish: the summary still has one row per run, the unreadable ones failed
+    def interrupted(spec):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "execute", interrupted)
+    stopped = run_batch(specs, out_dir=out, backend="inline")
+    assert stopped.interrupted and stopped.executed == []
+    rows = _rows(out)
+    assert sorted(rows) == ["tiny-s0-fcfs", "tiny-s1-fcfs", "tiny-s2-fcfs"]
+    assert rows["tiny-s0-fcfs"]["status"] != "failed"
+    assert rows["tiny-s1-fcfs"]["status"] == "failed" and "unreadable result file" in rows["tiny-s1-fcfs"]["error"]
+    assert rows["tiny-s2-fcfs"]["status"] == "failed" and "no los_events" in rows["tiny-s2-fcfs"]["error"]
+
+    monkeypatch.setattr(runner, "execute", execute)
+    again = run_batch(specs, out_dir=out, backend="inline")
+    assert [s.seed for s, _ in again.executed] == [1, 2] and [s.seed for s in again.skipped] == [0]
+    assert (out / "runs" / "tiny-s0-fcfs.json").read_bytes() == kept
+    assert all(r["status"] != "failed" for r in _rows(out).values())
+    assert plan_resume(specs).todo == ()
+
+
+def test_resume_reruns_runs_whose_settings_changed(tiny, tmp_path):
+    import dataclasses
+
+    out = tmp_path / "b"
+    specs = plan_batch([tiny], [0, 1], ["fcfs"], out_dir=out, rrd=False)
+    run_batch(specs, out_dir=out, backend="inline")
+    recorded = json.loads((out / "runs" / "tiny-s0-fcfs.json").read_text())["settings"]
+    assert recorded == specs[0].settings.to_dict()
+    assert (recorded["seed"], recorded["resolver"], recorded["particles"], recorded["rrd"]) == (0, "fcfs", 50, False)
+
+    def todo(**changes):
+        scenario = changes.pop("scenario", tiny)
+        plan = plan_resume(plan_batch([scenario], [0, 1, 2], ["fcfs"], out_dir=out, **{"rrd": False, **changes}))
+        return [(spec.seed, why) for spec, why in plan.todo], plan.describe()
+
+    assert todo() == ([(2, "new")], "3 runs: 1 to run, 2 already done")
+    changed = [(0, "settings changed"), (1, "settings changed"), (2, "new")]
+    message = "3 runs: 3 to run (1 new, 2 settings changed), 0 already done"
+    assert todo(particles=60) == (changed, message)
+    assert todo(rrd=True) == (changed, message)
+    assert todo(scenario=dataclasses.replace(tiny, duration_s=14.0)) == (changed, message)
+    assert todo(particles=50) == ([(2, "new")], "3 runs: 1 to run, 2 already done")  # = the scenario's
+    # a file of an older testbed, which recorded no settings, is not trusted either
+    old = json.loads((out / "runs" / "tiny-s1-fcfs.json").read_text())
+    del old["settings"]
+    (out / "runs" / "tiny-s1-fcfs.json").write_text(json.dumps(old))
+    assert todo()[0] == [(1, "settings changed"), (2, "new")]
+
+    rerun = run_batch(plan_batch([tiny], [0], ["fcfs"], out_dir=out, particles=60, rrd=False),
+                      out_dir=out, backend="inline")
+    assert [s.seed for s, _ in rerun.executed] == [0] and rerun.resume.todo[0][1] == "settings changed"
+    now = json.loads((out / "runs" / "tiny-s0-fcfs.json").read_text())
+    assert now["particles"] == 60 and now["settings"]["particles"] == 60
+
+
+def test_each_scenario_flies_its_own_resolver_unless_one_is_given(tmp_path):
+    fcfs = load_scenario(_scenario(tmp_path, "own", 15.0, 120.0, '[planner]\nresolver = "fcfs"\n'))
+    paper = load_scenario(_scenario(tmp_path, "tiny", 15.0, 120.0))
+    specs = plan_batch([fcfs, paper], [0], out_dir=tmp_path / "b", rrd=False)
+    assert [s.stem for s in specs] == ["own-s0-fcfs", "tiny-s0-paper"]
+    assert [s.stem for s in plan_batch([fcfs], [0], ["none"], out_dir=tmp_path / "b")] == ["own-s0-none"]
+    res = run_batch(specs[:1], out_dir=tmp_path / "b", backend="inline")
+    m = res.executed[0][1]
+    assert m["resolver"] == "fcfs" and m["settings"]["resolver"] == "fcfs" and m["status"] != "failed"
+
+
+def test_errors_name_the_parameters_of_the_api(tiny, tmp_path):
+    specs = plan_batch([tiny], [0], ["paper"], out_dir=tmp_path, rrd=False)
+    cases = [(lambda: parse_seeds("x"), "seeds"), (lambda: plan_batch([tiny], [0], ["bogus"], out_dir=tmp_path), "resolvers"),
+             (lambda: plan_batch([tiny], [0], out_dir=tmp_path, particles=0), "particles"),
+             (lambda: plan_batch([tiny], [-1], out_dir=tmp_path), "seeds"),
+             (lambda: plan_batch([tiny, tiny], [0], out_dir=tmp_path), "scenarios"),
+             (lambda: run_batch(specs, out_dir=tmp_path, backend="spark"), "backend"),
+             (lambda: run_batch(specs, out_dir=tmp_path, jobs=0), "jobs"),
+             (lambda: run_batch(specs, out_dir=tmp_path, timeout_s=-1.0), "timeout_s"),
+             (lambda: run_batch(specs, out_dir=tmp_path, address="auto"), "address")]
+    for call, key in cases:
+        with pytest.raises(InputError) as e:
+            call()
+        assert e.value.key == key and "--" not in str(e.value), str(e.value)
+
+
+def _start_batch(tmp_path: Path, *extra: str):
     path = _scenario(tmp_path, "tiny", 15.0, 120.0)
     out = tmp_path / "b"
-    cmd = [sys.executable, "-m", "testbed.cli", "batch", str(path), "--seeds", "0:60", "--jobs", "1",
-           "--no-rrd", "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    cmd = [sys.executable, "-m", "testbed.cli", "batch", str(path), "--seeds", "0:60", "--jobs", "2",
+           "--no-rrd", "--out", str(out), *extra]
+    # a session of its own, so that the Ctrl-C can go to the whole process group as a terminal's does
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return proc, out
+
+
+@pytest.mark.parametrize("when", ["while the workers start", "while runs fly"])
+def test_ctrl_c_stops_within_a_second_and_keeps_what_finished(tmp_path, when):
+    proc, out = _start_batch(tmp_path)
     try:
-        deadline = time.monotonic() + 40.0
-        while len(list((out / "runs").glob("*.json"))) < 2 and time.monotonic() < deadline:
+        first = proc.stderr.readline()  # printed just before the workers start
+        assert first.startswith("60 runs: 60 to run"), first
+        deadline = time.monotonic() + 60.0
+        while (when == "while runs fly" and len(list((out / "runs").glob("*.json"))) < 2
+               and time.monotonic() < deadline):
             time.sleep(0.05)
         assert proc.poll() is None, proc.communicate()
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)
+        t0 = time.monotonic()
         _, err = proc.communicate(timeout=30)
+        took = time.monotonic() - t0
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, err
-    assert "interrupted" in err
+    assert "interrupted" in err and "Traceback" not in err, err
+    assert took < 1.5, took  # the driver's own exit included
     done = sorted((out / "runs").glob("*.json"))
-    assert 2 <= len(done) < 60
+    assert (2 if when == "while runs fly" else 0) <= len(done) < 60
     for p in done:
         assert json.loads(p.read_text())["status"] != "failed"
     assert not [p for p in (out / "runs").iterdir() if p.name.startswith(".")]
@@ -230,6 +356,76 @@ def test_ray_and_local_give_the_same_metrics(tiny, tmp_path):
         assert _strip_timings(remote[stem]) == _strip_timings(local[stem])
     # different seeds are different runs (the comparison above is not vacuous)
     assert _strip_timings(local["tiny-s0-paper"]) != _strip_timings(local["tiny-s1-paper"])
+
+
+def _interrupted(call, runs_dir: Path, after: int):
+    """call() with a Ctrl-C (SIGINT to this process) sent once `after` result files exist in
+    runs_dir; returns (what call returned, seconds from the signal to its return)."""
+    import threading
+
+    armed, sent = threading.Event(), {}
+    armed.set()
+
+    def handler(signum, frame):
+        if armed.is_set():  # never outside call()
+            raise KeyboardInterrupt
+
+    def watch():
+        deadline = time.monotonic() + 120.0
+        while armed.is_set() and time.monotonic() < deadline:
+            if len(list(runs_dir.glob("*.json"))) >= after:
+                sent["t"] = time.monotonic()
+                os.kill(os.getpid(), signal.SIGINT)
+                return
+            time.sleep(0.02)
+
+    previous = signal.signal(signal.SIGINT, handler)
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    try:
+        result = call()
+        took = time.monotonic() - sent["t"]
+    finally:
+        armed.clear()
+        watcher.join()
+        signal.signal(signal.SIGINT, previous)
+    return result, took
+
+
+def test_a_two_node_ray_cluster_gives_the_local_metrics_and_stops_on_ctrl_c(tiny, tmp_path):
+    ray = pytest.importorskip("ray")
+    from ray.cluster_utils import Cluster
+
+    assert not ray.is_initialized()
+    # the reference in this process (the local backend gives the same: see the resume test)
+    specs_l = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "l", rrd=False)
+    run_batch(specs_l, out_dir=tmp_path / "l", backend="inline")
+    # two machines of 1 CPU each, on this one: the two runs in flight must go to different nodes
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    try:
+        cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        assert len(cluster.list_all_nodes()) == 2
+        specs_r = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
+        res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", address=cluster.address)
+        assert not ray.is_initialized()  # the batch connected and disconnected
+        many = plan_batch([tiny], range(2, 60), ["paper"], out_dir=tmp_path / "c", rrd=False)
+        stopped, took = _interrupted(lambda: run_batch(many, out_dir=tmp_path / "c", backend="ray",
+                                                       address=cluster.address), tmp_path / "c" / "runs", 1)
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    assert len(res.executed) == 2 and not res.failed
+    local, remote = _jsons(tmp_path / "l"), _jsons(tmp_path / "r")
+    assert set(local) == set(remote) == {"tiny-s0-paper", "tiny-s1-paper"}
+    for stem in local:
+        assert _strip_timings(remote[stem]) == _strip_timings(local[stem])
+    assert _strip_timings(local["tiny-s0-paper"]) != _strip_timings(local["tiny-s1-paper"])
+    # Ctrl-C: the tasks in flight are cancelled, what finished is kept and summarised
+    assert stopped.interrupted and took < 1.5, took
+    done = _jsons(tmp_path / "c")
+    assert 1 <= len(done) < 58 and all(m["status"] != "failed" for m in done.values())
+    assert len(_rows(tmp_path / "c")) == len(done)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -44,3 +44,17 @@ def test_paper_scenario_recording_at_the_defaults_stays_small(tmp_path):
     assert rrd.stat().st_size < 50_000_000
     verify = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
     assert verify.returncode == 0, verify.stderr
+
+
+def test_a_recording_that_cannot_be_finished_fails_the_run_but_keeps_its_metrics(tmp_path, monkeypatch):
+    from testbed.run.record import Recorder
+
+    def full_disk(self):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Recorder, "close", full_disk)
+    sc = dataclasses.replace(load_scenario("crossing_two"), duration_s=5.0)
+    m = run(sc, 0, particles=50, out_dir=tmp_path)
+    assert m["status"] == "failed" and m["error"].startswith("recording failed: OSError")
+    assert m["rrd"] is None and m["sim_time_s"] == 5.0
+    assert json.loads((tmp_path / "crossing_two-s0.json").read_text()) == m

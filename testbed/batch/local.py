@@ -189,16 +189,18 @@ class LocalPool:
             self.workers.append(_Worker(self.ctx))
 
     def _stop(self) -> None:
-        """Idle workers are asked to exit (2 s in all), busy ones killed at once."""
+        """Idle workers are asked to exit (0.5 s in all); busy and still-booting ones are killed."""
+        idle = []
         for w in self.workers:
-            if w.spec is None and w.proc.is_alive():
+            if w.ready and w.spec is None and w.proc.is_alive():
                 try:
                     w.conn.send(None)
+                    idle.append(w)
                 except OSError:
                     pass
-        deadline = time.monotonic() + 2.0
+        deadline = time.monotonic() + 0.5
         for w in self.workers:
-            if w.spec is None:
+            if w in idle:
                 w.proc.join(timeout=max(0.0, deadline - time.monotonic()))
             w.kill()
 

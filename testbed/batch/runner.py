@@ -117,11 +117,8 @@ def run_batch(specs: Sequence[RunSpec], *, out_dir: str | Path, backend: str = "
     _check_options(backend, jobs, timeout_s, address)
     out = Path(out_dir)
     (out / "runs").mkdir(parents=True, exist_ok=True)
-    plan = plan_resume(specs, retry_failed=retry_failed)
-    todo = [spec for spec, _ in plan.todo]
-    result = BatchResult(planned=list(specs), skipped=list(plan.done), out_dir=out, resume=plan)
-    if on_start is not None:
-        on_start(plan)
+    result = BatchResult(planned=list(specs), out_dir=out)
+    todo: list[RunSpec] = []
 
     def record(spec: RunSpec, metrics: dict) -> None:
         write_json_atomic(spec.json_path, metrics)
@@ -130,6 +127,11 @@ def run_batch(specs: Sequence[RunSpec], *, out_dir: str | Path, backend: str = "
             on_result(spec, metrics, len(result.executed), len(todo))
 
     try:
+        result.resume = plan_resume(specs, retry_failed=retry_failed)
+        result.skipped = list(result.resume.done)
+        todo.extend(spec for spec, _ in result.resume.todo)
+        if on_start is not None:
+            on_start(result.resume)
         if todo:
             _fly(todo, backend, jobs, timeout_s, address, record)
     except KeyboardInterrupt:
