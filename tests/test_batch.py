@@ -272,6 +272,10 @@ def test_each_scenario_flies_its_own_resolver_unless_one_is_given(tmp_path):
     res = run_batch(specs[:1], out_dir=tmp_path / "b", backend="inline")
     m = res.executed[0][1]
     assert m["resolver"] == "fcfs" and m["settings"]["resolver"] == "fcfs" and m["status"] != "failed"
+    # the command line without --resolver plans the same run: it finds it done
+    again = _cli(["batch", str(fcfs.source), "--seeds", "0", "--backend", "inline", "--no-rrd",
+                  "--out", str(tmp_path / "b")])
+    assert "1 run: 0 to run, 1 already done" in again.output, again.output
 
 
 def test_errors_name_the_parameters_of_the_api(tiny, tmp_path):
@@ -470,7 +474,11 @@ def test_cli_batch_then_report(tiny, tmp_path):
         assert len(list(csv.DictReader(fh))) == 4
     again = _cli(["batch", str(tiny.source), "--seeds", "0:2", "--resolver", "paper", "--resolver", "none",
                   "--jobs", "2", "--no-rrd", "--out", str(out)])
-    assert "ran 0, skipped 4" in again.output
+    assert "ran 0, skipped 4" in again.output and "4 runs: 0 to run, 4 already done" in again.output
+    changed = _cli(["batch", str(tiny.source), "--seeds", "1", "--resolver", "none", "--particles", "40",
+                    "--backend", "inline", "--no-rrd", "--out", str(out)])
+    assert "1 run: 1 to run (1 settings changed), 0 already done" in changed.output, changed.output
+    assert json.loads((out / "runs" / "tiny-s1-none.json").read_text())["particles"] == 40
     rep = _cli(["report", str(out)])
     assert rep.exit_code == 0, rep.output
     for name in ("min_separation.png", "margins.png", "delay.png", "planner_time.png", "index.md"):

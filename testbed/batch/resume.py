@@ -50,7 +50,7 @@ class ResumePlan:
         why = ""
         if any(r != "new" for _, r in self.todo):
             why = " (" + ", ".join(f"{self.count(r)} {r}" for r in REASONS if self.count(r)) + ")"
-        return f"{n} runs: {len(self.todo)} to run{why}, {len(self.done)} already done"
+        return f"{n} run{'' if n == 1 else 's'}: {len(self.todo)} to run{why}, {len(self.done)} already done"
 
 
 def read_result(path: Path) -> tuple[dict[str, Any] | None, str | None]:
