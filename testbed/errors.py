@@ -11,6 +11,7 @@ class InputError(ValueError):
     """
 
     def __init__(self, message: str, *, file: str | None = None, key: str | None = None):
+        self.message = message
         self.file = file
         self.key = key
         where = ""
@@ -19,6 +20,10 @@ class InputError(ValueError):
         if key is not None:
             where += f"{key}: "
         super().__init__(f"{where}{message}")
+
+    def renamed(self, names: dict[str, str]) -> "InputError":
+        """The same error with its key renamed (an API parameter to the flag a user typed)."""
+        return InputError(self.message, file=self.file, key=names.get(self.key or "", self.key))
 
 
 class InternalError(RuntimeError):

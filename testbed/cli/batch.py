@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, List, Optional
+from typing import TYPE_CHECKING, Any, List, Optional
 
 import typer
 
@@ -25,8 +25,15 @@ from testbed.cli.common import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_LOS, EXIT_
 from testbed.cli.tables import print_stats
 from testbed.errors import InputError
 
+if TYPE_CHECKING:
+    from testbed.batch.resume import ResumePlan
+
 FAILED_LINES = 10
 """Failed runs listed after a batch (the rest are in summary.csv)."""
+
+API_FLAGS = {"seeds": "--seeds", "resolvers": "--resolver", "particles": "--particles", "scenarios": "SCENARIO",
+             "backend": "--backend", "jobs": "--jobs", "timeout_s": "--timeout", "address": "--address"}
+"""The batch API's parameter names and the flags a user typed for them."""
 
 
 def default_jobs() -> int:
@@ -67,11 +74,14 @@ def _plan(flags: BatchFlags) -> list:
     """The batch's run specs; every check of the input happens here, before any run or file."""
     from testbed.batch import parse_seeds, plan_batch
 
-    seed_list = parse_seeds(flags.seeds)
-    _check_flags(flags)
-    loaded = [load_with_seed(s, None)[0] for s in flags.scenarios]
-    specs = plan_batch(loaded, seed_list, flags.resolvers, out_dir=flags.out, particles=flags.particles,
-                       rrd=flags.rrd)
+    try:
+        seed_list = parse_seeds(flags.seeds)
+        _check_flags(flags)
+        loaded = [load_with_seed(s, None)[0] for s in flags.scenarios]
+        specs = plan_batch(loaded, seed_list, flags.resolvers, out_dir=flags.out, particles=flags.particles,
+                           rrd=flags.rrd)
+    except InputError as exc:
+        raise exc.renamed(API_FLAGS) from None
     writable_folder(flags.out)
     return specs
 
@@ -91,11 +101,10 @@ class BatchFeedback:
                                  disable=not err_console.is_terminal)
         self.task = self.progress.add_task("batch", total=None, last="")
 
-    def on_start(self, todo: int, skipped: int) -> None:
-        """run_batch's on_start: the runs to do and the runs already done (skipped)."""
-        self.progress.update(self.task, total=todo)
-        note(f"{self.planned} runs: {todo} to run, {skipped} already done "
-             f"({self.flags.backend}, {self.flags.jobs} jobs) -> {self.flags.out}")
+    def on_start(self, plan: ResumePlan) -> None:
+        """run_batch's on_start: what is to run and why, what is already done."""
+        self.progress.update(self.task, total=len(plan.todo))
+        note(f"{plan.describe()} ({self.flags.backend}, {self.flags.jobs} jobs) -> {self.flags.out}")
 
     def on_result(self, spec: Any, metrics: dict, done: int, todo: int) -> None:
         """run_batch's on_result: one run finished (done of todo)."""
@@ -156,7 +165,7 @@ def batch(ctx: typer.Context,
                                                 help="Ray cluster address (e.g. ray://head:10001 or auto)."),
           resolver: Optional[List[str]] = typer.Option(None, "--resolver",
                                                        help="paper, fcfs or none; repeat for several "
-                                                            "(default: paper)."),
+                                                            "(default: each scenario's own)."),
           no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write Rerun recordings."),
           timeout: Optional[float] = typer.Option(None, "--timeout", parser=positive_seconds, metavar="SECONDS",
                                                   help="Per-run wall-clock limit (s, > 0); a run past it is failed."),
