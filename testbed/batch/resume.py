@@ -9,8 +9,6 @@ done too, unless the batch retries failed runs.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +16,6 @@ from typing import Any, Literal, Sequence
 
 from testbed.batch.execute import failed_metrics
 from testbed.batch.spec import RunSpec
-from testbed.run.files import write_text_atomic
 from testbed.run.results import metrics_problem
 
 Reason = Literal["new", "settings changed", "unreadable", "failed earlier"]
@@ -114,12 +111,7 @@ def summary_runs(out_dir: Path, specs: Sequence[RunSpec]) -> list[dict[str, Any]
 
 
 def write_summary(out_dir: Path, specs: Sequence[RunSpec]) -> Path:
-    """Write DIR/summary.csv (atomically, mode 0644 under umask 022) from `summary_runs`."""
-    from testbed.report import SUMMARY_COLUMNS, summary_rows
+    """Write DIR/summary.csv from `summary_runs`: one row per planned run that has a result."""
+    from testbed.report import write_summary_csv
 
-    buf = io.StringIO(newline="")
-    writer = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS)
-    writer.writeheader()
-    for row in summary_rows(summary_runs(out_dir, specs)):
-        writer.writerow({k: ("" if row[k] is None else row[k]) for k in SUMMARY_COLUMNS})
-    return write_text_atomic(Path(out_dir) / "summary.csv", buf.getvalue())
+    return write_summary_csv(out_dir, summary_runs(out_dir, specs))

@@ -121,7 +121,8 @@ def _conclude(flags: BatchFlags, result: Any) -> int:
     from testbed.report import group_stats, load_runs, summary_rows
 
     rows = summary_rows(load_runs(flags.out))
-    print_stats(console, group_stats(rows), title=f"batch {flags.out}")
+    if not result.interrupted:  # the table's intervals load scipy.stats (seconds): not after a Ctrl-C
+        print_stats(console, group_stats(rows), title=f"batch {flags.out}")
     mine = {s.json_path for s in result.planned}
     batch_rows = [r for r in rows if r["file"] and Path(r["file"]) in mine]
     failed = [r for r in batch_rows if r["status"] == "failed"]

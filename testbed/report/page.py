@@ -10,7 +10,8 @@ from testbed.report.tables import markdown_table
 
 
 def write_report(out_dir: str | Path) -> Path:
-    """Figures and DIR/report/index.md for the batch in DIR; refreshes DIR/summary.csv.
+    """Figures and DIR/report/index.md for the batch in DIR; DIR/summary.csv when it has none (a
+    batch's own summary, which lists unreadable results as failed rows, is kept).
 
     Returns:
         The path of index.md.
@@ -18,7 +19,8 @@ def write_report(out_dir: str | Path) -> Path:
     out = Path(out_dir)
     runs = load_runs(out)
     rows = summary_rows(runs)
-    write_summary_csv(out)
+    if not (out / "summary.csv").is_file():
+        write_summary_csv(out, runs)
     rep = out / "report"
     paths = write_figures(rows, rep)
     stats = group_stats(rows)

@@ -27,13 +27,14 @@ Statistics per (scenario, resolver), as the table and the index page show them:
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
-import os
-import secrets
 import statistics
 from pathlib import Path
 from typing import Any, Iterable, Sequence
+
+from testbed.run.files import write_text_atomic
 
 SUMMARY_COLUMNS = (
     "scenario", "seed", "resolver", "avoidance", "status", "error", "particles", "n_uavs",
@@ -130,28 +131,21 @@ def summary_rows(runs: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     return [flatten(m) for m in runs]
 
 
-def write_summary_csv(out_dir: str | Path) -> Path:
-    """Write DIR/summary.csv (atomically) from DIR/runs/*.json; returns its path.
+def write_summary_csv(out_dir: str | Path, runs: Iterable[dict[str, Any]] | None = None) -> Path:
+    """Write DIR/summary.csv atomically (mode 0644 under umask 022) and return its path.
 
-    The file gets the usual mode of a new file (0666 less the umask, 0644 as a rule), like the
-    recordings: a temporary file of mkstemp would be 0600.
+    Args:
+        out_dir: the batch folder DIR.
+        runs: the metrics dicts to list, one row each; default: DIR/runs/*.json (`load_runs`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rows = summary_rows(load_runs(out))
-    path = out / "summary.csv"
-    tmp = out / f".summary.csv.{os.getpid()}.{secrets.token_hex(4)}"
-    try:
-        with open(tmp, "x", encoding="utf-8", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=SUMMARY_COLUMNS)
-            w.writeheader()
-            for r in rows:
-                w.writerow({k: ("" if r[k] is None else r[k]) for k in SUMMARY_COLUMNS})
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    buf = io.StringIO(newline="")
+    writer = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS)
+    writer.writeheader()
+    for r in summary_rows(load_runs(out) if runs is None else runs):
+        writer.writerow({k: ("" if r[k] is None else r[k]) for k in SUMMARY_COLUMNS})
+    return write_text_atomic(out / "summary.csv", buf.getvalue())
 
 
 def _median(xs: Sequence[float]) -> float | None:
