@@ -133,7 +133,7 @@ def test_bracketed_text_in_messages_survives(tmp_path):
         "short_waypoint.toml": (text.replace("[[-600.0, 0.0], [600.0, 0.0]]", "[[-600.0], [600.0, 0.0]]"),
                                 "[east, north] or [east, north, up]"),
         "nan_wind.toml": (text.replace("wind_mps = [0.0, 0.0, 0.0]", "wind_mps = [nan, 0.0, 0.0]"),
-                          "got [nan, 0.0, 0.0]"),
+                          "got [nan, 0, 0]"),
     }
     for name, (body, _) in cases.items():
         (tmp_path / name).write_text(body)

@@ -318,7 +318,7 @@ NAMED = {
     "spread bogus": (_set("separation", "spread", "bogus"), "separation.spread", "got 'bogus'"),
     "wind 500 m/s": (_set("environment", "wind_mps", [500.0, 0.0, 0.0]), "environment.wind_mps", "got 500 m/s"),
     "vertical wind 5 m/s": (_set("environment", "wind_mps", [0.0, 0.0, 5.0]), "environment.wind_mps", "got 5 m/s"),
-    "wind nan": (_set("environment", "wind_mps", [math.nan, 0.0, 0.0]), "environment.wind_mps", "got [ nan, 0, 0]"),
+    "wind nan": (_set("environment", "wind_mps", [math.nan, 0.0, 0.0]), "environment.wind_mps", "got [nan, 0, 0]"),
     "start_s after duration_s": (_set("uav", 1, "start_s", 100.0), "uav[1].start_s", "got 100"),
     "rate_hz 1e-6": (_set("sensors", "rate_hz", 1e-6), "sensors.rate_hz", "got 1e-06"),
     "period_s 1e-4": (_set("predictor", "period_s", 1e-4), "predictor.period_s", "got 0.0001"),
@@ -333,7 +333,7 @@ NAMED = {
     "aircraft path": (_set("uav", 0, "aircraft", "../../etc"), "uav[0].aircraft", "got '../../etc'"),
     "control characters in description": (_set("description", "red \x1b[31m"), "description", "control"),
     "no uav": (_delete("uav"), "uav", "missing required key"),
-    "uav not tables": (_set("uav", 3), "uav", "array of tables named uav"),
+    "uav not tables": (_set("uav", 3), "uav", "[[uav]] tables"),
     "waypoint far away": (_set("uav", 0, "waypoints", 1, [5e5, 0.0]), "uav[0].waypoints[1]", "100000 m"),
     "a table for a number": (_set("duration_s", {"a": 1}), "duration_s", "got a table"),
 }
@@ -405,23 +405,28 @@ CLI_CASES = ["altitude -500", "3-D waypoint at -100 m", "particles 2**63-1", "pa
              "period_s 1e-4", "duration_s nan", "NUL in name", "id with a slash"]
 
 
+_MEASURED = ("import os, subprocess, sys\n"
+             "p = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL)\n"
+             "_, status, ru = os.wait4(p.pid, 0)\n"
+             "print(os.waitstatus_to_exitcode(status), ru.ru_utime + ru.ru_stime, ru.ru_maxrss)\n")
+"""Runs a command and prints its exit code, CPU time (s) and peak RSS (KiB). Linux keeps a
+process's peak RSS across exec, and a child forked from this (large) test process starts with this
+process's: the check is therefore started from this small interpreter, whose memory is its own."""
+
+
 def _check(path: Path) -> tuple[int, str, float, float, float]:
     """`python -m testbed.cli check PATH` on this worktree: exit code, stderr, wall time (s), CPU
-    time (s) and peak memory (MB) of that process alone (os.wait4)."""
+    time (s) and peak memory (MB) of that process alone (measured by `_MEASURED`)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    with open(os.devnull, "wb") as null, open(path.parent / f"{path.name}.stderr", "w+b") as err:
+    with open(path.parent / f"{path.name}.stderr", "w+b") as err:
         t0 = time.perf_counter()
-        proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", "check", str(path)], stdout=null, stderr=err,
-                                env=env, cwd=ROOT)
-        killer = threading.Timer(30.0, proc.kill)
-        killer.start()
-        _, status, usage = os.wait4(proc.pid, 0)
-        killer.cancel()
+        proc = subprocess.run([sys.executable, "-c", _MEASURED, sys.executable, "-m", "testbed.cli", "check",
+                               str(path)], stdout=subprocess.PIPE, stderr=err, env=env, cwd=ROOT, timeout=30.0)
         wall = time.perf_counter() - t0
-        proc.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         stderr = err.read().decode("utf-8", "replace")
-    return proc.returncode, stderr, wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
+    code, cpu, peak_kib = proc.stdout.split()
+    return int(code), stderr, wall, float(cpu), float(peak_kib) / 1024
 
 
 class Baseline:

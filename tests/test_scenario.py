@@ -97,7 +97,7 @@ BAD_CASES = {
     "one waypoint": (lambda s: s.replace("waypoints = [[0.0, 0.0], [500.0, 0.0]]", "waypoints = [[0.0, 0.0]]"),
                      "uav[0].waypoints", "expected 2 to 1000 waypoints, got 1"),
     "waypoint length": (lambda s: s.replace("[500.0, 0.0]]", "[500.0, 0.0, 1.0, 2.0]]"),
-                        "uav[0].waypoints[1]", "(east, north)"),
+                        "uav[0].waypoints[1]", "[east, north]"),
     "zero cell": (lambda s: s.replace("cell_m = 10.0", "cell_m = 0.0"), "separation.cell_m", "in [1, 500] m"),
     "negative particles": (lambda s: s.replace("[separation]", "[predictor]\nparticles = -5\n[separation]"),
                            "predictor.particles", "got -5"),

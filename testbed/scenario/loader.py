@@ -234,9 +234,9 @@ def _planner(r: TableReader) -> PlannerConfig:
 def _uavs(top: TableReader, check_aircraft: bool) -> tuple[Uav, ...]:
     raw = top.table.get("uav")
     if raw is None:
-        raise top.error("uav", "missing required key: expected one or more UAVs, an array of tables named uav")
+        raise top.error("uav", "missing required key: expected one or more [[uav]] tables")
     if not isinstance(raw, list) or not all(isinstance(u, dict) for u in raw):
-        raise top.error("uav", f"expected an array of tables named uav, got {describe(raw)}")
+        raise top.error("uav", f"expected one or more [[uav]] tables, got {describe(raw)}")
     if not 1 <= len(raw) <= MAX_UAVS:
         raise top.error("uav", f"expected 1 to {MAX_UAVS} UAVs, got {len(raw)}")
     uavs = tuple(_uav(TableReader(top.file, u, f"uav[{i}].", "uav."), check_aircraft) for i, u in enumerate(raw))
@@ -287,14 +287,14 @@ def _waypoints(r: TableReader, altitude: float) -> tuple[tuple[float, float, flo
     checked against the ground with the origin (checks.check_heights)."""
     raw = r.raw("waypoints", required=True)
     if not isinstance(raw, list):
-        raise r.error("waypoints", f"expected a list of (east, north) or (east, north, up) points, got {describe(raw)}")
+        raise r.error("waypoints", f"expected a list of [east, north] or [east, north, up] points, got {describe(raw)}")
     if not 2 <= len(raw) <= MAX_WAYPOINTS:
         raise r.error("waypoints", f"expected 2 to {MAX_WAYPOINTS} waypoints, got {len(raw)}")
     points = []
     for j, w in enumerate(raw):
         key = f"waypoints[{j}]"
         if not isinstance(w, list) or len(w) not in (2, 3):
-            raise r.error(key, f"expected (east, north) or (east, north, up) in metres, got {show(w)}")
+            raise r.error(key, f"expected [east, north] or [east, north, up] in metres, got {show(w)}")
         if not all(is_finite_number(x) for x in w):
             raise r.error(key, f"expected finite numbers, got {show(w)}")
         if max(abs(float(w[0])), abs(float(w[1]))) > MAX_HORIZONTAL_M:

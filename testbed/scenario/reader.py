@@ -31,8 +31,7 @@ def show(value: Any) -> str:
         return "a table"
     if isinstance(value, (list, tuple)):
         inner = ", ".join(show(x) for x in value[:SHOWN_CHARS])
-        # "[nan, ..." or "[true, ..." would read as a markup tag to a rich console: keep a space
-        text = f"[{' ' if inner[:1].islower() else ''}{inner}]"
+        text = f"[{inner}]"
         size = f"{len(value)} items"
     else:
         text = str(value) if isinstance(value, int) else repr(value)
