@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from testbed import plots
+from testbed.report import run_plots as plots
 from testbed.run.loop import simulate
 from testbed.scenario import load_scenario
 
