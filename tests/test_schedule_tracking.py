@@ -1,0 +1,52 @@
+"""The plan as a 4-D trajectory (s_plan(t)) and the schedule-tracking speed law."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from testbed.plan.kinematics import profile_times
+from testbed.profile import SpeedProfile
+from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command
+
+
+def test_constant_profile_is_a_straight_line_in_time():
+    sch = PlannedSchedule.issue(SpeedProfile.constant(20.0), t0_s=5.0, s0_m=100.0, wind_along_mps=-2.0)
+    np.testing.assert_allclose(sch.s_at([5.0, 6.0, 15.0]), [100.0, 118.0, 280.0])
+    assert float(sch.s_at(0.0)) == 100.0  # before it was issued: where it was issued
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(15.0, 40.0), min_size=2, max_size=6), st.floats(0.0, 400.0), st.floats(-5.0, 5.0))
+def test_s_plan_inverts_the_planners_exact_times(speeds, s0, wind):
+    knots = np.linspace(0.0, 1000.0, len(speeds))
+    prof = SpeedProfile(knots, np.array(speeds))
+    s_query = np.linspace(s0, 1500.0, 40)
+    t = 3.0 + profile_times(prof, s0, s_query, wind)
+    sch = PlannedSchedule.issue(prof, 3.0, s0, wind)
+    np.testing.assert_allclose(sch.s_at(t), s_query, rtol=0, atol=1e-6)
+
+
+def test_law_corrects_the_lag_within_its_limits():
+    g = TrackingGains(gain_per_s=0.2, max_correction_mps=3.0)
+    # 10 m behind: +2 m/s; 100 m behind: the correction limit; 100 m ahead: -3 m/s
+    v = tracking_command(np.array([20.0, 20.0, 20.0]), np.array([110.0, 200.0, 0.0]), np.array([100.0, 100.0, 100.0]),
+                         g, 15.0, 40.0)
+    np.testing.assert_allclose(v, [22.0, 23.0, 17.0])
+    # clipped to the speed limits, and rate-limited from the previous command
+    assert float(tracking_command(39.0, 200.0, 100.0, g, 15.0, 40.0)) == 40.0
+    assert float(tracking_command(20.0, 200.0, 100.0, g, 15.0, 40.0, v_prev_mps=20.0, a_max_mps2=2.0,
+                                  dt_s=0.2)) == 20.4
+
+
+def test_zero_gain_is_the_drafts_speed_hold():
+    v = tracking_command(np.array([18.0, 25.0]), np.array([0.0, 900.0]), np.array([500.0, 100.0]),
+                         TrackingGains(), 15.0, 40.0)
+    np.testing.assert_array_equal(v, [18.0, 25.0])
+
+
+def test_float32_in_float32_out():
+    v = tracking_command(np.float32(20.0), np.float32(110.0), np.array([100.0], np.float32),
+                         TrackingGains(0.2, 3.0), 15.0, 40.0)
+    assert v.dtype == np.float32 and float(v[0]) == 22.0
