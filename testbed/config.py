@@ -15,6 +15,9 @@ Turbulence = Literal["none", "light", "moderate", "severe"]
 SpreadMode = Literal["paper", "encounter"]
 ResolverName = Literal["paper", "fcfs", "none"]
 StayModel = Literal["exact", "chord_tangent"]
+Tracking = Literal["schedule", "speed"]
+"""How a UAV flies its profile: "schedule" tracks the plan in time (testbed/schedule_tracking.py),
+"speed" holds the profile's speed (the draft)."""
 PlanStatus = Literal["clear", "ok", "infeasible", "unresolved"]
 """A planner answer: "clear" (no collision), "ok" (resolved, verified), "infeasible" (no profile
 within the limits and the budget; the fallback is flown), "unresolved" (the "none" resolver saw a
@@ -107,6 +110,9 @@ class PlannerConfig:
         partial: with zones that cannot be ordered, the others are still resolved.
         segments_per_interval: model segments between two breakpoints of a vehicle's path.
         cost_unit_m: the length of path whose stay time has unit weight in J (m).
+        tracking: "schedule" or "speed" (Tracking).
+        tracking_gain_per_s: the schedule law's gain K (1/s): lag corrected with time constant 1/K.
+        tracking_max_correction_mps: the limit of the law's correction |K (s_plan - s)| (m/s).
     """
 
     resolver: ResolverName = "paper"
@@ -118,3 +124,6 @@ class PlannerConfig:
     partial: bool = True
     segments_per_interval: int = 8
     cost_unit_m: float = 10.0
+    tracking: Tracking = "speed"
+    tracking_gain_per_s: float = 0.15
+    tracking_max_correction_mps: float = 3.0

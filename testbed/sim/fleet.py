@@ -18,8 +18,10 @@ import numpy as np
 from testbed.guidance import GuidanceCommand, guide, path_geometry, stack_paths
 from testbed.profile import SpeedProfile
 from testbed.scenario import Scenario
+from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command
 from testbed.seeding import seed_streams
 from testbed.sim.fdm import FdmState, UavFdm
+from testbed.sim.navigation import AlongPathFix, project_fix
 
 DEFAULT_DT_S = 1.0 / 100.0
 DEFAULT_GUIDANCE_HZ = 5.0
@@ -40,11 +42,13 @@ class TruthTrack:
     bank: list[float] = field(default_factory=list)
     cross_track: list[float] = field(default_factory=list)
     s: list[float] = field(default_factory=list)
+    s_plan: list[float] = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The track as arrays: t (T,), pos (T, 3), vel (T, 3) and (T,) scalars."""
+        """The track as arrays: t (T,), pos (T, 3), vel (T, 3) and (T,) scalars; s_plan is where
+        the plan being flown puts the UAV along its path (m) at each sample."""
         out = {k: np.asarray(getattr(self, k), dtype=float) for k in
-               ("t", "airspeed", "airspeed_cmd", "heading", "bank", "cross_track", "s")}
+               ("t", "airspeed", "airspeed_cmd", "heading", "bank", "cross_track", "s", "s_plan")}
         out["pos"] = np.asarray(self.pos, dtype=float).reshape(-1, 3)
         out["vel"] = np.asarray(self.vel, dtype=float).reshape(-1, 3)
         return out
@@ -59,6 +63,11 @@ class Fleet:
         dt_s: JSBSim integration step (s).
         guidance_hz: rate of the guidance law and of the recorded truth (Hz); 1/dt_s must be a
             whole multiple of it.
+
+    Speed commands follow `scenario.planner.tracking`: "speed" holds the profile's speed at the
+    guidance's along-path distance (the draft); "schedule" runs the schedule-tracking law
+    (testbed/schedule_tracking.py) on the UAV's navigation estimate (`navigation_fix`), against
+    the schedule of the profile it was last given (`set_profile`).
     """
 
     def __init__(self, scenario: Scenario, seed: int, dt_s: float = DEFAULT_DT_S,
@@ -89,6 +98,12 @@ class Fleet:
         self.tracks = {i: TruthTrack(i) for i in self.ids}
         self.t_s = 0.0
         self._wind = np.asarray(scenario.environment.wind_mps, dtype=float)
+        pl = scenario.planner
+        self.gains: TrackingGains | None = (TrackingGains(pl.tracking_gain_per_s, pl.tracking_max_correction_mps)
+                                            if pl.tracking == "schedule" else None)
+        self.schedules: dict[str, PlannedSchedule] = {}
+        self._nav: dict[str, AlongPathFix] = {}
+        self._v_cmd: dict[str, float] = {}
         self._spawn_due()
 
     # --- queries ---------------------------------------------------------------------------
@@ -107,9 +122,34 @@ class Fleet:
         """Index of the active leg of UAV `uav_id` on its own path (0 = first leg)."""
         return self._leg[uav_id] - self._first_leg[uav_id]
 
-    def set_profile(self, uav_id: str, profile: SpeedProfile) -> None:
-        """Make UAV `uav_id` follow a new airspeed profile over its along-path distance."""
+    def wind_along_mps(self, uav_id: str) -> float:
+        """The steady wind's component (m/s) along the active leg of UAV `uav_id`."""
+        geom = self.geoms[uav_id]
+        return float(self._wind[:2] @ geom.unit_h[min(self.leg_of(uav_id), geom.n_legs - 1)])
+
+    def set_profile(self, uav_id: str, profile: SpeedProfile, t_s: float | None = None,
+                    s_m: float | None = None) -> None:
+        """Make UAV `uav_id` follow a new airspeed profile over its along-path distance, issued at
+        time t_s (s, default now) to the UAV at s_m (m, default its navigation estimate): its
+        schedule starts there."""
         self.profiles[uav_id] = profile
+        t = self.t_s if t_s is None else float(t_s)
+        s = self.navigation_s(uav_id) if s_m is None else float(s_m)
+        self.schedules[uav_id] = PlannedSchedule.issue(profile, t, s, self.wind_along_mps(uav_id))
+
+    def navigation_fix(self, uav_id: str, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray) -> None:
+        """A GPS fix of UAV `uav_id` (ENU position (3,) m, velocity (3,) m/s at t_s): its own
+        navigation estimate from now on."""
+        geom = self.geoms[uav_id]
+        self._nav[uav_id] = project_fix(geom, min(self.leg_of(uav_id), geom.n_legs - 1), t_s, pos_m, vel_mps)
+
+    def navigation_s(self, uav_id: str) -> float:
+        """The UAV's own estimate of its along-path distance now (m); the truth's before its first fix."""
+        fix = self._nav.get(uav_id)
+        if fix is not None:
+            return fix.s_at(self.t_s)
+        tr = self.tracks[uav_id]
+        return tr.s[-1] if tr.s else 0.0
 
     # --- stepping --------------------------------------------------------------------------
 
@@ -125,6 +165,7 @@ class Fleet:
                            seed=self._turb_seed[uid])
             self.fdms[uid] = fdm
             self.state[uid] = fdm.state()
+            self.schedules[uid] = PlannedSchedule.issue(self.profiles[uid], u.start_s, 0.0, self.wind_along_mps(uid))
 
     def step(self) -> None:
         """Advance the fleet by one guidance period: guidance, set-points, a block of steps."""
@@ -136,7 +177,7 @@ class Fleet:
             cmd = guide(self._stack, pos, leg, airspeed, self._wind[:2])
             for k, uid in enumerate(active):
                 self._leg[uid] = int(cmd.leg[k])
-                v_cmd = self.profiles[uid].speed_at_scalar(float(cmd.s[k]))
+                v_cmd = self._speed_command(uid, float(cmd.s[k]))
                 self._record(uid, self.state[uid], cmd, k, v_cmd)
                 if cmd.arrived[k]:
                     self.arrival_s[uid] = self.t_s
@@ -146,6 +187,19 @@ class Fleet:
                 self.state[uid] = self.fdms[uid].state()
         self.t_s = round(self.t_s + self.period_s, 9)
         self._spawn_due()
+
+    def _speed_command(self, uid: str, s_guidance: float) -> float:
+        """The airspeed set-point (m/s): the profile's speed (speed hold) or the tracking law."""
+        if self.gains is None:
+            return self.profiles[uid].speed_at_scalar(s_guidance)
+        u = self._uavs[uid]
+        s_nav = self.navigation_s(uid) if uid in self._nav else s_guidance
+        v_prev = self._v_cmd.get(uid)
+        v = float(tracking_command(self.profiles[uid].speed_at_scalar(s_nav), float(self.schedules[uid].s_at(self.t_s)),
+                                   s_nav, self.gains, u.min_speed_mps, u.max_speed_mps,
+                                   v_prev_mps=v_prev, a_max_mps2=u.max_accel_mps2, dt_s=self.period_s))
+        self._v_cmd[uid] = v
+        return v
 
     def _record(self, uid: str, st: FdmState, cmd: GuidanceCommand, k: int, v_cmd: float) -> None:
         tr = self.tracks[uid]
@@ -158,6 +212,7 @@ class Fleet:
         tr.bank.append(st.bank_rad)
         tr.cross_track.append(float(cmd.cross_track[k]))
         tr.s.append(float(cmd.s[k]))
+        tr.s_plan.append(float(self.schedules[uid].s_at(self.t_s)))
 
     def run_until(self, t_end_s: float) -> None:
         """Step until the simulation time reaches t_end_s (s) or every UAV has arrived."""
