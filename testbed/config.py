@@ -124,6 +124,8 @@ class PlannerConfig:
         tracking: "schedule" or "speed" (Tracking).
         tracking_gain_per_s: the schedule law's gain K (1/s): lag corrected with time constant 1/K.
         tracking_max_correction_mps: the limit of the law's correction |K (s_plan - s)| (m/s).
+        tracking_reserve_mps: under schedule tracking the planner keeps this much of each speed
+            limit (at most a quarter of the range) free for the law's corrections (m/s).
     """
 
     resolver: ResolverName = "paper"
@@ -139,3 +141,4 @@ class PlannerConfig:
     tracking: Tracking = "speed"
     tracking_gain_per_s: float = 0.15
     tracking_max_correction_mps: float = 3.0
+    tracking_reserve_mps: float = 1.0

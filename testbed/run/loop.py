@@ -92,21 +92,32 @@ class RunOutcome:
     log: LoopLog
 
 
+def planning_band(scenario: Scenario, uid: str) -> tuple[float, float]:
+    """The airspeed range (m/s) the planner may use for UAV `uid`: its limits, less the schedule
+    law's reserve at each end under schedule tracking (`PlannerConfig.tracking_reserve_mps`, at
+    most a quarter of the range), so that a plan leaves the law room to absorb gusts."""
+    u, pl = scenario.uav(uid), scenario.planner
+    if pl.tracking != "schedule":
+        return u.min_speed_mps, u.max_speed_mps
+    r = min(pl.tracking_reserve_mps, 0.25 * (u.max_speed_mps - u.min_speed_mps))
+    return u.min_speed_mps + r, u.max_speed_mps - r
+
+
 def _vehicle_states(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter],
                     predictions: dict, ids: list[str]) -> dict[str, VehicleState]:
     wind = np.asarray(scenario.environment.wind_mps[:2], dtype=float)
     out = {}
     for uid in ids:
         u = scenario.uav(uid)
+        lo, hi = planning_band(scenario, uid)
         f = filters[uid]
         w = f.weights
-        v_now = float(np.clip(w @ f.state.v.astype(float), u.min_speed_mps, u.max_speed_mps))
+        v_now = float(np.clip(w @ f.state.v.astype(float), lo, hi))
         geom = fleet.geoms[uid]
         leg = min(fleet.leg_of(uid), geom.n_legs - 1)
         along = float(wind @ geom.unit_h[leg])
-        out[uid] = VehicleState(uid, float(predictions[uid].s_mean[0]), v_now, u.min_speed_mps,
-                                u.max_speed_mps, u.max_accel_mps2, u.nominal_speed_mps, geom.length_m,
-                                u.cooperative, along)
+        out[uid] = VehicleState(uid, float(predictions[uid].s_mean[0]), v_now, lo, hi, u.max_accel_mps2,
+                                float(np.clip(u.nominal_speed_mps, lo, hi)), geom.length_m, u.cooperative, along)
     return out
 
 
@@ -369,7 +380,7 @@ def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter]
         log.event(t, f"plan {result.status} ({resolver}): new profiles for {', '.join(changed)}"
                      + (f"; orders {orders}" if orders else ""))
         for uid in changed:
-            fleet.set_profile(uid, result.profiles[uid])
+            fleet.set_profile(uid, result.profiles[uid], t, states[uid].s_m)
             filters[uid].set_profile(result.profiles[uid])
     return result
 

@@ -26,6 +26,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from testbed.guidance import path_geometry
+
 TIMELINE = "sim_time"
 TRAIL_CHUNK_S = 10.0
 TRAIL_UPDATE_S = 1.0
@@ -41,14 +43,28 @@ def uav_color(index: int) -> np.ndarray:
     return _PALETTE[index % len(_PALETTE)]
 
 
-def blueprint(uav_ids: list[str]) -> rrb.Blueprint:
-    """The default layout: the 3-D scene beside the time series and the event log."""
+def framing(waypoints: list[np.ndarray]) -> rrb.EyeControls3D:
+    """A 3-D eye that frames every path: looking at the centre of their bounding box from the
+    south-west and above, far enough back to see the whole box (waypoints: each (W, 3) ENU m)."""
+    pts = np.concatenate(waypoints)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = (lo + hi) / 2.0
+    reach = max(float(np.linalg.norm(hi - lo)), 50.0)
+    back = np.array([-0.55, -0.75, 0.55]) * reach
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=centre + back, look_target=centre,
+                             eye_up=[0.0, 0.0, 1.0])
+
+
+def blueprint(uav_ids: list[str], waypoints: list[np.ndarray] | None = None) -> rrb.Blueprint:
+    """The default layout: the 3-D scene (framed on the paths) beside the time series and the log."""
+    eye = framing(waypoints) if waypoints else None
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="3-D scene"),
+            rrb.Spatial3DView(origin="world", name="3-D scene", eye_controls=eye),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="plots/airspeed", name="airspeed (m/s)"),
                 rrb.TimeSeriesView(origin="plots/separation", name="pair distance vs required (m)"),
+                rrb.TimeSeriesView(origin="plots/lag", name="behind schedule: s_plan - s (m)"),
                 rrb.TimeSeriesView(origin="plots/altitude", name="altitude (m)"),
                 rrb.TextLogView(origin="events", name="events"),
             ),
@@ -73,7 +89,8 @@ class Recorder:
         self.ids = [u.id for u in scenario.uavs]
         self.colors = {uid: uav_color(k) for k, uid in enumerate(self.ids)}
         self.rec = rr.RecordingStream("testbed", recording_id=recording_id or f"{scenario.name}")
-        self.rec.save(self.path, default_blueprint=blueprint(self.ids))
+        self.geoms = {u.id: path_geometry(u.waypoints_array) for u in scenario.uavs}
+        self.rec.save(self.path, default_blueprint=blueprint(self.ids, [u.waypoints_array for u in scenario.uavs]))
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for u in scenario.uavs:
             wp = u.waypoints_array
@@ -86,6 +103,7 @@ class Recorder:
                          static=True)
             self.rec.log(f"plots/altitude/{u.id}",
                          rr.SeriesLines(colors=[self.colors[u.id]], names=[u.id]), static=True)
+            self.rec.log(f"plots/lag/{u.id}", rr.SeriesLines(colors=[self.colors[u.id]], names=[u.id]), static=True)
 
     def event(self, t_s: float, text: str, level: str = "INFO") -> None:
         """A line of the event log at time t_s (s)."""
@@ -114,6 +132,7 @@ class Recorder:
                                   columns=rr.Points3D.columns(positions=pos).partition(np.ones(t.size, dtype=int)))
             self.rec.log(f"world/uav/{uid}/now", rr.Points3D.from_fields(colors=[color], radii=[4.0],
                                                                          labels=[uid]), static=True)
+            self._schedule(uid, times, tr)
             chunk = np.floor((t - t[0]) / TRAIL_CHUNK_S).astype(int)
             update_every = max(1, int(round(TRAIL_UPDATE_S / np.median(np.diff(t))))) if t.size > 1 else 1
             for k in np.unique(chunk):
@@ -124,6 +143,18 @@ class Recorder:
                     self.rec.set_time(TIMELINE, duration=float(t[end]))
                     self.rec.log(f"world/uav/{uid}/trail/{k:03d}",
                                  rr.LineStrips3D([pos[lo:end + 1]], colors=[color], radii=0.8))
+
+    def _schedule(self, uid: str, times: rr.TimeColumn, tr: dict[str, np.ndarray]) -> None:
+        """The ghost at s_plan(t) (where the plan says the UAV is now) and the lag s_plan - s."""
+        if "s_plan" not in tr or tr["s_plan"].size != tr["t"].size:
+            return
+        ghost = self.geoms[uid].point_at(tr["s_plan"])
+        self.rec.send_columns(f"world/uav/{uid}/plan", indexes=[times],
+                              columns=rr.Points3D.columns(positions=ghost).partition(np.ones(ghost.shape[0], dtype=int)))
+        self.rec.log(f"world/uav/{uid}/plan", rr.Points3D.from_fields(colors=[np.append(self.colors[uid], 110)],
+                                                                      radii=[3.0], labels=[f"{uid} plan"]), static=True)
+        self.rec.send_columns(f"plots/lag/{uid}", indexes=[times],
+                              columns=rr.Scalars.columns(scalars=tr["s_plan"] - tr["s"]))
 
     def period(self, t_s: float, predictions: dict, detection, cell_m: float, result=None) -> None:
         """One planning period: particles, predicted means and conflict zones at time t_s (s)."""

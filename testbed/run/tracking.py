@@ -84,6 +84,7 @@ class FleetTracker:
         fix = self.gps.measure(t, np.array([fleet.state[i].pos_enu_m for i in active]),
                                np.array([fleet.state[i].vel_enu_mps for i in active]))
         for k, uid in enumerate(active):
+            fleet.navigation_fix(uid, t, fix.pos_m[k], fix.vel_mps[k])  # the UAV's own navigation
             f = self.filters.get(uid)
             if f is None:
                 f = self.filters[uid] = make_filter(self.scenario, fleet, uid, self._rngs[uid],

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from testbed.config import (GUIDANCE_STEP_S, Environment, Origin, PlannerConfig, PredictorConfig, ResolverName,
-                            SeparationConfig, Sensors, choices, default_of)
+                            SeparationConfig, Sensors, Tracking, choices, default_of)
 from testbed.errors import InputError
 from testbed.resources import scenario_path
 from testbed.scenario.budget import check_budget
@@ -219,13 +219,16 @@ def _separation(r: TableReader) -> SeparationConfig:
 
 
 def _planner(r: TableReader) -> PlannerConfig:
-    r.check_known({"resolver", "margin_s", "max_nodes", "max_time_s"})
+    numbers = ("margin_s", "max_time_s", "tracking_gain_per_s", "tracking_max_correction_mps",
+               "tracking_reserve_mps")
+    r.check_known({"resolver", "max_nodes", "tracking", *numbers})
     return PlannerConfig(
         resolver=r.string("resolver", default_of(PlannerConfig, "resolver"),  # type: ignore[arg-type]
                           choices=choices(ResolverName)),
-        margin_s=r.number("margin_s", default_of(PlannerConfig, "margin_s")),
         max_nodes=r.integer("max_nodes", default_of(PlannerConfig, "max_nodes")),
-        max_time_s=r.number("max_time_s", default_of(PlannerConfig, "max_time_s")))
+        tracking=r.string("tracking", default_of(PlannerConfig, "tracking"),  # type: ignore[arg-type]
+                          choices=choices(Tracking)),
+        **{k: r.number(k, default_of(PlannerConfig, k)) for k in numbers})
 
 
 # --- the UAVs -------------------------------------------------------------------------------
