@@ -50,3 +50,44 @@ def test_float32_in_float32_out():
     v = tracking_command(np.float32(20.0), np.float32(110.0), np.array([100.0], np.float32),
                          TrackingGains(0.2, 3.0), 15.0, 40.0)
     assert v.dtype == np.float32 and float(v[0]) == 22.0
+
+
+def _pushed_off_schedule(tracking: str, push_m: float = 15.0):
+    """crossing_two in calm air; at 10 s UAV A's schedule is moved push_m ahead of it (as a gust
+    that held it back would leave it). Returns (time since the push (s), lag (m), track, uav,
+    planner config)."""
+    import dataclasses
+
+    from testbed.scenario import load_scenario
+    from testbed.sim.fleet import Fleet
+
+    sc = load_scenario("crossing_two")
+    sc = dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence="none"),
+                             planner=dataclasses.replace(sc.planner, tracking=tracking))
+    fleet = Fleet(sc, 0)
+    fleet.run_until(10.0)
+    uav = sc.uavs[0]
+    t0 = fleet.t_s
+    fleet.set_profile(uav.id, fleet.profiles[uav.id], t0, fleet.tracks[uav.id].s[-1] + push_m)
+    fleet.run_until(t0 + 30.0)
+    tr = fleet.tracks[uav.id].arrays()
+    k = tr["t"] >= t0
+    return tr["t"][k] - t0, tr["s_plan"][k] - tr["s"][k], {n: a[k] for n, a in tr.items()}, uav, sc.planner
+
+
+def test_a_uav_pushed_off_its_schedule_returns_within_the_time_constant_and_its_limits():
+    t, lag, tr, uav, config = _pushed_off_schedule("schedule")
+    tau = 1.0 / config.tracking_gain_per_s
+    lag0 = lag[0]
+    assert lag0 > 8.0
+    at = lambda s: lag[np.searchsorted(t, s)]  # noqa: E731
+    assert abs(at(tau)) < 0.45 * lag0, (lag0, at(tau))  # about 1/e after one time constant
+    assert abs(at(3 * tau)) < 0.1 * lag0, (lag0, at(3 * tau))
+    rate = np.abs(np.diff(tr["airspeed_cmd"])) / np.diff(t)
+    assert rate.max() <= uav.max_accel_mps2 * (1 + 1e-9)
+    assert uav.min_speed_mps - 0.5 <= tr["airspeed"].min() and tr["airspeed"].max() <= uav.max_speed_mps + 0.5
+
+
+def test_speed_hold_does_not_return_to_the_schedule():
+    t, lag, _, _, _ = _pushed_off_schedule("speed")
+    assert lag[-1] > 0.8 * lag[0]
