@@ -5,7 +5,11 @@ plain float64 numpy loop at 0.1 s steps (Euler, the shared `guide` on the stacke
 gust noise every step), measured in the same run. Prints a table and, as its last line, a JSON
 object with predict_ms (median over repeated predictions of all vehicles), naive_ms and speedup.
 
-    python benchmarks/predict_speed.py [--repeats 30] [--dt 0.5]
+`--tracking schedule` runs the fast predictor's particles under the schedule-tracking law
+(gain TRACKING_GAINS, acceleration limit MAX_ACCEL_MPS2, each UAV's schedule issued at t = 0 at
+the start of its path); the naive loop always holds the profile's speed.
+
+    python benchmarks/predict_speed.py [--repeats 30] [--dt 0.5] [--tracking speed|schedule]
 """
 
 from __future__ import annotations
@@ -22,16 +26,21 @@ from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.predict.model import ModelParams, ProcessNoise
 from testbed.predict.propagate import PropagatorCache
 from testbed.profile import SpeedProfile
+from testbed.schedule_tracking import PlannedSchedule, TrackingGains
 
 N_UAV = 10
 N_PART = 1000
 HORIZON_S = 30.0
 WIND = (1.0, 1.0)
+TRACKING_GAINS = TrackingGains(gain_per_s=0.15, max_correction_mps=3.0)
+"""The schedule law's gains of `--tracking schedule` (the scenario defaults)."""
+MAX_ACCEL_MPS2 = 2.0
 
 
-def fleet(dt_model: float, seed: int = 0) -> list[ParticleFilter]:
+def fleet(dt_model: float, seed: int = 0, tracking: str = "speed") -> list[ParticleFilter]:
     """Ten UAVs on a 600 m ring converging on its centre, each with a dog-leg and a climb;
-    every other one flies a non-constant speed profile (a planner's slow-down)."""
+    every other one flies a non-constant speed profile (a planner's slow-down). tracking:
+    "speed" (speed hold) or "schedule" (the schedule law, schedules issued at t = 0)."""
     out = []
     for i in range(N_UAV):
         a = 2 * math.pi * i / N_UAV
@@ -44,10 +53,14 @@ def fleet(dt_model: float, seed: int = 0) -> list[ParticleFilter]:
                                 np.array([22.0, 17.0, 17.0, 25.0]))
         else:
             prof = SpeedProfile.constant(20.0)
+        law = {}
+        if tracking == "schedule":
+            law = dict(tracking=TRACKING_GAINS, max_accel_mps2=MAX_ACCEL_MPS2,
+                       schedule=PlannedSchedule.issue(prof, 0.0, 0.0, float(np.dot(WIND, geom.unit_h[0]))))
         f = ParticleFilter(geom, np.random.default_rng([seed, i]), n_particles=N_PART,
                            noise=ProcessNoise.for_turbulence("moderate"), v_min=15.0,
                            v_max=35.0, wind_mean=WIND, profile=prof, dt_model=dt_model,
-                           vehicle=f"UAV{i + 1}")
+                           vehicle=f"UAV{i + 1}", **law)
         d = (mid - start) / np.linalg.norm(mid - start)
         f.initialize(start, 20.0 * d + np.array([*WIND, 0.0]))
         out.append(f)
@@ -126,18 +139,20 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--naive-repeats", type=int, default=3)
     ap.add_argument("--dt", type=float, default=0.5, help="model step of the fast predictor (s)")
+    ap.add_argument("--tracking", choices=("speed", "schedule"), default="speed",
+                    help="the fast predictor's speed law (the naive loop holds the speed)")
     args = ap.parse_args()
 
     rows = []
     cache = PropagatorCache()  # as a run's FleetTracker.propagators
-    fast = fleet(args.dt)
+    fast = fleet(args.dt, tracking=args.tracking)
     predict_horizon_batch(fast, cache=cache)  # warm-up
     t_fast = timed(lambda: predict_horizon_batch(fast, cache=cache), args.repeats)
     rows.append((f"batched float32, exact steps of {args.dt:g} s", t_fast))
-    coarse = fleet(1.0)
+    coarse = fleet(1.0, tracking=args.tracking)
     t_coarse = timed(lambda: predict_horizon_batch(coarse, cache=cache), max(5, args.repeats // 3))
     rows.append(("batched float32, exact steps of 1 s", t_coarse))
-    one = fleet(args.dt)
+    one = fleet(args.dt, tracking=args.tracking)
     t_loop = timed(lambda: [f.predict_horizon() for f in one], max(3, args.repeats // 5))
     rows.append((f"one vehicle at a time ({args.dt:g} s)", t_loop))
     naive = fleet(args.dt)
@@ -145,7 +160,8 @@ def main() -> None:
     t_naive = timed(lambda: naive_predict(naive, rng), args.naive_repeats)
     rows.append(("naive float64 loop, Euler 0.1 s, per-step noise", t_naive))
 
-    print(f"{N_UAV} UAVs x {N_PART} particles x {HORIZON_S:g} s horizon, sampled every 1 s")
+    print(f"{N_UAV} UAVs x {N_PART} particles x {HORIZON_S:g} s horizon, sampled every 1 s, "
+          f"{args.tracking} tracking")
     print(f"{'method':52s} {'median ms':>10s} {'min ms':>8s} {'runs':>5s}")
     for name, ts in rows:
         print(f"{name:52s} {np.median(ts):10.1f} {np.min(ts):8.1f} {len(ts):5d}")
@@ -155,7 +171,7 @@ def main() -> None:
                       "speedup": round(naive_ms / predict_ms, 2),
                       "predict_min_ms": round(float(np.min(t_fast)), 2),
                       "predict_1s_ms": round(float(np.median(t_coarse)), 2),
-                      "dt_model_s": args.dt, "uavs": N_UAV, "particles": N_PART,
+                      "dt_model_s": args.dt, "tracking": args.tracking, "uavs": N_UAV, "particles": N_PART,
                       "horizon_s": HORIZON_S}))
 
 

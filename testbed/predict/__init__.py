@@ -7,7 +7,9 @@ Plain functions over numpy arrays: no JSBSim, no Rerun.
 - propagate.py: FleetPropagator, all vehicles' particles in one float32 array, and
   PropagatorCache, propagators reused by value;
 - stacked_guidance.py: StackedGuidance, the shared guidance law over stacked paths in float32;
-- filter.py: ParticleFilter, Prediction, predict_horizon_batch;
+- wind.py: each particle's wind and Gauss-Markov gust per model step;
+- filter.py: ParticleFilter, predict_horizon_batch (under speed hold or the schedule law);
+- prediction.py: Prediction (3-D, along-, cross-track and vertical spreads), set_statistics;
 - resample.py: systematic / stratified / residual resampling from a Generator;
 - identify.py: least-squares fit of ModelParams to step responses, model.toml writer.
 

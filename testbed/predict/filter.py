@@ -4,7 +4,13 @@ One `ParticleFilter` per vehicle: initialise from a GPS measurement, `predict(dt
 simplified model, `update(z_pos, z_vel)` with the GPS likelihood, resampling when
 N_eff = 1 / sum(w^2) drops below `resample_threshold * M`. `predict_horizon` (or
 `predict_horizon_batch` for all vehicles in one array, which is what makes it fast) propagates a
-copy of the particles without measurements and summarises it as a `Prediction`.
+copy of the particles without measurements and summarises it as a `Prediction`
+(testbed/predict/prediction.py).
+
+Speed law: a filter built without tracking gains flies its profile's speed (the draft's speed
+hold); with `tracking` gains every particle runs the truth's schedule-tracking law
+(testbed/schedule_tracking.py) against the schedule given with the profile (`set_profile`), on
+its own state, at the filter's absolute time.
 """
 
 from __future__ import annotations
@@ -15,7 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from testbed.guidance import PathGeometry
-from testbed.contracts import Trajectory
 from testbed.predict.model import (
     F32,
     ModelParams,
@@ -24,9 +29,13 @@ from testbed.predict.model import (
     ProcessNoise,
     draw_wind,
 )
+from testbed.predict.prediction import Prediction, SetStatistics, set_statistics
 from testbed.predict.propagate import FleetPropagator, PropagatorCache
 from testbed.predict.resample import RESAMPLERS, effective_size, systematic_resample
 from testbed.profile import SpeedProfile
+from testbed.schedule_tracking import PlannedSchedule, TrackingGains
+
+__all__ = ["ParticleFilter", "Prediction", "SensorModel", "predict_horizon_batch"]
 
 STEP_COUNT_TOL = 1e-9
 """Slack on an interval over the model step before rounding up to a step count, so that a ratio
@@ -35,10 +44,6 @@ HORIZON_MULTIPLE_RTOL = 1e-6
 """Relative tolerance on the horizon being a whole number of sample intervals."""
 UNIFORM_LOG_WEIGHT_TOL = 1e-9
 """Log-weights spanning less than this are uniform: the prediction copies the set unresampled."""
-PATH_END_TOL_M = 1e-6
-"""An along-path query further than this beyond the path's end has no arrival time (m)."""
-ARRIVED_TOL_M = 0.01
-"""A particle within this of its path's end (m) has arrived."""
 FILTER_PROPAGATORS = 4
 """Propagators a filter keeps for reuse (its model steps and profiles, its own predictions)."""
 
@@ -60,118 +65,6 @@ class SensorModel:
             raise ValueError("sensor sigmas must be > 0")
 
 
-@dataclass(frozen=True)
-class Prediction:
-    """One vehicle's particle set propagated to the horizon without measurements.
-
-    Attributes:
-        vehicle: the UAV id.
-        t: (T,) absolute sample times (s), t[0] = the time of the prediction.
-        mean: (T, 3) mean ENU position (m).
-        particles: (T, m, 3) float32 subsample of the particles (every `stride`-th one).
-        stride: the subsampling stride.
-        spread_max: (T,) greatest distance of a particle from the mean (m).
-        spread_q: (T,) the `quantile` order statistic of that distance (m).
-        quantile: the quantile used for spread_q (e.g. 0.95).
-        s_mean: (T,) mean along-path distance (m).
-        s_particles: (T, M) float32 along-path distance of every particle (m), non-decreasing.
-        path_m: total length of the vehicle's path (m).
-    """
-
-    vehicle: str
-    t: np.ndarray
-    mean: np.ndarray
-    particles: np.ndarray
-    stride: int
-    spread_max: np.ndarray
-    spread_q: np.ndarray
-    quantile: float
-    s_mean: np.ndarray
-    s_particles: np.ndarray
-    path_m: float
-
-    @property
-    def sigma_max(self) -> float:
-        """The draft's sigma_max,i: greatest particle distance from the mean over the horizon (m)."""
-        return float(self.spread_max.max())
-
-    @property
-    def arrived_fraction(self) -> np.ndarray:
-        """(T,) fraction of the particles that have reached the path's end (within ARRIVED_TOL_M)."""
-        return np.mean(self.s_particles >= self.path_m - ARRIVED_TOL_M, axis=1)
-
-    def arrival_times(self, s_query: float) -> np.ndarray:
-        """(M,) each particle's time of reaching along-path distance s_query (s).
-
-        Linear between samples; t[0] for a particle already past s_query; beyond the horizon
-        extrapolated with the particle's last along-path speed (inf if it has stopped); NaN for
-        every particle when s_query lies beyond the path's end.
-        """
-        s = self.s_particles
-        m = s.shape[1]
-        if s_query > self.path_m + PATH_END_TOL_M:
-            return np.full(m, np.nan)
-        k = np.sum(s < s_query, axis=0)
-        out = np.empty(m)
-        t = self.t
-        out[k == 0] = t[0]
-        inside = (k > 0) & (k < s.shape[0])
-        if inside.any():
-            cols = np.nonzero(inside)[0]
-            kk = k[cols]
-            s0 = s[kk - 1, cols].astype(float)
-            s1 = s[kk, cols].astype(float)
-            out[cols] = t[kk - 1] + (s_query - s0) / (s1 - s0) * (t[kk] - t[kk - 1])
-        late = k == s.shape[0]
-        if late.any():
-            if s.shape[0] < 2:
-                out[late] = np.inf
-            else:
-                rate = (s[-1, late].astype(float) - s[-2, late]) / (t[-1] - t[-2])
-                with np.errstate(divide="ignore"):
-                    out[late] = np.where(rate > 0, t[-1] + (s_query - s[-1, late]) / rate, np.inf)
-        return out
-
-    def arrival_stats(self, s_query) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and std (s) of the particles' arrival times at along-path positions s_query.
-
-        These are mu and sigma of the planner's eq. 10. s_query: scalar or (Q,); returns two
-        arrays of its shape. Particles that never arrive (stopped) are left out; NaN when none
-        arrives.
-        """
-        q = np.atleast_1d(np.asarray(s_query, dtype=float))
-        mu = np.full(q.shape, np.nan)
-        sd = np.full(q.shape, np.nan)
-        for i, sq in enumerate(q):
-            at = self.arrival_times(float(sq))
-            at = at[np.isfinite(at)]
-            if at.size:
-                mu[i] = at.mean()
-                sd[i] = at.std()
-        if np.ndim(s_query) == 0:
-            return mu[0], sd[0]
-        return mu, sd
-
-    def to_trajectory(self, vehicle: str | None = None, v_min: float = 15.0,
-                      v_max: float = 40.0, cooperative: bool = True,
-                      mode: str = "encounter") -> Trajectory:
-        """The detector's input.
-
-        mode "encounter": spread_m is the per-time quantile spread; "paper": the draft's single
-        value per iteration, sigma_max over the horizon, repeated.
-        """
-        if mode == "encounter":
-            spread = self.spread_q.astype(float)
-        elif mode == "paper":
-            spread = np.full(self.t.shape, self.sigma_max)
-        else:
-            raise ValueError(f"mode must be 'encounter' or 'paper', got {mode!r}")
-        return Trajectory(vehicle=vehicle if vehicle is not None else self.vehicle,
-                          t=self.t.copy(), pos=self.mean.copy(),
-                          s=np.maximum.accumulate(self.s_mean), spread_m=spread,
-                          v_min=float(v_min), v_max=float(v_max), cooperative=cooperative)
-
-
 class ParticleFilter:
     """Sequential Monte-Carlo filter of one vehicle.
 
@@ -190,6 +83,10 @@ class ParticleFilter:
         resample_threshold: resample when N_eff < threshold * M.
         resampler: "systematic", "stratified" or "residual".
         vehicle: id, copied into predictions.
+        tracking: None: the particles hold the profile's speed (speed hold); gains: they run the
+            schedule-tracking law with them (then `schedule` is required).
+        max_accel_mps2: the law's acceleration limit (m/s^2), the UAV's max_accel_mps2.
+        schedule: the PlannedSchedule of `profile` (the truth's `Fleet.schedules[uid]`).
     """
 
     def __init__(self, geom: PathGeometry, rng: np.random.Generator, *, n_particles: int = 1000,
@@ -197,7 +94,9 @@ class ParticleFilter:
                  sensor: SensorModel | None = None, v_min: float = 15.0, v_max: float = 40.0,
                  wind_mean=(0.0, 0.0), wind_estimate=None, profile: SpeedProfile | None = None,
                  dt_model: float = 0.5, resample_threshold: float = 0.5,
-                 resampler: str = "systematic", vehicle: str = ""):
+                 resampler: str = "systematic", vehicle: str = "",
+                 tracking: TrackingGains | None = None, max_accel_mps2: float = math.inf,
+                 schedule: PlannedSchedule | None = None):
         if not isinstance(rng, np.random.Generator):
             raise TypeError("rng must be a numpy.random.Generator")
         if n_particles < 1:
@@ -210,6 +109,8 @@ class ParticleFilter:
             raise ValueError(f"resampler must be one of {sorted(RESAMPLERS)}")
         if not dt_model > 0:
             raise ValueError("dt_model must be > 0")
+        if not max_accel_mps2 > 0:
+            raise ValueError(f"max_accel_mps2 must be > 0, got {max_accel_mps2!r}")
         self.geom = geom
         self.rng = rng
         self.m = int(n_particles)
@@ -221,7 +122,9 @@ class ParticleFilter:
         we = self.wind_mean if wind_estimate is None else np.asarray(wind_estimate, float)
         self.particle_vehicle = ParticleVehicle(geom, self.params, self.noise, self.v_min,
                                                 self.v_max, (float(we[0]), float(we[1])))
-        self.profile = profile or SpeedProfile.constant(self.v_max)
+        self.tracking = tracking
+        self.max_accel_mps2 = float(max_accel_mps2)
+        self.set_profile(profile or SpeedProfile.constant(self.v_max), schedule)
         self.dt_model = float(dt_model)
         self.resample_threshold = float(resample_threshold)
         self.resampler = RESAMPLERS[resampler]
@@ -234,9 +137,14 @@ class ParticleFilter:
 
     # -- filter steps ------------------------------------------------------------------------
 
-    def set_profile(self, profile: SpeedProfile) -> None:
-        """The commanded speed profile the vehicle flies from now on."""
+    def set_profile(self, profile: SpeedProfile, schedule: PlannedSchedule | None = None) -> None:
+        """The commanded speed profile the vehicle flies from now on, and under schedule
+        tracking its schedule (required then: the truth's `Fleet.schedules[uid]` after its
+        `Fleet.set_profile`; ignored under speed hold)."""
+        if self.tracking is not None and schedule is None:
+            raise ValueError("a schedule-tracking filter needs the profile's PlannedSchedule")
         self.profile = profile
+        self.schedule = schedule if self.tracking is not None else None
 
     def initialize(self, z_pos, z_vel, t: float = 0.0, leg: int = 0) -> None:
         """Draw the particles around a GPS measurement.
@@ -261,12 +169,20 @@ class ParticleFilter:
         air_n = vel[:, 1] - wind_n - gust[1]
         v = np.clip(np.hypot(air_e, air_n), self.v_min, self.v_max)
         psi = np.arctan2(air_e, air_n)
+        legs = np.full(m, int(leg), dtype=np.int64)
+        v_cmd = np.clip(self.profile.speed_at(self._along_path(pos, legs)), self.v_min, self.v_max)
         self.state = ParticleState(
             pos[:, 0].astype(F32), pos[:, 1].astype(F32), pos[:, 2].astype(F32),
             vel[:, 2].astype(F32), psi.astype(F32), v.astype(F32), wind_e, wind_n,
-            gust[0].astype(F32), gust[1].astype(F32), np.full(m, int(leg), dtype=np.int64))
+            gust[0].astype(F32), gust[1].astype(F32), legs, v_cmd.astype(F32))
         self.log_w = np.full(m, -math.log(m))
         self.t = float(t)
+
+    def _along_path(self, pos: np.ndarray, leg: np.ndarray) -> np.ndarray:
+        """(M,) along-path distance (m) of positions pos (M, 3) on their legs leg (M,)."""
+        g = self.geom
+        along = np.einsum("ij,ij->i", pos[:, :2] - g.start[leg, :2], g.unit_h[leg])
+        return g.s0[leg] + np.clip(along, 0.0, g.length_h[leg])
 
     def set_particles(self, state: ParticleState, t: float) -> None:
         """Replace the particle set (M particles, uniform weights) at time t (s)."""
@@ -287,8 +203,9 @@ class ParticleFilter:
         if dt <= 0:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         n = max(1, math.ceil(dt / self.dt_model - STEP_COUNT_TOL))
-        prop = self._propagators.get([self.particle_vehicle], [self.m], dt / n, [self.profile])
-        prop.run(st, n, [self.rng])
+        prop = self._propagators.get([self.particle_vehicle], [self.m], dt / n, [self.profile],
+                                     self.tracking, [self.max_accel_mps2])
+        prop.run(st, n, [self.rng], schedules=[self.schedule], t0_s=[self.t])
         self.t += dt
 
     @property
@@ -349,12 +266,13 @@ class ParticleFilter:
 
     def predict_horizon(self, horizon_s: float = 30.0, sample_s: float = 1.0,
                         profile: SpeedProfile | None = None, n_keep: int = 100,
-                        quantile: float = 0.95) -> Prediction:
+                        quantile: float = 0.95, schedule: PlannedSchedule | None = None) -> Prediction:
         """Propagate a copy of the particles to the horizon; see `predict_horizon_batch` (the
         filter's own propagator cache serves)."""
         return predict_horizon_batch([self], horizon_s, sample_s,
                                      None if profile is None else [profile], n_keep, quantile,
-                                     cache=self._propagators)[0]
+                                     cache=self._propagators,
+                                     schedules=None if schedule is None else [schedule])[0]
 
 
 def _horizon_steps(horizon_s: float, sample_s: float, dt_model: float) -> tuple[int, int, float]:
@@ -370,22 +288,28 @@ def _horizon_steps(horizon_s: float, sample_s: float, dt_model: float) -> tuple[
 def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0,
                           sample_s: float = 1.0, profiles: list[SpeedProfile] | None = None,
                           n_keep: int = 100, quantile: float = 0.95,
-                          cache: PropagatorCache | None = None) -> list[Prediction]:
+                          cache: PropagatorCache | None = None,
+                          schedules: list[PlannedSchedule] | None = None) -> list[Prediction]:
     """Predict several vehicles at once (one stacked array), without measurements.
 
     The filters' own particles are not changed: a copy is propagated (resampled first with the
-    filter's generator if the weights are not uniform, so every statistic is unweighted).
+    filter's generator if the weights are not uniform, so every statistic is unweighted). Each
+    vehicle's prediction starts at its filter's time `t`; under schedule tracking its particles
+    track its schedule at their absolute time.
 
     Args:
-        filters: initialised filters; the model step is the smallest of their dt_model.
+        filters: initialised filters, all under speed hold or all under schedule tracking with
+            the same gains; the model step is the smallest of their dt_model.
         horizon_s: prediction horizon (s), a multiple of sample_s.
         sample_s: sampling period of the prediction (s).
         profiles: one speed profile per filter to predict with (default: each filter's own).
         n_keep: about how many particles to keep in Prediction.particles.
-        quantile: order of the spread_q quantile.
+        quantile: order of the spread_q quantile and of the directional spreads.
         cache: propagators to reuse (the caller's, e.g. the run's `FleetTracker.propagators`:
             repeated predictions of the same vehicles and profiles then skip building the
             propagator and its buffers); None builds a new one. The result is the same.
+        schedules: under schedule tracking, one schedule per filter to track (default: each
+            filter's own, the schedule of its own profile).
 
     Horizon and sample interval are plain numbers rather than a `PredictorConfig`: the function
     needs only these two of its fields, and callers predict other horizons than the scenario's
@@ -398,66 +322,50 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
         return []
     if not 0 < quantile <= 1:
         raise ValueError("quantile must lie in (0, 1]")
-    if profiles is None:
-        profiles = [f.profile for f in filters]
+    tracking = filters[0].tracking
+    if any(f.tracking != tracking for f in filters):
+        raise ValueError("the filters of one batch must share their speed law (tracking gains)")
+    profiles = [f.profile for f in filters] if profiles is None else list(profiles)
+    schedules = [f.schedule for f in filters] if schedules is None else list(schedules)
     n_samples, per, h = _horizon_steps(horizon_s, sample_s, min(f.dt_model for f in filters))
     copies = []
     for f in filters:
         st = f._require()
-        w = f.weights
         if np.ptp(f.log_w) > UNIFORM_LOG_WEIGHT_TOL:
-            copies.append(st.take(systematic_resample(w, f.rng)))
+            copies.append(st.take(systematic_resample(f.weights, f.rng)))
         else:
             copies.append(st.copy())
     counts = [f.m for f in filters]
-    stacked = ParticleState.concat(copies)
-    vehicles = [f.particle_vehicle for f in filters]
-    if cache is None:
-        prop = FleetPropagator(vehicles, counts, h, list(profiles))
-    else:
-        prop = cache.get(vehicles, counts, h, list(profiles))
+    args = ([f.particle_vehicle for f in filters], counts, h, profiles, tracking,
+            [f.max_accel_mps2 for f in filters])
+    prop = FleetPropagator(*args) if cache is None else cache.get(*args)
     # the position records are reused by the propagator's next run: everything kept from them
     # below is a copy (means, spreads, the particle subsample); s_particles views the fresh s record
-    east, north, up, s = prop.run(stacked, n_samples * per, [f.rng for f in filters],
-                                  sample_every=per, reuse_positions=True)
+    recs = prop.run(ParticleState.concat(copies), n_samples * per, [f.rng for f in filters],
+                    sample_every=per, reuse_positions=True, schedules=schedules,
+                    t0_s=[f.t for f in filters])
     t_rel = sample_s * np.arange(n_samples + 1)
+    return [Prediction(vehicle=f.vehicle, t=f.t + t_rel, mean=st.mean, particles=st.particles,
+                       stride=st.stride, spread_max=st.spread_max, spread_q=st.spread_q,
+                       along_q_m=st.along_q, cross_q_m=st.cross_q, vert_q_m=st.vert_q,
+                       quantile=float(quantile), s_mean=st.s_mean, s_particles=st.s,
+                       path_m=f.geom.length_m)
+            for f, st in zip(filters, _statistics(filters, recs, quantile, n_keep))]
+
+
+def _statistics(filters: list[ParticleFilter], recs: tuple[np.ndarray, ...], quantile: float,
+                n_keep: int) -> list[SetStatistics]:
+    """Each filter's `SetStatistics` from the (T, N) east, north, up and s records of the
+    stacked propagation: in one call over (T, V, M) when the sets are equally large."""
+    counts = [f.m for f in filters]
+    geoms = [f.geom for f in filters]
     if len(set(counts)) == 1:
-        # equal set sizes: every statistic in one call over (T, V, M)
-        shape = (east.shape[0], len(filters), counts[0])
-        stats = _set_statistics(east.reshape(shape), north.reshape(shape), up.reshape(shape),
-                                s.reshape(shape), quantile, n_keep)
-        per_vehicle = [tuple(x[:, i] for x in stats[:-1]) + (stats[-1],)
-                       for i in range(len(filters))]
-    else:
-        per_vehicle, k0 = [], 0
-        for m in counts:
-            sl = slice(k0, k0 + m)
-            k0 += m
-            stats = _set_statistics(east[:, None, sl], north[:, None, sl], up[:, None, sl],
-                                    s[:, None, sl], quantile, n_keep)
-            per_vehicle.append(tuple(x[:, 0] for x in stats[:-1]) + (stats[-1],))
-    out = []
-    for f, (mean, spread_max, spread_q, s_mean, parts, s_p, stride) in zip(filters, per_vehicle):
-        out.append(Prediction(
-            vehicle=f.vehicle, t=f.t + t_rel, mean=mean, particles=parts, stride=stride,
-            spread_max=spread_max, spread_q=spread_q, quantile=float(quantile), s_mean=s_mean,
-            s_particles=s_p, path_m=f.geom.length_m))
+        shape = (recs[0].shape[0], len(filters), counts[0])
+        stats = set_statistics(*(r.reshape(shape) for r in recs), geoms, quantile, n_keep)
+        return [stats.vehicle(i) for i in range(len(filters))]
+    out, k0 = [], 0
+    for m, g in zip(counts, geoms):
+        sl = slice(k0, k0 + m)
+        k0 += m
+        out.append(set_statistics(*(r[:, None, sl] for r in recs), [g], quantile, n_keep).vehicle(0))
     return out
-
-
-def _set_statistics(e, n, u, s, quantile: float, n_keep: int):
-    """Statistics of particle sets given as (T, V, M) float32 arrays (V sets of M particles).
-
-    Returns mean (T, V, 3), spread_max (T, V), spread_q (T, V), s_mean (T, V),
-    particles (T, V, m, 3), s (T, V, M) and the subsampling stride.
-    """
-    m = e.shape[2]
-    mf = np.stack([e.mean(axis=2), n.mean(axis=2), u.mean(axis=2)], axis=2)  # float32, pairwise
-    d2 = (e - mf[..., 0:1]) ** 2 + (n - mf[..., 1:2]) ** 2 + (u - mf[..., 2:3]) ** 2
-    kq = max(0, math.ceil(quantile * m) - 1)  # smallest distance with >= quantile*M at or below
-    spread_q = np.sqrt(np.partition(d2, kq, axis=2)[..., kq].astype(float))
-    spread_max = np.sqrt(d2.max(axis=2).astype(float))
-    mean = mf.astype(float)
-    stride = max(1, m // max(1, n_keep))
-    parts = np.stack([e[..., ::stride], n[..., ::stride], u[..., ::stride]], axis=3)
-    return mean, spread_max, spread_q, s.mean(axis=2).astype(float), parts, s, stride

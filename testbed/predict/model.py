@@ -316,9 +316,10 @@ def wrap_pi32(x: np.ndarray) -> np.ndarray:
     return x - two_pi * np.floor((x + F32(np.pi)) * F32(1 / (2 * np.pi)))
 
 
-# --- particle state --------------------------------------------------------------------------
+# --- particle state ---------------------------------------------------------------------------
 
 STATE_FIELDS = ("east", "north", "up", "climb", "psi", "v", "wind_e", "wind_n", "gust_e", "gust_n")
+_ALL_FIELDS = STATE_FIELDS + ("leg", "v_cmd")
 
 
 @dataclass
@@ -328,7 +329,9 @@ class ParticleState:
     Float attributes are (N,) float32: east, north, up (m); climb = dh/dt (m/s); psi (rad,
     clockwise from north, not wrapped); v airspeed (m/s); wind_e, wind_n the particle's own
     steady wind (m/s); gust_e, gust_n its current gust (m/s). leg: (N,) int64 active leg index
-    in the vehicle's own path (local, 0 = first leg).
+    in the vehicle's own path (local, 0 = first leg). v_cmd: (N,) float32 the particle's last
+    airspeed command (m/s), the reference of the schedule law's rate limit
+    (testbed/schedule_tracking.py); None at construction means the airspeed v.
     """
 
     east: np.ndarray
@@ -342,21 +345,30 @@ class ParticleState:
     gust_e: np.ndarray
     gust_n: np.ndarray
     leg: np.ndarray
+    v_cmd: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.v_cmd is None:
+            self.v_cmd = np.array(self.v, dtype=F32)
 
     def __len__(self) -> int:
         return int(self.east.shape[0])
 
+    def _map(self, fn) -> "ParticleState":
+        return ParticleState(**{f: fn(getattr(self, f)) for f in _ALL_FIELDS})
+
     def copy(self) -> "ParticleState":
-        return ParticleState(*(getattr(self, f).copy() for f in STATE_FIELDS), self.leg.copy())
+        return self._map(np.copy)
 
     def take(self, idx: np.ndarray) -> "ParticleState":
         """A new state made of the particles idx (M',) (resampling)."""
-        return ParticleState(*(getattr(self, f)[idx] for f in STATE_FIELDS), self.leg[idx])
+        return self._map(lambda a: a[idx])
 
     @classmethod
     def uniform(cls, m: int, pos, psi: float, v: float, climb: float = 0.0,
                 wind_en=(0.0, 0.0), leg: int = 0) -> "ParticleState":
-        """m identical particles at pos (3,) (m) with heading psi (rad), airspeed v (m/s)."""
+        """m identical particles at pos (3,) (m) with heading psi (rad), airspeed v (m/s)
+        (and last command v)."""
         pos = np.asarray(pos, dtype=float).reshape(3)
         full = lambda x: np.full(m, x, dtype=F32)  # noqa: E731
         return cls(full(pos[0]), full(pos[1]), full(pos[2]), full(climb), full(psi), full(v),
@@ -365,15 +377,13 @@ class ParticleState:
 
     @classmethod
     def concat(cls, states: list["ParticleState"]) -> "ParticleState":
-        return cls(*(np.concatenate([getattr(s, f) for s in states]) for f in STATE_FIELDS),
-                   np.concatenate([s.leg for s in states]))
+        return cls(**{f: np.concatenate([getattr(s, f) for s in states]) for f in _ALL_FIELDS})
 
     def split(self, counts: list[int]) -> list["ParticleState"]:
         """Inverse of concat: consecutive blocks of the given sizes (copies)."""
         out, k = [], 0
         for n in counts:
-            out.append(ParticleState(*(getattr(self, f)[k:k + n].copy() for f in STATE_FIELDS),
-                                     self.leg[k:k + n].copy()))
+            out.append(self._map(lambda a: a[k:k + n].copy()))
             k += n
         return out
 

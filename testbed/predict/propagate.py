@@ -5,6 +5,11 @@ All vehicles' particles are stacked along one axis (vehicle 0's particles first,
 guidance law is `StackedGuidance` (testbed/predict/stacked_guidance.py), `testbed.guidance.guide`
 in float32. A model step in which a particle crosses its leg's end plane is split at the
 crossing (see `StackedGuidance.__call__` and `FleetPropagator._heading_change`).
+
+The speed command is the profile's speed at the particle (the draft's speed hold) or, when the
+propagator is given `TrackingGains`, the schedule-tracking law of the truth's autopilot,
+`testbed.schedule_tracking.tracking_command`, on the particle's own state: see
+`FleetPropagator.speed_command`.
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ from testbed.predict.model import (
     wrap_pi32,
 )
 from testbed.predict.stacked_guidance import StackedGuidance
+from testbed.predict.wind import GustWind, SteadyWind, gust_plan
 from testbed.profile import SpeedProfile
+from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command
 
 PROFILE_DS_M = 0.5
 """Grid step (m) on which non-constant speed profiles are tabulated for the inner loop."""
@@ -43,12 +50,18 @@ class FleetPropagator:
         counts: (V,) particles per vehicle.
         h: model step (s).
         profiles: (V) speed profiles (the commanded airspeed over along-path distance).
+        tracking: None flies each profile's speed (speed hold); gains: every particle runs the
+            schedule-tracking law with them, and `run` needs each vehicle's schedule.
+        max_accel: (V) the law's acceleration limits (m/s^2), default none (inf).
     """
 
     def __init__(self, vehicles: list[ParticleVehicle], counts, h: float,
-                 profiles: list[SpeedProfile]):
+                 profiles: list[SpeedProfile], tracking: TrackingGains | None = None,
+                 max_accel: list[float] | None = None):
         if len(profiles) != len(vehicles):
             raise ValueError("one speed profile per vehicle")
+        if max_accel is not None and len(max_accel) != len(vehicles):
+            raise ValueError("one acceleration limit per vehicle")
         if not (h > 0 and math.isfinite(h)):
             raise ValueError(f"model step must be > 0, got {h!r}")
         self.vehicles = vehicles
@@ -66,19 +79,24 @@ class FleetPropagator:
         self.phi = [_spread([float(m[i, j]) for m in phis], cnt) for i in (0, 1) for j in (0, 1)]
         self.v_min = _spread([v.v_min for v in vehicles], cnt)
         self.v_max = _spread([v.v_max for v in vehicles], cnt)
+        self.tracking = tracking
+        self.a_max = _spread([math.inf] * len(vehicles) if max_accel is None else list(max_accel), cnt)
         self._setup_profiles(profiles)
         self._setup_heading_lag()
         self._pos_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         """(T, N) float32 east, north and up records kept for `run(reuse_positions=True)`."""
 
     def _setup_profiles(self, profiles: list[SpeedProfile]) -> None:
-        """The commanded airspeed as `v_command` looks it up: v_const (N,) float32 (m/s) when
-        every profile is constant, else `table`, the profiles (clipped to the limits) on a
-        PROFILE_DS_M grid, one block per vehicle, and `t_off` (N,) each particle's block offset
-        (grid nodes, plus 0.5 to round to the nearest node)."""
+        """The profiles' speed as `v_command` looks it up: v_const (N,) float32 (m/s) when
+        every profile is constant, else `table`, the profiles on a PROFILE_DS_M grid, one block
+        per vehicle, and `t_off` (N,) each particle's block offset (grid nodes, plus 0.5 to
+        round to the nearest node). Under speed hold the speeds are clipped to the limits here;
+        the schedule law takes the profile's own speed and clips after its correction."""
         cnt = self.counts
         vmin = [v.v_min for v in self.vehicles]
         vmax = [v.v_max for v in self.vehicles]
+        if self.tracking is not None:
+            vmin, vmax = [-math.inf] * len(vmin), [math.inf] * len(vmax)
         if all(p.is_constant for p in profiles):
             vals = [min(max(float(p.v_mps[0]), lo), hi) for p, lo, hi in zip(profiles, vmin, vmax)]
             self.v_const = np.repeat(np.asarray(vals, dtype=F32), cnt)
@@ -120,12 +138,41 @@ class FleetPropagator:
             lead = lead.astype(F32)
         self.lead = lead
         self.lead_h = lead / h
+        self.lead_s = [h / (1.0 - math.exp(-v.params.a_psi * h)) - 1.0 / v.params.a_psi
+                       for v in self.vehicles]
+        """(V) each vehicle's lead (s), in float64: the time into a step of its commands."""
 
     def v_command(self, s: np.ndarray) -> np.ndarray:
-        """(N,) commanded airspeed (m/s), clipped to each vehicle's limits, at s (N,) (m)."""
+        """(N,) the profiles' speed (m/s) at s (N,) (m); under speed hold, the commanded
+        airspeed (clipped to each vehicle's limits)."""
         if self.table is None:
             return self.v_const
         return self.table.take((s * F32(1.0 / PROFILE_DS_M) + self.t_off).astype(np.intp))
+
+    def s_plan_table(self, schedules: list[PlannedSchedule], t0_s: list[float],
+                     n_steps: int) -> np.ndarray:
+        """(n_steps, V) float32 planned along-path distance (m) of each vehicle at the lead
+        point of each step (absolute time t0_s[i] + k h + lead_s[i], s), where the schedule law
+        compares it with the particle's own along-path distance."""
+        if len(schedules) != len(self.vehicles) or len(t0_s) != len(self.vehicles):
+            raise ValueError("schedule tracking needs one schedule and one start time per vehicle")
+        k = np.arange(n_steps) * self.h
+        return np.stack([sch.s_at(float(t0) + lead + k) for sch, t0, lead
+                         in zip(schedules, t0_s, self.lead_s)], axis=1).astype(F32)
+
+    def speed_command(self, s: np.ndarray, s_plan: np.ndarray | None,
+                      v_prev: np.ndarray) -> np.ndarray:
+        """(N,) float32 airspeed command (m/s) of particles at along-path distance s (N,) (m).
+
+        Speed hold (no tracking gains): the profile's speed, clipped to the limits. Schedule
+        tracking: `tracking_command` with the vehicle's planned distance s_plan (V,) (m), the
+        particle's previous command v_prev (N,) (m/s) and the acceleration limit over one step.
+        """
+        v_prof = self.v_command(s)
+        if self.tracking is None:
+            return v_prof
+        return tracking_command(v_prof, np.repeat(s_plan, self.counts), s, self.tracking, self.v_min,
+                                self.v_max, v_prev_mps=v_prev, a_max_mps2=self.a_max, dt_s=self.h)
 
     def _vertical_closed_form(self, z_cmd, dz0, climb0, n_steps, rec_up, sample_every):
         """Height (and climb) under a constant command: (h - h_c, climb)(k h) = Phi(h)^k x0.
@@ -149,44 +196,22 @@ class FleetPropagator:
                 p = p @ step
         return apply(np.linalg.matrix_power(mats, n_steps))
 
-    def _gust_plan(self, n_steps: int, rngs: list[np.random.Generator]):
-        """The gust's knots and the normals of its transitions, or None when no gust is on.
-
-        Returns (knots, xi, sig, tau): the knot steps (K+1 ints, 0 first, n_steps last), xi
-        (K, 2, N) float32 standard normals (east, north) of the K knot-to-knot transitions,
-        drawn from each vehicle's own Generator (zeros for a vehicle without gust), sig (N,)
-        the stationary gust std (m/s, 0 without gust) and tau (N,) its correlation time (s).
-        """
-        noises = [v.noise for v in self.vehicles]
-        if not any(nz.gust_on for nz in noises):
-            return None
-        step = max(1, int(round(noises[0].gust_step_s / self.h)))
-        knots = list(range(0, n_steps, step)) + [n_steps]
-        n_int = len(knots) - 1
-        xi = []
-        for nz, m, rng in zip(noises, self.counts, rngs):
-            if nz.gust_on:
-                xi.append(rng.standard_normal((n_int, 2, int(m)), dtype=F32))
-            else:
-                xi.append(np.zeros((n_int, 2, int(m)), dtype=F32))
-        xi = np.concatenate(xi, axis=2)
-        sig = np.repeat(np.asarray([nz.gust_sigma if nz.gust_on else 0.0 for nz in noises]),
-                        self.counts)
-        tau = np.repeat(np.asarray([nz.gust_tau for nz in noises]), self.counts)
-        return knots, xi, sig, tau
-
     def run(self, st: ParticleState, n_steps: int, rngs: list[np.random.Generator],
-            sample_every: int | None = None, reuse_positions: bool = False):
+            sample_every: int | None = None, reuse_positions: bool = False,
+            schedules: list[PlannedSchedule] | None = None, t0_s: list[float] | None = None):
         """Advance `st` (stacked, modified in place) by n_steps model steps.
 
         Args:
-            st: the stacked particle state; its `leg` is the local leg of each particle.
+            st: the stacked particle state; its `leg` is the local leg of each particle, its
+                `v_cmd` the last speed command (set to the last step's command on return).
             n_steps: number of steps of length h.
             rngs: one Generator per vehicle (gust noise is drawn from the vehicle's own).
             sample_every: record the positions and along-path distance every so many steps
                 (including the start and the end); None records nothing.
             reuse_positions: record the positions into buffers kept by the propagator and
                 overwritten by its next run (the s record is always a new array).
+            schedules, t0_s: under schedule tracking (required then, ignored otherwise), each
+                vehicle's schedule and the absolute time (s) its particles are at now.
 
         Returns:
             None, or a tuple (east, north, up, s) of (T, N) float32 arrays,
@@ -194,16 +219,21 @@ class FleetPropagator:
         """
         g = self.guid
         rec = self._records(n_steps, len(st), sample_every, reuse_positions)
-        plan = self._gust_plan(n_steps, rngs)
-        wind = _SteadyWind(st, self.h) if plan is None else _GustWind(st, self.h, *plan)
+        plan = gust_plan([v.noise for v in self.vehicles], self.counts, self.h, n_steps, rngs)
+        wind = SteadyWind(st, self.h) if plan is None else GustWind(st, self.h, *plan)
         self._prepare_guidance(st)
+        s_plan = None
+        if self.tracking is not None:
+            if schedules is None or t0_s is None:
+                raise ValueError("schedule tracking needs each vehicle's schedule and start time")
+            s_plan = self.s_plan_table(schedules, t0_s, n_steps)
         # On level paths the altitude command is a constant per particle and the vertical
         # channel does not feed back into the horizontal one: solve it in closed form at the
         # recorded steps only, instead of stepping it.
         if g.flat:
             z_cmd = g.c["z0"].copy()
             dz0, climb0 = st.up - z_cmd, st.climb
-        e, n, up, climb, psi, v = self._integrate(st, n_steps, wind, rec, sample_every)
+        e, n, up, climb, psi, v = self._integrate(st, n_steps, wind, rec, sample_every, s_plan)
         if g.flat:
             up, climb = self._vertical_closed_form(z_cmd, dz0, climb0, n_steps,
                                                    rec[2] if rec is not None else None,
@@ -244,9 +274,10 @@ class FleetPropagator:
         g.set_lookahead(speed_max * h * (1.0 - float(np.min(self.lead)) / h) * 1.5 + 1.0)
         g.attach(st.leg)
 
-    def _integrate(self, st: ParticleState, n_steps: int, wind, rec, sample_every):
+    def _integrate(self, st: ParticleState, n_steps: int, wind, rec, sample_every, s_plan):
         """The model steps of `run`: returns the final east, north, up, climb, psi, v (N,)
-        float32 (up and climb unchanged on level paths, solved afterwards in closed form)."""
+        float32 (up and climb unchanged on level paths, solved afterwards in closed form) and
+        sets st.v_cmd to the last command. s_plan: None, or `s_plan_table`'s (n_steps, V)."""
         g, h = self.guid, self.h
         level = g.flat
         kap_v, dec_v, lead_h = self.kap_v, self.dec_v, self.lead_h
@@ -257,13 +288,14 @@ class FleetPropagator:
         de = (v * sn + st.wind_e + st.gust_e) * F32(h)
         dn = (v * cs + st.wind_n + st.gust_n) * F32(h)
         half_h = 0.5 * h
+        v_c = st.v_cmd
         for k in range(n_steps):
             if rec is not None and k % sample_every == 0:
                 # before this step's guidance call, which may already switch legs for a
                 # crossing later in the step
                 _record_sample(rec, k // sample_every, e, n, None if level else up, g.s_at(e, n))
             heading_c, alt_c, s_lead = g(e + de * lead_h, n + dn * lead_h, v, (de, dn, lead_h))
-            v_c = self.v_command(s_lead)
+            v_c = self.speed_command(s_lead, None if s_plan is None else s_plan[k], v_c)
             psi = psi + self._heading_change(heading_c, psi)
             # speed: exact end value, and its exact mean over the step for the distance flown
             dv = v - v_c
@@ -282,6 +314,7 @@ class FleetPropagator:
             e = e + de
             n = n + dn
             sn, cs = sn1, cs1
+        st.v_cmd = v_c.copy() if v_c is self.v_const else v_c
         return e, n, up, climb, psi, v
 
     def _heading_change(self, heading_c: np.ndarray, psi: np.ndarray) -> np.ndarray:
@@ -336,80 +369,13 @@ def _record_end(rec: tuple[np.ndarray, ...], e: np.ndarray, n: np.ndarray, up: n
     np.maximum(s, rec[3][-2], out=rec[3][-1])
 
 
-class _SteadyWind:
-    """Each particle's wind displacement per step when no gust is on: h (wind_e, wind_n).
-
-    Attributes:
-        gust_e, gust_n: (N,) float32 gust (m/s), unchanged (the state's).
-    """
-
-    def __init__(self, st: ParticleState, h: float):
-        self.gust_e, self.gust_n = st.gust_e, st.gust_n
-        self._step = (st.wind_e * F32(h), st.wind_n * F32(h))
-
-    def step(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) float32 east and north displacement (m) of wind over step k."""
-        return self._step
-
-
-class _GustWind:
-    """Each particle's wind-plus-gust displacement per step, with a Gauss-Markov gust.
-
-    The gust takes an exact OU transition from knot to knot (`FleetPropagator._gust_plan`); in
-    between it is linear, so the wind-plus-gust displacement of step k_a + j is
-    h (wind + g_a) + db (j + 1/2), db the gust's change per step times h.
-
-    Args:
-        st: the state at the start (wind and gust (N,) float32, m/s).
-        h: model step (s).
-        knots, xi, sig, tau: as `FleetPropagator._gust_plan` returns them.
-
-    Attributes:
-        gust_e, gust_n: (N,) float32 gust (m/s) at the latest knot reached: after the last
-            step, the gust at the end.
-    """
-
-    def __init__(self, st: ParticleState, h: float, knots: list[int], xi: np.ndarray,
-                 sig: np.ndarray, tau: np.ndarray):
-        self.gust_e, self.gust_n = st.gust_e, st.gust_n
-        self._h = h
-        self._h_wind = (st.wind_e * F32(h), st.wind_n * F32(h))
-        self._knots, self._xi, self._sig, self._tau = knots, xi, sig, tau
-        self._ki = 0
-        self._db = self._gi = None
-
-    def step(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) float32 east and north displacement (m) of wind and gust over step k (steps
-        are taken in order from 0)."""
-        if k == self._knots[self._ki]:
-            self._next_knot()
-        out = self._gi
-        self._gi = (self._gi[0] + self._db[0], self._gi[1] + self._db[1])
-        return out
-
-    def _next_knot(self) -> None:
-        """Draw the gust at the next knot (exact OU transition) and set the per-step increments."""
-        h, ki, ge, gn = self._h, self._ki, self.gust_e, self.gust_n
-        span = self._knots[ki + 1] - self._knots[ki]
-        dec = np.exp(-span * h / self._tau)
-        q = self._sig * np.sqrt(1.0 - dec * dec)
-        gb_e = (dec * ge + q * self._xi[ki, 0]).astype(F32)
-        gb_n = (dec * gn + q * self._xi[ki, 1]).astype(F32)
-        db_e = (gb_e - ge) * F32(h / span)
-        db_n = (gb_n - gn) * F32(h / span)
-        self._gi = (ge * F32(h) + self._h_wind[0] + db_e * F32(0.5),
-                    gn * F32(h) + self._h_wind[1] + db_n * F32(0.5))
-        self._db = (db_e, db_n)
-        self.gust_e, self.gust_n = gb_e, gb_n
-        self._ki = ki + 1
-
-
 class PropagatorCache:
     """FleetPropagators kept for reuse, keyed by the values they were built from.
 
     Building a FleetPropagator (stacked guidance tables, speed-profile tables) costs time, and
     its position buffers (`run(reuse_positions=True)`) save page faults only when reused. What
-    it computes depends only on its vehicles, particle counts, step and profiles, so one built
+    it computes depends only on its vehicles, particle counts, step, profiles and speed law
+    (tracking gains, acceleration limits; the schedules are arguments of each run), so one built
     from equal values (`ParticleVehicle.key`, the profiles' arrays; never identity) serves
     again; beyond `size` entries the least recently used one is dropped. The owner (a filter,
     the tracker of a run, a benchmark) passes it explicitly: there is no module-level cache.
@@ -426,11 +392,13 @@ class PropagatorCache:
         return len(self._entries)
 
     def get(self, vehicles: list[ParticleVehicle], counts, h: float,
-            profiles: list[SpeedProfile]) -> FleetPropagator:
-        """A FleetPropagator(vehicles, counts, h, profiles): the cached one built from equal
-        values, else a new one (then cached)."""
+            profiles: list[SpeedProfile], tracking: TrackingGains | None = None,
+            max_accel: list[float] | None = None) -> FleetPropagator:
+        """A FleetPropagator(vehicles, counts, h, profiles, tracking, max_accel): the cached one
+        built from equal values, else a new one (then cached)."""
         key = (tuple(v.key for v in vehicles), tuple(int(c) for c in counts), float(h),
-               tuple(map(_profile_key, profiles)))
+               tuple(map(_profile_key, profiles)), tracking,
+               None if max_accel is None else tuple(map(float, max_accel)))
         # a linear scan of a few entries compares the keys without hashing them: comparing a
         # vehicle's key with itself stops at identity, hashing it would walk its arrays' bytes
         for i in range(len(self._entries) - 1, -1, -1):
@@ -438,7 +406,8 @@ class PropagatorCache:
                 entry = self._entries.pop(i)
                 self._entries.append(entry)
                 return entry[1]
-        prop = FleetPropagator(list(vehicles), counts, h, list(profiles))
+        prop = FleetPropagator(list(vehicles), counts, h, list(profiles), tracking,
+                               None if max_accel is None else list(max_accel))
         self._entries.append((key, prop))
         if len(self._entries) > self.size:
             del self._entries[0]

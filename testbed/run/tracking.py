@@ -13,6 +13,7 @@ from testbed.predict.model import GustCalibration, ProcessNoise, load_params
 from testbed.predict.propagate import PropagatorCache
 from testbed.resources import aircraft_dir
 from testbed.scenario import Scenario
+from testbed.schedule_tracking import TrackingGains
 from testbed.seeding import seed_streams
 from testbed.sim.fleet import Fleet
 from testbed.sim.sensors import Gps
@@ -28,7 +29,11 @@ def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Gener
                 particles: int, gust: GustCalibration = GustCalibration()) -> ParticleFilter:
     """The particle filter of UAV `uid`: its airframe's identified model (aircraft/<name>/model.toml,
     else the draft's values), process noise for the scenario's turbulence (its gust scaled by
-    `gust`, by default the fitted factors), the scenario's GPS."""
+    `gust`, by default the fitted factors), the scenario's GPS, and the truth's speed law
+    (`scenario.planner.tracking`): under "schedule" its particles run the schedule-tracking law
+    with the planner's gains and the UAV's max_accel_mps2 against the schedule the UAV flies
+    (`fleet.schedules[uid]`; after each `Fleet.set_profile` hand the filter the new one with
+    `ParticleFilter.set_profile(profile, fleet.schedules[uid])`)."""
     u = scenario.uav(uid)
     folder = aircraft_dir() / u.aircraft
     params = load_params(folder) if folder.is_dir() else None
@@ -36,10 +41,14 @@ def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Gener
                                         airspeed_mps=u.nominal_speed_mps, gust=gust)
     sensor = SensorModel(max(scenario.sensors.gps_position_sigma_m, SENSOR_SIGMA_FLOOR),
                          max(scenario.sensors.gps_velocity_sigma_mps, SENSOR_SIGMA_FLOOR))
+    pl = scenario.planner
+    gains = (TrackingGains(pl.tracking_gain_per_s, pl.tracking_max_correction_mps)
+             if pl.tracking == "schedule" else None)
     return ParticleFilter(fleet.geoms[uid], rng, n_particles=particles, params=params, noise=noise,
                           sensor=sensor, v_min=u.min_speed_mps, v_max=u.max_speed_mps,
                           wind_mean=scenario.environment.wind_mps[:2], profile=fleet.profiles[uid],
-                          vehicle=uid)
+                          vehicle=uid, tracking=gains, max_accel_mps2=u.max_accel_mps2,
+                          schedule=fleet.schedules.get(uid))
 
 
 class FleetTracker:

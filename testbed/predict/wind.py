@@ -1,0 +1,111 @@
+"""The particles' wind per model step: each particle's steady wind sample plus, in the
+"gauss_markov" mode of `ProcessNoise`, a horizontal Gauss-Markov (Ornstein-Uhlenbeck) gust.
+
+Used by `testbed.predict.propagate.FleetPropagator.run`: `gust_plan` draws the gust's random
+numbers for a run (from each vehicle's own Generator), `SteadyWind` or `GustWind` gives each
+step's wind displacement (m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from testbed.predict.model import F32, ParticleState, ProcessNoise
+
+
+def gust_plan(noises: list[ProcessNoise], counts: np.ndarray, h: float, n_steps: int,
+              rngs: list[np.random.Generator]):
+    """The gust's knots and the normals of its transitions for a run of n_steps steps of h (s),
+    or None when no gust is on.
+
+    Args:
+        noises: (V) each vehicle's noise; counts: (V,) its particles; rngs: (V) its Generator.
+
+    Returns (knots, xi, sig, tau): the knot steps (K+1 ints, 0 first, n_steps last), xi
+    (K, 2, N) float32 standard normals (east, north) of the K knot-to-knot transitions,
+    drawn from each vehicle's own Generator (zeros for a vehicle without gust), sig (N,)
+    the stationary gust std (m/s, 0 without gust) and tau (N,) its correlation time (s).
+    """
+    if not any(nz.gust_on for nz in noises):
+        return None
+    step = max(1, int(round(noises[0].gust_step_s / h)))
+    knots = list(range(0, n_steps, step)) + [n_steps]
+    n_int = len(knots) - 1
+    xi = []
+    for nz, m, rng in zip(noises, counts, rngs):
+        if nz.gust_on:
+            xi.append(rng.standard_normal((n_int, 2, int(m)), dtype=F32))
+        else:
+            xi.append(np.zeros((n_int, 2, int(m)), dtype=F32))
+    xi = np.concatenate(xi, axis=2)
+    sig = np.repeat(np.asarray([nz.gust_sigma if nz.gust_on else 0.0 for nz in noises]), counts)
+    tau = np.repeat(np.asarray([nz.gust_tau for nz in noises]), counts)
+    return knots, xi, sig, tau
+
+
+class SteadyWind:
+    """Each particle's wind displacement per step when no gust is on: h (wind_e, wind_n).
+
+    Attributes:
+        gust_e, gust_n: (N,) float32 gust (m/s), unchanged (the state's).
+    """
+
+    def __init__(self, st: ParticleState, h: float):
+        self.gust_e, self.gust_n = st.gust_e, st.gust_n
+        self._step = (st.wind_e * F32(h), st.wind_n * F32(h))
+
+    def step(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) float32 east and north displacement (m) of wind over step k."""
+        return self._step
+
+
+class GustWind:
+    """Each particle's wind-plus-gust displacement per step, with a Gauss-Markov gust.
+
+    The gust takes an exact OU transition from knot to knot (`gust_plan`); in
+    between it is linear, so the wind-plus-gust displacement of step k_a + j is
+    h (wind + g_a) + db (j + 1/2), db the gust's change per step times h.
+
+    Args:
+        st: the state at the start (wind and gust (N,) float32, m/s).
+        h: model step (s).
+        knots, xi, sig, tau: as `gust_plan` returns them.
+
+    Attributes:
+        gust_e, gust_n: (N,) float32 gust (m/s) at the latest knot reached: after the last
+            step, the gust at the end.
+    """
+
+    def __init__(self, st: ParticleState, h: float, knots: list[int], xi: np.ndarray,
+                 sig: np.ndarray, tau: np.ndarray):
+        self.gust_e, self.gust_n = st.gust_e, st.gust_n
+        self._h = h
+        self._h_wind = (st.wind_e * F32(h), st.wind_n * F32(h))
+        self._knots, self._xi, self._sig, self._tau = knots, xi, sig, tau
+        self._ki = 0
+        self._db = self._gi = None
+
+    def step(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) float32 east and north displacement (m) of wind and gust over step k (steps
+        are taken in order from 0)."""
+        if k == self._knots[self._ki]:
+            self._next_knot()
+        out = self._gi
+        self._gi = (self._gi[0] + self._db[0], self._gi[1] + self._db[1])
+        return out
+
+    def _next_knot(self) -> None:
+        """Draw the gust at the next knot (exact OU transition) and set the per-step increments."""
+        h, ki, ge, gn = self._h, self._ki, self.gust_e, self.gust_n
+        span = self._knots[ki + 1] - self._knots[ki]
+        dec = np.exp(-span * h / self._tau)
+        q = self._sig * np.sqrt(1.0 - dec * dec)
+        gb_e = (dec * ge + q * self._xi[ki, 0]).astype(F32)
+        gb_n = (dec * gn + q * self._xi[ki, 1]).astype(F32)
+        db_e = (gb_e - ge) * F32(h / span)
+        db_n = (gb_n - gn) * F32(h / span)
+        self._gi = (ge * F32(h) + self._h_wind[0] + db_e * F32(0.5),
+                    gn * F32(h) + self._h_wind[1] + db_n * F32(0.5))
+        self._db = (db_e, db_n)
+        self.gust_e, self.gust_n = gb_e, gb_n
+        self._ki = ki + 1
