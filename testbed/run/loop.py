@@ -381,7 +381,7 @@ def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter]
                      + (f"; orders {orders}" if orders else ""))
         for uid in changed:
             fleet.set_profile(uid, result.profiles[uid], t, states[uid].s_m)
-            filters[uid].set_profile(result.profiles[uid])
+            filters[uid].set_profile(result.profiles[uid], fleet.schedules[uid])
     return result
 
 
