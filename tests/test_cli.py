@@ -17,7 +17,13 @@ def cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
                           timeout=600, cwd=cwd)
 
 
-def test_run_defaults_to_the_paper_scenario(tmp_path):
+TIMINGS = ("wall_time_s", "phase_wall_s", "planner", "predictor")
+"""The metrics keys that hold wall-clock measurements (they differ between any two runs)."""
+
+
+def test_run_defaults_to_the_paper_scenario_and_flies_as_in_process(tmp_path):
+    import testbed
+
     res = cli("run", "--no-rrd", "--particles", "200", cwd=tmp_path)
     assert res.returncode == 0, res.stdout + res.stderr
     metrics = json.loads((tmp_path / "runs" / "paper_three_uav-s0.json").read_text())
@@ -25,6 +31,14 @@ def test_run_defaults_to_the_paper_scenario(tmp_path):
     assert metrics["avoidance"] is True and metrics["status"] == "ok" and metrics["rrd"] is None
     assert "UAV1-UAV2" in res.stdout
     assert not (tmp_path / "runs" / "paper_three_uav-s0.rrd").exists()
+    # the command flies in a child process: the same run as testbed.simulate in this one
+    here = testbed.simulate(testbed.load_scenario("paper_three_uav"), 0, particles=200, rrd=False,
+                            out_dir=tmp_path / "here").metrics
+    assert metrics["min_separation_m"] == here["min_separation_m"] and metrics["status"] == here["status"]
+    assert [u["arrival_s"] for u in metrics["uavs"]] == [u["arrival_s"] for u in here["uavs"]]
+    assert {k: v for k, v in metrics.items() if k not in TIMINGS} == {k: v for k, v in here.items()
+                                                                     if k not in TIMINGS}
+    assert metrics["planner"]["calls"] == here["planner"]["calls"] > 0
 
 
 def test_head_on_exits_one_and_says_infeasible(tmp_path):
@@ -364,3 +378,132 @@ def test_show_web_serves_the_recording_on_the_loopback(recording):
         if proc.poll() is None:
             proc.terminate()
             proc.wait(timeout=15)
+
+
+# ----------------------------------------------------------------------------------------------
+# run and fly fly in a child process: a native crash is a failed run, Ctrl-C still stops at once
+
+def _lines(text: str) -> list[str]:
+    return [ln for ln in text.splitlines() if ln.strip()]
+
+
+@pytest.mark.parametrize("command", [("run", "--particles", "100"), ("fly",)])
+def test_a_run_that_dies_by_a_signal_is_a_failed_run_with_one_line(command, tmp_path):
+    from testbed.run.results import metrics_problem
+
+    env = dict(os.environ, TESTBED_TEST_SIGSEGV_AFTER="3")  # the child's test hook (testbed/cli/child.py)
+    res = subprocess.run([sys.executable, "-m", "testbed.cli", command[0], "crossing_two", *command[1:], "--no-rrd",
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=300, env=env)
+    assert res.returncode == 3, res.stdout + res.stderr
+    path = tmp_path / "crossing_two-s0.json"
+    lines = _lines(res.stderr)
+    assert len(lines) == 1 and lines[0].startswith("run failed: the simulation died with SIGSEGV ("), res.stderr
+    assert lines[0].endswith(f"metrics: {path}") and res.stdout == "" and "Traceback" not in res.stderr
+    metrics = json.loads(path.read_text())
+    assert metrics_problem(metrics) is None and metrics["status"] == "failed"
+    assert "SIGSEGV" in metrics["error"] and metrics["error"] in lines[0]
+    assert metrics["scenario"] == "crossing_two" and metrics["seed"] == 0 and metrics["rrd"] is None
+    if command[0] == "run":
+        assert metrics["resolver"] == "paper" and metrics["avoidance"] is True and metrics["particles"] == 100
+        assert metrics["settings"]["particles"] == 100 and metrics["settings"]["rrd"] is False
+    else:
+        assert metrics["resolver"] == "none" and metrics["avoidance"] is False
+        assert "particles" not in metrics and "settings" not in metrics
+
+
+def _processes_naming(text: str) -> list[int]:
+    """Pids of the processes whose command line contains `text` (a forked child has its parent's)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and text.encode() in (proc / "cmdline").read_bytes():
+                pids.append(int(proc.name))
+        except OSError:
+            continue
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="lists processes through /proc")
+@pytest.mark.parametrize("how", ["Ctrl-C", "SIGTERM"])
+def test_ctrl_c_during_a_run_stops_it_within_a_second_and_keeps_the_recording(how, tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "interrupted"
+    rrd = out / "crossing_two-s0.rrd"
+    proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", "run", "crossing_two", "--particles", "100",
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while not (rrd.exists() and rrd.stat().st_size > 100_000) and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.02)
+        size_then = rrd.stat().st_size
+        if how == "Ctrl-C":
+            os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C goes to the whole group
+        else:
+            proc.send_signal(signal.SIGTERM)  # to the command alone: its child is stopped with it
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=30)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert _lines(err) == ["interrupted"], err
+    assert took < 1.5, took  # the command's own exit included
+    assert not (out / "crossing_two-s0.json").exists()  # as in process: an interrupted run has no metrics
+    assert rrd.stat().st_size >= size_then  # what was recorded is kept, flushed
+    assert not list(out.glob(".*"))
+    assert _processes_naming(str(out)) == []  # the child is gone too
+
+
+def test_errors_inside_the_run_keep_their_exit_codes(tmp_path, monkeypatch):
+    import testbed.run.loop
+    from testbed.errors import InputError
+
+    def bad_input(*args, **kwargs):
+        raise InputError("expected something else, got [this]", file="x.toml", key="uav[0].speed")
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom [in the child]")
+
+    monkeypatch.setattr(testbed.run.loop, "simulate", bad_input)  # the forked child inherits the patch
+    res = _runner(["run", "crossing_two", "--no-rrd", "--out", str(tmp_path)])
+    assert res.exit_code == 2, res.output
+    assert _lines(res.output) == ["error: x.toml: uav[0].speed: expected something else, got [this]"]
+    monkeypatch.setattr(testbed.run.loop, "simulate", broken)
+    for args in (["run", "crossing_two", "--no-rrd", "--out", str(tmp_path), "--debug"],
+                 ["--debug", "run", "crossing_two", "--no-rrd", "--out", str(tmp_path)]):
+        res = _runner(args)
+        assert res.exit_code == 3, res.output
+        assert "Traceback" in res.output and "in broken" in res.output, res.output
+        assert _lines(res.output)[-1] == "internal failure: RuntimeError: boom [in the child]"
+    quiet = _runner(["run", "crossing_two", "--no-rrd", "--out", str(tmp_path)])
+    assert quiet.exit_code == 3 and _lines(quiet.output) == ["internal failure: RuntimeError: boom [in the child]"]
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_console_script_and_python_m_behave_the_same(tmp_path):
+    import shutil
+
+    script = shutil.which("testbed", path=os.pathsep.join([str(Path(sys.executable).parent),
+                                                           os.environ.get("PATH", "")]))
+    if script is None:
+        pytest.skip("no testbed console script installed")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                        os.environ.get("PYTHONPATH", "")]))
+    cases = [("run", "--particles", "1000000000"), ("run", "--no-such-flag"), ("batch", "crossing_two", "--jobs", "0"),
+             ("check", "crossing_two"), ("fly", "crossing_two", "--seed", "-1"), ("show", str(tmp_path / "x.json")),
+             ("--help",)]
+    for args in cases:
+        by_m = subprocess.run([sys.executable, "-m", "testbed.cli", *args], capture_output=True, text=True,
+                              timeout=120, env=env, cwd=tmp_path)
+        by_script = subprocess.run([script, *args], capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+        assert by_script.returncode == by_m.returncode, args
+
+        def same(text: str) -> str:  # Click names the program as it was started
+            return " ".join(text.replace("python -m testbed.cli", "testbed").split())
+        assert same(by_script.stdout) == same(by_m.stdout), args
+        assert same(by_script.stderr) == same(by_m.stderr), args

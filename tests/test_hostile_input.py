@@ -405,13 +405,15 @@ CLI_CASES = ["altitude -500", "3-D waypoint at -100 m", "particles 2**63-1", "pa
              "period_s 1e-4", "duration_s nan", "NUL in name", "id with a slash"]
 
 
-def _check(path: Path) -> tuple[int, str, float, float, float]:
-    """`python -m testbed.cli check PATH` on this worktree: exit code, stderr, wall time (s), CPU
-    time (s) and peak memory (MB) of that process alone (os.wait4)."""
+def _check(path: Path, *command: str) -> tuple[int, str, float, float, float]:
+    """`python -m testbed.cli check PATH` (or `python -m testbed.cli COMMAND... PATH`) on this
+    worktree: exit code, stderr, wall time (s), CPU time (s) and peak memory (MB) of that process
+    alone (os.wait4)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    args = [*(command or ("check",)), str(path)]
     with open(os.devnull, "wb") as null, open(path.parent / f"{path.name}.stderr", "w+b") as err:
         t0 = time.perf_counter()
-        proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", "check", str(path)], stdout=null, stderr=err,
+        proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", *args], stdout=null, stderr=err,
                                 env=env, cwd=ROOT)
         killer = threading.Timer(30.0, proc.kill)
         killer.start()
@@ -451,8 +453,8 @@ def baseline(tmp_path_factory) -> Baseline:
     return Baseline(tmp_path_factory.mktemp("good"))
 
 
-def _assert_refused_like_a_tool(path: Path, key: str, baseline: Baseline) -> str:
-    code, stderr, wall, cpu, peak_mb = _check(path)
+def _assert_refused_like_a_tool(path: Path, key: str, baseline: Baseline, *command: str) -> str:
+    code, stderr, wall, cpu, peak_mb = _check(path, *command)
     lines = stderr.splitlines()
     assert code == 2, stderr
     assert len(lines) == 1 and "Traceback" not in stderr, stderr
@@ -478,3 +480,40 @@ def test_check_refuses_special_files_at_once(tmp_path, baseline, case):
     path, words = special_files(tmp_path)[case]
     line = _assert_refused_like_a_tool(path, "", baseline)
     assert words in line
+
+
+# --- --particles: the flag cannot pass what the scenario key could not ---------------------
+
+PARTICLE_FLAGS = {
+    "10**9": (10**9, "TiB of memory"),
+    "2**63-1": (2**63 - 1, "TiB of memory"),
+    "10**30": (10**30, "TiB of memory"),
+    "10**400": (10**400, "expected an integer in [1, 1000000]"),  # too large for the estimate
+    "one more than the key's range": (RANGES["predictor.particles"].hi + 1, "GiB of memory"),
+    "the most the estimate allows, and one more": (None, "GiB of memory"),
+}
+
+
+@pytest.mark.parametrize("command", [("run", "--no-rrd"), ("batch", "--seeds", "0", "--no-rrd")])
+@pytest.mark.parametrize("case", sorted(PARTICLE_FLAGS))
+def test_particles_beyond_the_estimate_are_refused_before_anything_runs(tmp_path, baseline, command, case):
+    value, words = PARTICLE_FLAGS[case]
+    if value is None:  # the largest particle count the estimate accepts for VALID, plus one
+        sc = parse_scenario(copy.deepcopy(VALID), file=FILE)
+        lo, hi = 1, RANGES["predictor.particles"].hi
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            lo, hi = (mid, hi) if estimate_run(sc, particles=mid).memory_bytes <= MAX_MEMORY_BYTES else (lo, mid - 1)
+        assert lo < RANGES["predictor.particles"].hi
+        from testbed.cli.common import check_particles
+
+        check_particles(sc, lo)  # the flag is as strict as the estimate, not stricter
+        value = lo + 1
+    path = tmp_path / "valid.toml"
+    path.write_text(to_toml(VALID))
+    out = tmp_path / "out"
+    line = _assert_refused_like_a_tool(path, "--particles", baseline, *command, "--particles", str(value),
+                                       "--out", str(out))
+    assert line.startswith(f"error: {path}: --particles: ") and words in line, line
+    assert str(value) in line
+    assert not out.exists()  # nothing written, nothing flown

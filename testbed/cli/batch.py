@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING, Any, List, Optional
 
 import typer
 
-from testbed.cli.common import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_LOS, EXIT_OK, app, console, debug_option,
-                                debug_wanted, err_console, guarded, int_at_least, load_with_seed, note,
-                                positive_seconds, print_error, say, writable_folder)
+from testbed.cli.common import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_LOS, EXIT_OK, app, check_particles, console,
+                                debug_option, debug_wanted, err_console, guarded, int_at_least, load_with_seed,
+                                note, positive_seconds, print_error, say, writable_folder)
 from testbed.cli.tables import print_stats
 from testbed.errors import InputError
 
@@ -78,6 +78,8 @@ def _plan(flags: BatchFlags) -> list:
         seed_list = parse_seeds(flags.seeds)
         _check_flags(flags)
         loaded = [load_with_seed(s, None)[0] for s in flags.scenarios]
+        for sc in loaded:
+            check_particles(sc, flags.particles)
         specs = plan_batch(loaded, seed_list, flags.resolvers, out_dir=flags.out, particles=flags.particles,
                            rrd=flags.rrd)
     except InputError as exc:

@@ -115,6 +115,20 @@ def debug_wanted(ctx: typer.Context, debug: bool) -> bool:
     return debug or (isinstance(ctx.obj, CliState) and ctx.obj.debug)
 
 
+class RaisedElsewhere(Exception):
+    """An exception raised in another process (the child of `testbed run`), carried as text.
+
+    Attributes:
+        type_name: the name of the original exception's type.
+        message: its message.
+        traceback_text: its formatted traceback (printed with --debug).
+    """
+
+    def __init__(self, type_name: str, message: str, traceback_text: str):
+        super().__init__(message)
+        self.type_name, self.message, self.traceback_text = type_name, message, traceback_text
+
+
 def guarded(fn: Callable[[], int], debug: bool = False) -> None:
     """Run a command body, mapping errors to the documented exit codes.
 
@@ -132,6 +146,11 @@ def guarded(fn: Callable[[], int], debug: bool = False) -> None:
         raise typer.Exit(EXIT_INTERRUPTED) from None
     except typer.Exit:
         raise
+    except RaisedElsewhere as exc:  # an internal failure of the run's process
+        if debug:
+            sys.stderr.write(exc.traceback_text)
+        print_error(f"{exc.type_name}: {exc.message}", label="internal failure:")
+        raise typer.Exit(EXIT_INTERNAL) from None
     except Exception as exc:  # an internal failure: one line unless --debug
         if debug:
             traceback.print_exc()
@@ -210,6 +229,31 @@ def load_with_seed(scenario: str, seed: Optional[int]):
 
     sc = load_scenario(scenario)
     return sc, (sc.seed if seed is None else seed)
+
+
+def check_particles(scenario: Any, particles: Optional[int], key: str = "--particles") -> None:
+    """Refuse a --particles that the scenario's own `[predictor] particles` could not be: above
+    the estimate of what a run may need (testbed.scenario.check_budget, as the loader applies it
+    to the file) or outside the key's range. Nothing to check when `particles` is None.
+
+    Raises:
+        InputError: naming `key` (and the scenario file), with the estimate or the range.
+    """
+    from testbed.scenario import check_budget
+    from testbed.scenario.limits import RANGES
+
+    if particles is None:
+        return
+    rng = RANGES["predictor.particles"]
+    try:
+        check_budget(scenario, particles=particles)
+    except InputError as exc:
+        raise InputError(exc.message, file=exc.file, key=key) from None
+    except OverflowError:  # too large for the estimate's floating point: the range says it
+        pass
+    if not rng.contains(particles):
+        raise InputError(f"expected an integer in {rng.text()} (as [predictor] particles), got {particles}",
+                         file=scenario.source, key=key)
 
 
 def has_display() -> bool:

@@ -9,9 +9,9 @@ import typer
 from rich.table import Table
 from rich.text import Text
 
-from testbed.cli.common import (EXIT_INPUT, EXIT_INTERNAL, EXIT_LOS, EXIT_OK, app, console, debug_option,
-                                debug_wanted, guarded, int_at_least, load_with_seed, note, print_error,
-                                progress_bar, say, writable_folder)
+from testbed.cli.common import (EXIT_INPUT, EXIT_INTERNAL, EXIT_LOS, EXIT_OK, app, check_particles, console,
+                                debug_option, debug_wanted, guarded, int_at_least, load_with_seed, note,
+                                print_error, progress_bar, say, writable_folder)
 from testbed.errors import InputError
 from testbed.resources import DEFAULT_SCENARIO
 
@@ -69,13 +69,20 @@ def check(ctx: typer.Context,
     guarded(body, debug_wanted(ctx, debug))
 
 
-def _write_plots(sc, outcome, stem: Path) -> None:
-    from testbed.report import run_plots as figures
+def _resolver(sc, resolver: Optional[str]) -> str:
+    """The resolver of a run: --resolver, else the scenario's; checked before the run starts."""
+    from testbed.config import ResolverName, choices
 
-    written = [figures.top_view(sc, outcome, f"{stem}-top.png"),
-               figures.separation_over_time(sc, {"this run": outcome}, f"{stem}-separation.png"),
-               figures.airspeeds(sc, outcome, f"{stem}-airspeed.png")]
-    say("figures: " + ", ".join(str(p) for p in written))
+    name, known = resolver or sc.planner.resolver, choices(ResolverName)
+    if name not in known:
+        raise InputError(f"expected one of {', '.join(known)}, got {name!r}", key="--resolver")
+    return name
+
+
+def _failed_by_death(answer, job) -> int:
+    """A run whose process died: one line (its metrics JSON is written), exit 3."""
+    print_error(f"{answer.died}; metrics: {job.json_path}", label="run failed:")
+    return EXIT_INTERNAL
 
 
 @app.command()
@@ -91,23 +98,25 @@ def run(ctx: typer.Context,
         plots: bool = typer.Option(False, "--plots", help="Also write PNG figures (top view, separation, airspeed)."),
         debug: bool = debug_option()) -> None:
     """Fly one scenario closed loop: truth, prediction, detection, planning, speed commands."""
-    from testbed.run.loop import simulate
+    from testbed.cli.child import RunJob, run_job
 
     def body() -> int:
         sc, s = load_with_seed(scenario, seed)
-        writable_folder(out)
+        check_particles(sc, particles)
+        job = RunJob("run", sc, s, writable_folder(out), _resolver(sc, resolver), avoidance=not no_avoidance,
+                     particles=particles, rrd=not no_rrd, plots=plots)
         progress, update = progress_bar(f"running {sc.name}", sc.duration_s)
-        with progress:
-            outcome = simulate(sc, s, resolver=resolver, avoidance=not no_avoidance, particles=particles,
-                               out_dir=out, rrd=not no_rrd, progress=update)
-        metrics = outcome.metrics
+        answer = run_job(job, update, progress)
+        if answer.died is not None:
+            return _failed_by_death(answer, job)
+        metrics = answer.metrics
         print_summary(metrics)
-        if plots:
-            _write_plots(sc, outcome, out / f"{sc.name}-s{s}")
+        if answer.figures:
+            say("figures: " + ", ".join(answer.figures))
         pl = metrics["planner"]
         say(f"resolver {metrics['resolver']}, planner calls {pl['calls']}, replans {pl['replans']}, "
             f"p95 {pl['p95_ms']} ms; first collision predicted at {metrics['first_collision_predicted_s']} s")
-        say(f"metrics: {out / f'{sc.name}-s{s}.json'}")
+        say(f"metrics: {job.json_path}")
         if metrics["status"] == "failed":
             print_error(str(metrics["error"]), label="run failed:")
             return EXIT_INTERNAL
@@ -124,17 +133,18 @@ def fly(ctx: typer.Context,
         no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write a Rerun recording."),
         debug: bool = debug_option()) -> None:
     """Truth only: the JSBSim aircraft under their autopilots, no prediction or planning."""
-    from testbed.run.fly import fly as fly_run
+    from testbed.cli.child import RunJob, run_job
 
     def body() -> int:
         sc, s = load_with_seed(scenario, seed)
-        writable_folder(out)
+        job = RunJob("fly", sc, s, writable_folder(out), "none", avoidance=False, rrd=not no_rrd)
         progress, update = progress_bar(f"flying {sc.name}", sc.duration_s)
-        with progress:
-            metrics = fly_run(sc, s, out, rrd=not no_rrd, progress=update)
-        print_summary(metrics)
-        say(f"metrics: {out / f'{sc.name}-s{s}.json'}")
-        return EXIT_LOS if metrics["los_events"] > 0 else EXIT_OK
+        answer = run_job(job, update, progress)
+        if answer.died is not None:
+            return _failed_by_death(answer, job)
+        print_summary(answer.metrics)
+        say(f"metrics: {job.json_path}")
+        return EXIT_LOS if answer.metrics["los_events"] > 0 else EXIT_OK
 
     guarded(body, debug_wanted(ctx, debug))
 
