@@ -142,12 +142,14 @@ def test_debug_before_or_after_the_command(tmp_path, monkeypatch):
 
 def test_bracketed_text_in_messages_survives(tmp_path):
     text = (Path(__file__).parents[1] / "scenarios" / "crossing_two.toml").read_text()
+    # the loader's fixed words use no brackets (interfaces.md); the values received keep theirs
     cases = {
-        "no_uav.toml": (text[:text.index("[[uav]]")], "[[uav]]"),
+        "no_uav.toml": (text[:text.index("[[uav]]")], "an array of tables named uav"),
         "short_waypoint.toml": (text.replace("[[-600.0, 0.0], [600.0, 0.0]]", "[[-600.0], [600.0, 0.0]]"),
-                                "[east, north] or [east, north, up]"),
+                                "got [-600]"),
         "nan_wind.toml": (text.replace("wind_mps = [0.0, 0.0, 0.0]", "wind_mps = [nan, 0.0, 0.0]"),
-                          "got [nan, 0.0, 0.0]"),
+                          "got [ nan, 0, 0]"),
+        "markup_name.toml": (text.replace('name = "crossing_two"', 'name = "[red]x[/red]"'), "got '[red]x[/red]'"),
     }
     for name, (body, _) in cases.items():
         (tmp_path / name).write_text(body)
