@@ -16,9 +16,11 @@ from testbed.predict.model import (
     GustCalibration,
     ParticleVehicle,
     ProcessNoise,
+    SpeedLag,
     altitude_transition,
     heading_error_step,
     load_params,
+    speed_step,
 )
 from testbed.predict.stacked_guidance import StackedGuidance
 from testbed.profile import SpeedProfile
@@ -64,6 +66,119 @@ def test_speed_step_down_with_coarse_step():
     tr = fly(f, 8, 1.0)
     t = np.arange(9.0)
     np.testing.assert_allclose(tr["v"][:, 0], 16.0 + 19.0 * np.exp(-P.a_v * t), atol=1e-4)
+
+
+def _integrated_speed(v0, v_c, a_v, a_max, d_max, h):
+    """(v(h), mean of v over [0, h]) of dv/dt = clip(a_v (v_c - v), -d_max, a_max), numerically."""
+    from scipy.integrate import solve_ivp
+
+    sol = solve_ivp(lambda t, y: [min(max(a_v * (v_c - y[0]), -d_max), a_max), y[0]], (0.0, h),
+                    [v0, 0.0], method="DOP853", rtol=1e-12, atol=1e-12, max_step=h / 20)
+    return sol.y[0, -1], sol.y[1, -1] / h
+
+
+def _speed_cases(rng, n):
+    """n random (v0, v_c, a_v, a_max, d_max, h): speeds across a 12-42 m/s envelope, limits from
+    0.3 to 8 m/s^2 or none, steps from 0.05 to 3 s."""
+    lim = lambda: rng.choice([math.inf, rng.uniform(0.3, 8.0)], p=[0.2, 0.8])  # noqa: E731
+    return [(rng.uniform(12, 42), rng.uniform(12, 42), rng.uniform(0.2, 4.0), lim(), lim(),
+             float(rng.choice([0.05, 0.2, 0.5, 1.0, 3.0]))) for _ in range(n)]
+
+
+def test_speed_step_is_the_exact_solution_of_the_rate_limited_lag():
+    cases = _speed_cases(np.random.default_rng(11), 160)
+    kinds = {"free": 0, "limit lets go": 0, "limited throughout": 0}
+    for v0, v_c, a_v, a_max, d_max, h in cases:
+        lag = SpeedLag.of([ModelParams(a_v=a_v, accel_max=a_max, decel_max=d_max)], [1], h)
+        v_end, v_mean = speed_step(np.array([v0]), np.array([v_c]), lag)
+        ref_end, ref_mean = _integrated_speed(v0, v_c, a_v, a_max, d_max, h)
+        assert v_end[0] == pytest.approx(ref_end, abs=1e-7), (v0, v_c, a_v, a_max, d_max, h)
+        assert v_mean[0] == pytest.approx(ref_mean, abs=1e-7), (v0, v_c, a_v, a_max, d_max, h)
+        lim = a_max if v_c > v0 else d_max
+        if a_v * abs(v_c - v0) <= lim:
+            kinds["free"] += 1
+        else:
+            kinds["limit lets go" if a_v * abs(v_c - v0) - lim < a_v * lim * h
+                  else "limited throughout"] += 1
+            assert abs(v_end[0] - v0) <= lim * h * (1 + 1e-12)  # the rate limit holds
+    assert min(kinds.values()) >= 25, kinds  # every branch is exercised
+
+
+def test_speed_step_of_stacked_vehicles_in_float32():
+    # per-particle constants (float32) of 3 airframes, float32 state: the float64 answer to 1e-4
+    rng = np.random.default_rng(5)
+    ps = [ModelParams(a_v=2.5, accel_max=3.3, decel_max=2.0), ModelParams(a_v=1.2, accel_max=1.5,
+                                                                           decel_max=0.8),
+          ModelParams()]
+    counts, h = [200, 150, 100], 0.5
+    lag = SpeedLag.of(ps, counts, h)
+    assert isinstance(lag.a_v, np.ndarray) and lag.a_v.dtype == np.float32 and lag.limited
+    v0 = rng.uniform(15, 40, sum(counts)).astype(np.float32)
+    v_c = rng.uniform(15, 40, sum(counts)).astype(np.float32)
+    v_end, v_mean = speed_step(v0, v_c, lag)
+    assert v_end.dtype == v_mean.dtype == np.float32
+    k = 0
+    for p, m in zip(ps, counts):
+        one = SpeedLag.of([p], [1], h)
+        for i in range(k, k + m):
+            ref = speed_step(np.array([v0[i]], float), np.array([v_c[i]], float), one)
+            assert abs(v_end[i] - ref[0][0]) < 1e-4 and abs(v_mean[i] - ref[1][0]) < 1e-4
+        k += m
+
+
+def _unlimited_speed_ops(v, v_c, ps, counts, h):
+    """The speed update of FleetPropagator._integrate before the limits, operation for
+    operation: dec_v and kap_v per vehicle in float64 (Python floats when shared, else float32
+    per particle), then v_c + dv * kap_v (the mean) and v_c + dv * dec_v."""
+    def spread(vals):
+        if all(x == vals[0] for x in vals):
+            return float(vals[0])
+        return np.repeat(np.asarray(vals, dtype=np.float32), counts)
+
+    dec_v = spread([math.exp(-p.a_v * h) for p in ps])
+    kap_v = spread([(1.0 - math.exp(-p.a_v * h)) / (p.a_v * h) for p in ps])
+    dv = v - v_c
+    return v_c + dv * dec_v, v_c + dv * kap_v
+
+
+@pytest.mark.parametrize("ps, counts", [
+    ([ModelParams()], [64]),
+    ([ModelParams(a_v=0.385), ModelParams(a_v=0.263)], [40, 24]),
+    ([ModelParams(a_v=0.385), ModelParams(a_v=0.385)], [40, 24]),
+])
+@pytest.mark.parametrize("h", [0.5, 0.1, 1.0])
+def test_speed_step_without_limits_is_the_unlimited_lag_bit_for_bit(ps, counts, h):
+    rng = np.random.default_rng(2)
+    v = rng.uniform(15, 40, sum(counts)).astype(np.float32)
+    v_c = rng.uniform(15, 40, sum(counts)).astype(np.float32)
+    lag = SpeedLag.of(ps, counts, h)
+    assert not lag.limited
+    ref_end, ref_mean = _unlimited_speed_ops(v, v_c, ps, counts, h)
+    v_end, v_mean = speed_step(v, v_c, lag)
+    assert v_end.dtype == np.float32 and np.array_equal(v_end, ref_end)
+    assert np.array_equal(v_mean, ref_mean)
+    # finite limits that no particle reaches change no bit either
+    far = [ModelParams(a_v=p.a_v, accel_max=p.a_v * 30.0, decel_max=p.a_v * 30.0) for p in ps]
+    lag_far = SpeedLag.of(far, counts, h)
+    assert lag_far.limited
+    for a, b in zip(speed_step(v, v_c, lag_far), (ref_end, ref_mean)):
+        assert np.array_equal(a, b)
+
+
+def test_speed_limits_of_model_params_and_model_file(tmp_path):
+    assert math.isinf(ModelParams().accel_max) and math.isinf(ModelParams().decel_max)
+    assert ModelParams(accel_max=2.0, decel_max=math.inf).accel_max == 2.0
+    for bad in ({"accel_max": 0.0}, {"decel_max": -1.0}, {"a_v": math.inf},
+                {"decel_max": math.nan}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            ModelParams(**bad)
+    (tmp_path / "model.toml").write_text("[model]\na_v = 2.5\naccel_max = inf\ndecel_max = 2.0\n")
+    p = load_params(tmp_path)
+    assert (p.a_v, p.accel_max, p.decel_max) == (2.5, math.inf, 2.0)
+    for text in ("a_v = inf", "decel_max = nan", "accel_max = -inf", "accel_max = 0"):
+        (tmp_path / "model.toml").write_text(f"[model]\n{text}\n")
+        with pytest.raises(InputError, match=text.split()[0]):
+            load_params(tmp_path)
 
 
 @pytest.mark.parametrize("a_psi, c", [(1.32, 0.28), (0.5, 0.1), (3.0, 1.0)])

@@ -5,14 +5,16 @@ Continuous model of one vehicle (ENU metres, heading psi in radians clockwise fr
     d east/dt  = v sin(psi) + wind_e          d north/dt = v cos(psi) + wind_n
     d2h/dt2    = -a_hdot dh/dt + a_h (h_c - h)
     dpsi/dt    = clip(a_psi wrap(psi_c - psi), -c, c)      (eq. 8: |dpsi/dt| <= c)
-    dv/dt      = a_v (v_c - v),  v_min <= v <= v_max         (eq. 9)
+    dv/dt      = clip(a_v (v_c - v), -d_max, a_max),  v_min <= v <= v_max   (eq. 9, limited)
 
 (The draft writes x = v cos psi with psi from the x axis; with headings clockwise from north
 the east rate is v sin psi.)
 
 Discretisation, exact for commands held over a step of length h:
 - speed: v(h) = v_c + (v0 - v_c) exp(-a_v h), with v_c clipped to the limits first, so v stays
-  inside them whenever v0 is (a convex combination);
+  inside them whenever v0 is (a convex combination); with the acceleration limits a_max, d_max
+  (ours; the draft's lag is unlimited, a_max = d_max = inf) the rate-limited phase is linear in
+  time until a_v |v_c - v| reaches the limit, then the lag: `speed_step` solves both phases;
 - heading: the rate-limited lag is solved piecewise: while |e| > c/a_psi the error closes at the
   constant rate c, then decays as exp(-a_psi t); `heading_error_step` gives the exact error
   after h for any start error;
@@ -66,6 +68,10 @@ class ModelParams:
         a_h: altitude stiffness (1/s^2).
         a_hdot: climb-rate damping (1/s).
         turn_rate_max: heading-rate limit c of eq. 8 (rad/s).
+        accel_max: limit a_max on the speed lag's acceleration dv/dt (m/s^2); inf: none (the
+            draft). Ours: the airframes' thrust (or, for decel_max, their drag at idle
+            throttle) bounds what the autopilot's speed loop achieves.
+        decel_max: limit d_max on its deceleration -dv/dt (m/s^2); inf: none (the draft).
     """
 
     a_v: float = 1.48
@@ -73,20 +79,29 @@ class ModelParams:
     a_h: float = 0.33
     a_hdot: float = 1.52
     turn_rate_max: float = 0.28
+    accel_max: float = math.inf
+    decel_max: float = math.inf
 
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise ValueError(f"ModelParams.{f.name} must be a finite number > 0, got {val!r}")
+            if not (isinstance(val, (int, float)) and not isinstance(val, bool) and val > 0
+                    and (math.isfinite(val) or f.name in UNBOUNDED_FIELDS)):
+                what = "a number > 0 (inf: no limit)" if f.name in UNBOUNDED_FIELDS \
+                    else "a finite number > 0"
+                raise ValueError(f"ModelParams.{f.name} must be {what}, got {val!r}")
+
+
+UNBOUNDED_FIELDS = frozenset({"accel_max", "decel_max"})
+"""The ModelParams fields that may be +inf (no limit)."""
 
 
 def load_params(aircraft_folder: str | Path) -> ModelParams:
     """Model parameters of an airframe: `<aircraft_folder>/model.toml` or the draft's values.
 
     The file (written by `testbed identify`) holds a table `[model]` with any of the
-    `ModelParams` fields; missing fields keep the draft's defaults. A malformed file raises
-    InputError naming it.
+    `ModelParams` fields; missing fields keep the draft's defaults. The limits accel_max and
+    decel_max may be `inf` (no limit). A malformed file raises InputError naming it.
     """
     path = Path(aircraft_folder) / MODEL_FILE
     if not path.is_file():
@@ -104,9 +119,11 @@ def load_params(aircraft_folder: str | Path) -> ModelParams:
         if key not in known:
             raise InputError(f"unknown key; expected one of {sorted(known)}", file=str(path),
                              key=f"model.{key}")
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) \
-                or val <= 0:
-            raise InputError(f"expected a finite number > 0, got {val!r}", file=str(path),
+        unbounded = key in UNBOUNDED_FIELDS
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isnan(val) \
+                or val <= 0 or (math.isinf(val) and not unbounded):
+            what = "a number > 0 or inf (no limit)" if unbounded else "a finite number > 0"
+            raise InputError(f"expected {what}, got {val!r}", file=str(path),
                              key=f"model.{key}")
         values[key] = float(val)
     return ModelParams(**values)
@@ -264,15 +281,87 @@ class ParticleVehicle:
 
 # --- exact one-step solutions of the lags ----------------------------------------------------
 
-def speed_step(v: np.ndarray, v_cmd: np.ndarray, decay: np.ndarray | float) -> np.ndarray:
-    """Speed after one step of the first-order lag with the command held.
+@dataclass(frozen=True)
+class SpeedLag:
+    """Constants of the speed channel over one step h (s), for stacked particles (`of`).
+
+    Each of a_v (1/s), accel_max, decel_max (m/s^2, inf: none), dec = exp(-a_v h) and
+    kap = (1 - exp(-a_v h)) / (a_v h) is a Python float when every vehicle has the same value,
+    else (N,) float32 per particle; dec and kap are evaluated in float64 per vehicle (the
+    expressions FleetPropagator used before the limits). limited: some limit is finite.
+    """
+
+    h: float
+    a_v: float | np.ndarray
+    accel_max: float | np.ndarray
+    decel_max: float | np.ndarray
+    dec: float | np.ndarray
+    kap: float | np.ndarray
+    limited: bool
+
+    @classmethod
+    def of(cls, params: list[ModelParams], counts, h: float) -> "SpeedLag":
+        """The constants of vehicles with `params` (V), counts[i] particles each, step h (s)."""
+        cnt = np.asarray(counts, dtype=np.int64)
+        per = lambda vals: _per_particle(list(vals), cnt)  # noqa: E731
+        return cls(float(h), per(p.a_v for p in params), per(p.accel_max for p in params),
+                   per(p.decel_max for p in params), per(math.exp(-p.a_v * h) for p in params),
+                   per((1.0 - math.exp(-p.a_v * h)) / (p.a_v * h) for p in params),
+                   any(math.isfinite(p.accel_max) or math.isfinite(p.decel_max) for p in params))
+
+
+def _per_particle(values: list[float], counts: np.ndarray) -> float | np.ndarray:
+    """A Python float when all vehicles share the value, else a (N,) float32 array."""
+    if all(v == values[0] for v in values):
+        return float(values[0])
+    return np.repeat(np.asarray(values, dtype=F32), counts)
+
+
+def speed_step(v0: np.ndarray, v_c: np.ndarray, lag: SpeedLag) -> tuple[np.ndarray, np.ndarray]:
+    """Exact speed channel over a step lag.h with the command held: (v_end, v_mean).
+
+    Solves dv/dt = clip(a_v (v_c - v), -decel_max, accel_max) from v0: while a_v |v_c - v|
+    exceeds the limit of its sign, v changes linearly at that limit (until
+    t1 = (|v_c - v0| - limit / a_v) / limit), then the lag decays exponentially.
 
     Args:
-        v: (N,) airspeed now (m/s).
-        v_cmd: (N,) commanded airspeed, already clipped to the vehicle's limits (m/s).
-        decay: exp(-a_v h), scalar or (N,).
+        v0: (N,) airspeed at the start (m/s), float32 or float64.
+        v_c: (N,) commanded airspeed, already clipped to the vehicle's limits (m/s).
+        lag: the step's constants (`SpeedLag.of`).
+
+    Returns:
+        v_end (N,): the airspeed after lag.h; v_mean (N,): its exact mean over the step (the
+        distance flown is v_mean h). Same dtype as the inputs. Without limits (or for
+        particles whose rate is within them) these are v_c + (v0 - v_c) dec and
+        v_c + (v0 - v_c) kap, the unlimited lag's operations exactly.
     """
-    return v_cmd + (v - v_cmd) * decay
+    dv = v0 - v_c
+    v_mean = v_c + dv * lag.kap
+    v_end = v_c + dv * lag.dec
+    if not lag.limited:
+        return v_end, v_mean
+    lim = np.where(dv < 0, lag.accel_max, lag.decel_max)
+    sat = lag.a_v * np.abs(dv) > lim
+    if sat.any():
+        idx = np.nonzero(sat)[0]
+        a_v = lag.a_v[idx] if isinstance(lag.a_v, np.ndarray) else lag.a_v
+        v_end[idx], v_mean[idx] = _rate_limited_speed(v0[idx], v_c[idx], a_v, lim[idx], lag.h)
+    return v_end, v_mean
+
+
+def _rate_limited_speed(v0, v_c, a_v, lim, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """`speed_step` for particles that start rate-limited (a_v |v_c - v0| > lim), in float64."""
+    v0, v_c, lim = (np.asarray(x, dtype=float) for x in (v0, v_c, lim))
+    a_v = np.asarray(a_v, dtype=float)
+    gap = v_c - v0
+    sgn, e = np.sign(gap), np.abs(gap)
+    t1 = np.minimum((e - lim / a_v) / lim, h)
+    left = e - lim * t1  # |v_c - v| when the limit lets go (lim / a_v), or at h
+    rest = h - t1
+    w_end = left * np.exp(-a_v * rest)
+    # the integral of |v_c - v| over the step: the linear phase, then the exponential one
+    w_sum = e * t1 - 0.5 * lim * t1 * t1 - left * np.expm1(-a_v * rest) / a_v
+    return v_c - sgn * w_end, v_c - sgn * (w_sum / h)
 
 
 def heading_error_step(err: np.ndarray, a_psi: np.ndarray | float, rate_max: np.ndarray | float,
