@@ -1,9 +1,11 @@
 """Step-response flights of a JSBSim airframe under its autopilot, for `testbed identify`.
 
 Each manoeuvre starts from trimmed level flight (100 m, heading north, calm air) and steps one
-set-point of the autopilot (speed, heading or altitude) while the others are held; the
-response is recorded every `record_s` as a testbed.predict.identify.StepResponse. The fit
-itself (least squares) is in testbed/predict/identify.py.
+set-point of the autopilot (speed, heading or altitude) while the others are held, or ramps the
+airspeed set-point the way the schedule-tracking law does (rate-limited at the guidance rate);
+the response is recorded every `record_s` as a testbed.predict.identify.StepResponse. The fit
+itself (least squares) is in testbed/predict/identify.py. The held-out manoeuvres
+(`held_out_flight`, `held_out_speed_flights`) are never part of the fit.
 """
 
 from __future__ import annotations
@@ -13,13 +15,18 @@ from pathlib import Path
 
 import numpy as np
 
+from testbed.config import GUIDANCE_STEP_S, default_of
 from testbed.predict.identify import FitResult, StepResponse, fit, write_model_toml
 from testbed.resources import aircraft_dir
 from testbed.scenario.catalogue import airframe_limits
+from testbed.scenario.schema import Uav
 from testbed.sim.fdm import UavFdm
 
 ORIGIN = (37.41, -6.00, 0.0)
 ALT_M = 100.0
+RAMP_RATE_MPS2 = float(default_of(Uav, "max_accel_mps2"))
+"""Rate of the training ramps (m/s^2): the scenarios' default acceleration limit, the rate at
+which the schedule-tracking law moves the airspeed set-point."""
 
 
 def _speeds(aircraft: str) -> tuple[float, float, list[float]]:
@@ -31,7 +38,8 @@ def _speeds(aircraft: str) -> tuple[float, float, list[float]]:
 
 
 def fly_steps(aircraft: str, v0: float, steps: list[tuple[float, float, float, float]],
-              record_s: float = 0.1, dt_s: float = 0.01) -> dict[str, StepResponse]:
+              record_s: float = 0.1, dt_s: float = 0.01,
+              label: str = "") -> dict[str, StepResponse]:
     """Fly a sequence of set-point changes and record all three channels.
 
     Args:
@@ -39,6 +47,7 @@ def fly_steps(aircraft: str, v0: float, steps: list[tuple[float, float, float, f
         v0: initial (trimmed) true airspeed (m/s).
         steps: (duration_s, heading_rad, altitude_m, airspeed_mps) held one after the other.
         record_s: recording period (s); dt_s: JSBSim step (s).
+        label: the responses' label (default: the airframe and v0).
 
     Returns:
         {"speed", "heading", "altitude"}: StepResponse of each channel over the whole flight.
@@ -66,13 +75,30 @@ def fly_steps(aircraft: str, v0: float, steps: list[tuple[float, float, float, f
     vals[:, 1] = np.unwrap(vals[:, 1])
     cmds[:, 1] = vals[:, 1] + (cmds[:, 1] - vals[:, 1] + np.pi) % (2 * np.pi) - np.pi
     return {ch: StepResponse(ch, t, cmds[:, i], vals[:, i], rate0 if ch == "altitude" else 0.0,
-                             label=f"{aircraft} v0={v0:g}")
+                             label=label or f"{aircraft} v0={v0:g}")
             for i, ch in enumerate(("speed", "heading", "altitude"))}
+
+
+def ramp(v_from: float, v_to: float, rate_mps2: float, hold_s: float = 15.0,
+         period_s: float = GUIDANCE_STEP_S) -> list[tuple[float, float]]:
+    """(duration_s, airspeed_mps) set-points moving from v_from to v_to at rate_mps2, updated
+    every period_s (the truth's guidance period), then held for hold_s."""
+    n = max(1, math.ceil(abs(v_to - v_from) / (rate_mps2 * period_s) - 1e-9))
+    return [(period_s, v_from + (v_to - v_from) * min(1.0, (k + 1) / n)) for k in range(n)] \
+        + [(hold_s, v_to)]
+
+
+def fly_speeds(aircraft: str, v0: float, setpoints: list[tuple[float, float]], label: str,
+               record_s: float = 0.1) -> StepResponse:
+    """The speed response to (duration_s, airspeed_mps) set-points in level flight heading north."""
+    steps = [(dur, 0.0, ALT_M, v) for dur, v in setpoints]
+    return fly_steps(aircraft, v0, steps, record_s, label=label)["speed"]
 
 
 def training_flights(aircraft: str, record_s: float = 0.1) -> list[StepResponse]:
     """Speed (+-6 m/s), heading (+60 then -90 deg) and altitude (+-15 m) steps at three speeds
-    across the airframe's range (20, 50 and 80 % of it)."""
+    across the airframe's range (20, 50 and 80 % of it), and speed ramps at RAMP_RATE_MPS2 up
+    and back down over 0-100, 20-60 and 50-90 % of it."""
     lo, hi, speeds = _speeds(aircraft)
     out = []
     for v0 in speeds:
@@ -89,7 +115,16 @@ def training_flights(aircraft: str, record_s: float = 0.1) -> list[StepResponse]
         al = fly_steps(aircraft, v0, [(30.0, 0.0, ALT_M + 15.0, v0),
                                       (30.0, 0.0, ALT_M, v0)], record_s)["altitude"]
         out += [sp, hd, al]
-    return out
+    return out + [_ramp_flight(aircraft, a, b, RAMP_RATE_MPS2, record_s)
+                  for a, b in ((0.0, 1.0), (0.2, 0.6), (0.5, 0.9))]
+
+
+def _ramp_flight(aircraft: str, a: float, b: float, rate: float, record_s: float) -> StepResponse:
+    """A ramp from the fraction a of the speed range to b and back, at rate (m/s^2)."""
+    lo, hi, _ = _speeds(aircraft)
+    va, vb = lo + a * (hi - lo), lo + b * (hi - lo)
+    return fly_speeds(aircraft, va, ramp(va, vb, rate) + ramp(vb, va, rate),
+                      f"{aircraft} ramp {rate:g} m/s^2 {va:g}-{vb:g} m/s", record_s)
 
 
 def held_out_flight(aircraft: str, record_s: float = 0.1) -> list[StepResponse]:
@@ -99,6 +134,26 @@ def held_out_flight(aircraft: str, record_s: float = 0.1) -> list[StepResponse]:
     steps = [(25.0, math.radians(-120.0), ALT_M + 15.0, min(v0 + 4.0, hi)),
              (25.0, math.radians(-40.0), ALT_M - 5.0, max(v0 - 3.0, lo))]
     return list(fly_steps(aircraft, v0, steps, record_s).values())
+
+
+HELD_OUT_RAMPS = ((1.0, 0.1, 0.7), (1.0, 0.4, 0.95), (2.0, 0.1, 0.45), (2.0, 0.35, 0.85),
+                  (3.0, 0.05, 0.55), (3.0, 0.3, 0.95))
+"""(rate m/s^2, from, to as fractions of the speed range) of `held_out_speed_flights`' ramps."""
+HELD_OUT_STEPS = ((0.35, 0.95, 0.05), (0.75, 0.55, 0.85))
+"""(start, first, second set-point as fractions of the speed range) of its level speed steps."""
+
+
+def held_out_speed_flights(aircraft: str, record_s: float = 0.1) -> list[StepResponse]:
+    """Level speed manoeuvres the fit never sees (other rates, spans and speeds than the
+    training's): the ramps HELD_OUT_RAMPS up and back down, labelled "... ramp R m/s^2 ...",
+    and the steps HELD_OUT_STEPS (20 s then 25 s), labelled "... step ..."."""
+    lo, hi, _ = _speeds(aircraft)
+    at = lambda f: lo + f * (hi - lo)  # noqa: E731
+    out = [_ramp_flight(aircraft, a, b, rate, record_s) for rate, a, b in HELD_OUT_RAMPS]
+    for f0, f1, f2 in HELD_OUT_STEPS:
+        out.append(fly_speeds(aircraft, at(f0), [(20.0, at(f1)), (25.0, at(f2))],
+                              f"{aircraft} step {at(f0):g}-{at(f1):g}-{at(f2):g} m/s", record_s))
+    return out
 
 
 def identify_aircraft(aircraft: str, out: str | Path | None = None,
@@ -115,6 +170,6 @@ def identify_aircraft(aircraft: str, out: str | Path | None = None,
     """
     result = fit(training_flights(aircraft, record_s))
     target = Path(out) if out is not None else aircraft_dir() / aircraft / "model.toml"
-    path = write_model_toml(target, result, source=f"JSBSim {aircraft} step responses under "
-                            "its autopilot (testbed/sim/identify_flights.py)")
+    path = write_model_toml(target, result, source=f"JSBSim {aircraft} step and ramp responses "
+                            "under its autopilot (testbed/run/identify.py)")
     return result, path
