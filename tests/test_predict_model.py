@@ -10,17 +10,16 @@ import pytest
 from testbed.errors import InputError
 from testbed.guidance import guide, path_geometry, wrap_pi
 from testbed.predict.filter import ParticleFilter
+from testbed.predict.speed_channel import SpeedLag, speed_step
 from testbed.predict.model import (
     ModelParams,
     ParticleState,
     GustCalibration,
     ParticleVehicle,
     ProcessNoise,
-    SpeedLag,
     altitude_transition,
     heading_error_step,
     load_params,
-    speed_step,
 )
 from testbed.predict.stacked_guidance import StackedGuidance
 from testbed.profile import SpeedProfile

@@ -21,14 +21,13 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from testbed.guidance import wrap_pi
+from testbed.predict.speed_channel import SpeedLag, speed_step
 from testbed.predict.model import (
     MODEL_FILE,
     UNBOUNDED_FIELDS,
     ModelParams,
-    SpeedLag,
     altitude_transition,
     heading_error_step,
-    speed_step,
 )
 
 CHANNELS = ("speed", "heading", "altitude")
