@@ -17,6 +17,9 @@ ResolverName = Literal["paper", "fcfs", "none"]
 StayModel = Literal["exact", "chord_tangent"]
 Truncation = Literal["strict", "sequence_end"]
 """How the planner reads a zone visit cut by the prediction horizon (plan/problem.py)."""
+Tracking = Literal["schedule", "speed"]
+"""How a UAV flies its profile: "schedule" tracks the plan in time (testbed/schedule_tracking.py),
+"speed" holds the profile's speed (the draft)."""
 PlanStatus = Literal["clear", "ok", "infeasible", "unresolved"]
 """A planner answer: "clear" (no collision), "ok" (resolved, verified), "infeasible" (no profile
 within the limits and the budget; the fallback is flown), "unresolved" (the "none" resolver saw a
@@ -118,6 +121,11 @@ class PlannerConfig:
         truncated: a zone visit cut by the prediction horizon: "strict" (its exit is unknown, the
             vehicle may only pass that zone last) or "sequence_end" (the end of the predicted
             sequence counts as the exit), plan/problem.py.
+        tracking: "schedule" or "speed" (Tracking).
+        tracking_gain_per_s: the schedule law's gain K (1/s): lag corrected with time constant 1/K.
+        tracking_max_correction_mps: the limit of the law's correction |K (s_plan - s)| (m/s).
+        tracking_reserve_mps: under schedule tracking the planner keeps this much of each speed
+            limit (at most a quarter of the range) free for the law's corrections (m/s).
     """
 
     resolver: ResolverName = "paper"
@@ -130,3 +138,7 @@ class PlannerConfig:
     segments_per_interval: int = 8
     cost_unit_m: float = 10.0
     truncated: Truncation = "strict"
+    tracking: Tracking = "speed"
+    tracking_gain_per_s: float = 0.15
+    tracking_max_correction_mps: float = 3.0
+    tracking_reserve_mps: float = 1.0

@@ -5,14 +5,16 @@ Continuous model of one vehicle (ENU metres, heading psi in radians clockwise fr
     d east/dt  = v sin(psi) + wind_e          d north/dt = v cos(psi) + wind_n
     d2h/dt2    = -a_hdot dh/dt + a_h (h_c - h)
     dpsi/dt    = clip(a_psi wrap(psi_c - psi), -c, c)      (eq. 8: |dpsi/dt| <= c)
-    dv/dt      = a_v (v_c - v),  v_min <= v <= v_max         (eq. 9)
+    dv/dt      = clip(a_v (v_c - v), -d_max, a_max),  v_min <= v <= v_max   (eq. 9, limited)
 
 (The draft writes x = v cos psi with psi from the x axis; with headings clockwise from north
 the east rate is v sin psi.)
 
 Discretisation, exact for commands held over a step of length h:
 - speed: v(h) = v_c + (v0 - v_c) exp(-a_v h), with v_c clipped to the limits first, so v stays
-  inside them whenever v0 is (a convex combination);
+  inside them whenever v0 is (a convex combination); with the acceleration limits a_max, d_max
+  (ours; the draft's lag is unlimited, a_max = d_max = inf) the rate-limited phase is linear in
+  time until a_v |v_c - v| reaches the limit, then the lag: `speed_step` solves both phases;
 - heading: the rate-limited lag is solved piecewise: while |e| > c/a_psi the error closes at the
   constant rate c, then decays as exp(-a_psi t); `heading_error_step` gives the exact error
   after h for any start error;
@@ -66,6 +68,10 @@ class ModelParams:
         a_h: altitude stiffness (1/s^2).
         a_hdot: climb-rate damping (1/s).
         turn_rate_max: heading-rate limit c of eq. 8 (rad/s).
+        accel_max: limit a_max on the speed lag's acceleration dv/dt (m/s^2); inf: none (the
+            draft). Ours: the airframes' thrust (or, for decel_max, their drag at idle
+            throttle) bounds what the autopilot's speed loop achieves.
+        decel_max: limit d_max on its deceleration -dv/dt (m/s^2); inf: none (the draft).
     """
 
     a_v: float = 1.48
@@ -73,20 +79,29 @@ class ModelParams:
     a_h: float = 0.33
     a_hdot: float = 1.52
     turn_rate_max: float = 0.28
+    accel_max: float = math.inf
+    decel_max: float = math.inf
 
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise ValueError(f"ModelParams.{f.name} must be a finite number > 0, got {val!r}")
+            if not (isinstance(val, (int, float)) and not isinstance(val, bool) and val > 0
+                    and (math.isfinite(val) or f.name in UNBOUNDED_FIELDS)):
+                what = "a number > 0 (inf: no limit)" if f.name in UNBOUNDED_FIELDS \
+                    else "a finite number > 0"
+                raise ValueError(f"ModelParams.{f.name} must be {what}, got {val!r}")
+
+
+UNBOUNDED_FIELDS = frozenset({"accel_max", "decel_max"})
+"""The ModelParams fields that may be +inf (no limit)."""
 
 
 def load_params(aircraft_folder: str | Path) -> ModelParams:
     """Model parameters of an airframe: `<aircraft_folder>/model.toml` or the draft's values.
 
     The file (written by `testbed identify`) holds a table `[model]` with any of the
-    `ModelParams` fields; missing fields keep the draft's defaults. A malformed file raises
-    InputError naming it.
+    `ModelParams` fields; missing fields keep the draft's defaults. The limits accel_max and
+    decel_max may be `inf` (no limit). A malformed file raises InputError naming it.
     """
     path = Path(aircraft_folder) / MODEL_FILE
     if not path.is_file():
@@ -104,9 +119,11 @@ def load_params(aircraft_folder: str | Path) -> ModelParams:
         if key not in known:
             raise InputError(f"unknown key; expected one of {sorted(known)}", file=str(path),
                              key=f"model.{key}")
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) \
-                or val <= 0:
-            raise InputError(f"expected a finite number > 0, got {val!r}", file=str(path),
+        unbounded = key in UNBOUNDED_FIELDS
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isnan(val) \
+                or val <= 0 or (math.isinf(val) and not unbounded):
+            what = "a number > 0 or inf (no limit)" if unbounded else "a finite number > 0"
+            raise InputError(f"expected {what}, got {val!r}", file=str(path),
                              key=f"model.{key}")
         values[key] = float(val)
     return ModelParams(**values)
@@ -264,17 +281,6 @@ class ParticleVehicle:
 
 # --- exact one-step solutions of the lags ----------------------------------------------------
 
-def speed_step(v: np.ndarray, v_cmd: np.ndarray, decay: np.ndarray | float) -> np.ndarray:
-    """Speed after one step of the first-order lag with the command held.
-
-    Args:
-        v: (N,) airspeed now (m/s).
-        v_cmd: (N,) commanded airspeed, already clipped to the vehicle's limits (m/s).
-        decay: exp(-a_v h), scalar or (N,).
-    """
-    return v_cmd + (v - v_cmd) * decay
-
-
 def heading_error_step(err: np.ndarray, a_psi: np.ndarray | float, rate_max: np.ndarray | float,
                        h: float) -> np.ndarray:
     """Heading error psi_c - psi (rad) after a step h (s) of the rate-limited first-order lag.
@@ -316,9 +322,10 @@ def wrap_pi32(x: np.ndarray) -> np.ndarray:
     return x - two_pi * np.floor((x + F32(np.pi)) * F32(1 / (2 * np.pi)))
 
 
-# --- particle state --------------------------------------------------------------------------
+# --- particle state ---------------------------------------------------------------------------
 
 STATE_FIELDS = ("east", "north", "up", "climb", "psi", "v", "wind_e", "wind_n", "gust_e", "gust_n")
+_ALL_FIELDS = STATE_FIELDS + ("leg", "v_cmd")
 
 
 @dataclass
@@ -328,7 +335,9 @@ class ParticleState:
     Float attributes are (N,) float32: east, north, up (m); climb = dh/dt (m/s); psi (rad,
     clockwise from north, not wrapped); v airspeed (m/s); wind_e, wind_n the particle's own
     steady wind (m/s); gust_e, gust_n its current gust (m/s). leg: (N,) int64 active leg index
-    in the vehicle's own path (local, 0 = first leg).
+    in the vehicle's own path (local, 0 = first leg). v_cmd: (N,) float32 the particle's last
+    airspeed command (m/s), the reference of the schedule law's rate limit
+    (testbed/schedule_tracking.py); None at construction means the airspeed v.
     """
 
     east: np.ndarray
@@ -342,21 +351,30 @@ class ParticleState:
     gust_e: np.ndarray
     gust_n: np.ndarray
     leg: np.ndarray
+    v_cmd: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.v_cmd is None:
+            self.v_cmd = np.array(self.v, dtype=F32)
 
     def __len__(self) -> int:
         return int(self.east.shape[0])
 
+    def _map(self, fn) -> "ParticleState":
+        return ParticleState(**{f: fn(getattr(self, f)) for f in _ALL_FIELDS})
+
     def copy(self) -> "ParticleState":
-        return ParticleState(*(getattr(self, f).copy() for f in STATE_FIELDS), self.leg.copy())
+        return self._map(np.copy)
 
     def take(self, idx: np.ndarray) -> "ParticleState":
         """A new state made of the particles idx (M',) (resampling)."""
-        return ParticleState(*(getattr(self, f)[idx] for f in STATE_FIELDS), self.leg[idx])
+        return self._map(lambda a: a[idx])
 
     @classmethod
     def uniform(cls, m: int, pos, psi: float, v: float, climb: float = 0.0,
                 wind_en=(0.0, 0.0), leg: int = 0) -> "ParticleState":
-        """m identical particles at pos (3,) (m) with heading psi (rad), airspeed v (m/s)."""
+        """m identical particles at pos (3,) (m) with heading psi (rad), airspeed v (m/s)
+        (and last command v)."""
         pos = np.asarray(pos, dtype=float).reshape(3)
         full = lambda x: np.full(m, x, dtype=F32)  # noqa: E731
         return cls(full(pos[0]), full(pos[1]), full(pos[2]), full(climb), full(psi), full(v),
@@ -365,15 +383,13 @@ class ParticleState:
 
     @classmethod
     def concat(cls, states: list["ParticleState"]) -> "ParticleState":
-        return cls(*(np.concatenate([getattr(s, f) for s in states]) for f in STATE_FIELDS),
-                   np.concatenate([s.leg for s in states]))
+        return cls(**{f: np.concatenate([getattr(s, f) for s in states]) for f in _ALL_FIELDS})
 
     def split(self, counts: list[int]) -> list["ParticleState"]:
         """Inverse of concat: consecutive blocks of the given sizes (copies)."""
         out, k = [], 0
         for n in counts:
-            out.append(ParticleState(*(getattr(self, f)[k:k + n].copy() for f in STATE_FIELDS),
-                                     self.leg[k:k + n].copy()))
+            out.append(self._map(lambda a: a[k:k + n].copy()))
             k += n
         return out
 
