@@ -339,7 +339,7 @@ def test_ray_and_local_give_the_same_metrics(tiny, tmp_path):
     specs_l = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "l", rrd=False)
     run_batch(specs_l, out_dir=tmp_path / "l", backend="local", jobs=2)
     slow = load_scenario(_scenario(tmp_path, "slow", 3000.0, 25000.0))
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         specs_r = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
         res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2)

@@ -37,7 +37,8 @@ def _connect(jobs: int, address: str | None) -> bool:
     if address:
         ray.init(address=address, runtime_env=env, log_to_driver=False)
     else:
-        ray.init(num_cpus=jobs, include_dashboard=False, runtime_env=env, log_to_driver=False)
+        # "local": a new instance of our own, never a cluster another process left on this machine
+        ray.init(address="local", num_cpus=jobs, include_dashboard=False, runtime_env=env, log_to_driver=False)
     return True
 
 
