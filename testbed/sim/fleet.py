@@ -177,8 +177,9 @@ class Fleet:
             cmd = guide(self._stack, pos, leg, airspeed, self._wind[:2])
             for k, uid in enumerate(active):
                 self._leg[uid] = int(cmd.leg[k])
-                v_cmd = self._speed_command(uid, float(cmd.s[k]))
-                self._record(uid, self.state[uid], cmd, k, v_cmd)
+                s_plan = float(self.schedules[uid].s_at(self.t_s))
+                v_cmd = self._speed_command(uid, float(cmd.s[k]), s_plan)
+                self._record(uid, self.state[uid], cmd, k, v_cmd, s_plan)
                 if cmd.arrived[k]:
                     self.arrival_s[uid] = self.t_s
                     continue
@@ -188,20 +189,20 @@ class Fleet:
         self.t_s = round(self.t_s + self.period_s, 9)
         self._spawn_due()
 
-    def _speed_command(self, uid: str, s_guidance: float) -> float:
+    def _speed_command(self, uid: str, s_guidance: float, s_plan: float) -> float:
         """The airspeed set-point (m/s): the profile's speed (speed hold) or the tracking law."""
         if self.gains is None:
             return self.profiles[uid].speed_at_scalar(s_guidance)
         u = self._uavs[uid]
         s_nav = self.navigation_s(uid) if uid in self._nav else s_guidance
         v_prev = self._v_cmd.get(uid)
-        v = float(tracking_command(self.profiles[uid].speed_at_scalar(s_nav), float(self.schedules[uid].s_at(self.t_s)),
-                                   s_nav, self.gains, u.min_speed_mps, u.max_speed_mps,
-                                   v_prev_mps=v_prev, a_max_mps2=u.max_accel_mps2, dt_s=self.period_s))
+        v = float(tracking_command(self.profiles[uid].speed_at_scalar(s_nav), s_plan, s_nav, self.gains,
+                                   u.min_speed_mps, u.max_speed_mps, v_prev_mps=v_prev,
+                                   a_max_mps2=u.max_accel_mps2, dt_s=self.period_s))
         self._v_cmd[uid] = v
         return v
 
-    def _record(self, uid: str, st: FdmState, cmd: GuidanceCommand, k: int, v_cmd: float) -> None:
+    def _record(self, uid: str, st: FdmState, cmd: GuidanceCommand, k: int, v_cmd: float, s_plan: float) -> None:
         tr = self.tracks[uid]
         tr.t.append(self.t_s)
         tr.pos.append(st.pos_enu_m)
@@ -212,7 +213,7 @@ class Fleet:
         tr.bank.append(st.bank_rad)
         tr.cross_track.append(float(cmd.cross_track[k]))
         tr.s.append(float(cmd.s[k]))
-        tr.s_plan.append(float(self.schedules[uid].s_at(self.t_s)))
+        tr.s_plan.append(s_plan)
 
     def run_until(self, t_end_s: float) -> None:
         """Step until the simulation time reaches t_end_s (s) or every UAV has arrived."""
