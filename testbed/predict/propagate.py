@@ -26,6 +26,7 @@ from testbed.predict.model import (
     heading_decay_factor,
     wrap_pi32,
 )
+from testbed.predict.speed_channel import SpeedLag, per_particle, speed_step
 from testbed.predict.stacked_guidance import StackedGuidance
 from testbed.predict.wind import GustWind, SteadyWind, gust_plan
 from testbed.profile import SpeedProfile
@@ -33,13 +34,6 @@ from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_c
 
 PROFILE_DS_M = 0.5
 """Grid step (m) on which non-constant speed profiles are tabulated for the inner loop."""
-
-
-def _spread(values: list[float], counts: np.ndarray):
-    """A Python float when all vehicles share the value, else a (N,) float32 array."""
-    if all(v == values[0] for v in values):
-        return float(values[0])
-    return np.repeat(np.asarray(values, dtype=F32), counts)
 
 
 class FleetPropagator:
@@ -70,17 +64,15 @@ class FleetPropagator:
         self.guid = StackedGuidance(vehicles, self.counts)
         cnt = self.counts
         ps = [v.params for v in vehicles]
-        self.dec_v = _spread([math.exp(-p.a_v * h) for p in ps], cnt)
-        # mean of the speed lag's response over a step: v_c + (v0 - v_c) * kap_v
-        self.kap_v = _spread([(1.0 - math.exp(-p.a_v * h)) / (p.a_v * h) for p in ps], cnt)
-        self.a_psi = _spread([p.a_psi for p in ps], cnt)
-        self.rate = _spread([p.turn_rate_max for p in ps], cnt)
+        self.speed_lag = SpeedLag.of(ps, cnt, h)
+        self.a_psi = per_particle([p.a_psi for p in ps], cnt)
+        self.rate = per_particle([p.turn_rate_max for p in ps], cnt)
         phis = [altitude_transition(p.a_h, p.a_hdot, h) for p in ps]
-        self.phi = [_spread([float(m[i, j]) for m in phis], cnt) for i in (0, 1) for j in (0, 1)]
-        self.v_min = _spread([v.v_min for v in vehicles], cnt)
-        self.v_max = _spread([v.v_max for v in vehicles], cnt)
+        self.phi = [per_particle([float(m[i, j]) for m in phis], cnt) for i in (0, 1) for j in (0, 1)]
+        self.v_min = per_particle([v.v_min for v in vehicles], cnt)
+        self.v_max = per_particle([v.v_max for v in vehicles], cnt)
         self.tracking = tracking
-        self.a_max = _spread([math.inf] * len(vehicles) if max_accel is None else list(max_accel), cnt)
+        self.a_max = per_particle([math.inf] * len(vehicles) if max_accel is None else list(max_accel), cnt)
         self._setup_profiles(profiles)
         self._setup_heading_lag()
         self._pos_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -280,7 +272,7 @@ class FleetPropagator:
         sets st.v_cmd to the last command. s_plan: None, or `s_plan_table`'s (n_steps, V)."""
         g, h = self.guid, self.h
         level = g.flat
-        kap_v, dec_v, lead_h = self.kap_v, self.dec_v, self.lead_h
+        lag, lead_h = self.speed_lag, self.lead_h
         p11, p12, p21, p22 = self.phi
         e, n, up, climb, psi, v = st.east, st.north, st.up, st.climb, st.psi, st.v
         sn, cs = np.sin(psi), np.cos(psi)
@@ -298,9 +290,8 @@ class FleetPropagator:
             v_c = self.speed_command(s_lead, None if s_plan is None else s_plan[k], v_c)
             psi = psi + self._heading_change(heading_c, psi)
             # speed: exact end value, and its exact mean over the step for the distance flown
-            dv = v - v_c
-            v_mean_hh = (v_c + dv * kap_v) * F32(half_h)
-            v = v_c + dv * dec_v
+            v, v_mean = speed_step(v, v_c, lag)
+            v_mean_hh = v_mean * F32(half_h)
             if not level:
                 dh = up - alt_c
                 up = alt_c + (p11 * dh + p12 * climb)

@@ -34,14 +34,14 @@ class SpeedLag:
     def of(cls, params: list[ModelParams], counts, h: float) -> "SpeedLag":
         """The constants of vehicles with `params` (V), counts[i] particles each, step h (s)."""
         cnt = np.asarray(counts, dtype=np.int64)
-        per = lambda vals: _per_particle(list(vals), cnt)  # noqa: E731
+        per = lambda vals: per_particle(list(vals), cnt)  # noqa: E731
         return cls(float(h), per(p.a_v for p in params), per(p.accel_max for p in params),
                    per(p.decel_max for p in params), per(math.exp(-p.a_v * h) for p in params),
                    per((1.0 - math.exp(-p.a_v * h)) / (p.a_v * h) for p in params),
                    any(math.isfinite(p.accel_max) or math.isfinite(p.decel_max) for p in params))
 
 
-def _per_particle(values: list[float], counts: np.ndarray) -> float | np.ndarray:
+def per_particle(values: list[float], counts: np.ndarray) -> float | np.ndarray:
     """A Python float when all vehicles share the value, else a (N,) float32 array."""
     if all(v == values[0] for v in values):
         return float(values[0])
