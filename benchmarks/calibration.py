@@ -1,29 +1,45 @@
-"""Calibration of the predicted spread against the JSBSim truth (planner off).
+"""Calibration of the predicted spreads against the JSBSim truth, by direction, held out.
 
-Each scenario is flown with its turbulence replaced by the level asked for, every UAV on its
-constant nominal profile (no planner), the GPS of the scenario at its rate and one particle
-filter per UAV, both from `testbed.run.tracking.FleetTracker`, the closed loop's own (its filters
-come from `make_filter`, formerly `testbed.run.loop._make_filter`). At every planning
-period the filters predict the horizon (`predict_horizon_batch`, the loop's call); for each
-horizon H in HORIZONS_S the truth position at t + H is compared with the prediction made at t:
+Every scenario is flown with its turbulence replaced by the level asked for, in one or both
+modes:
 
-- error: distance (3-D, m) from the predicted mean to the truth;
-- coverage: fraction of predictions whose truth lies within the predicted 95 % radius
-  `spread_q` (the particles' 95 % distance from their mean, the radius the detector uses).
+- open: the planner off, every UAV on its constant nominal profile; the scenario's GPS and one
+  particle filter per UAV from the loop's own `testbed.run.tracking.FleetTracker`;
+- closed: the closed loop itself (`testbed.run.loop.simulate` with the planner on, profiles
+  changing), its predictions taken as the loop makes them (`simulate(observe=...)`).
 
-An honest 95 % radius covers about 95 % of the truths. Predictions whose UAV arrives (leaves the
-simulation) before t + H are not scored. The first WARMUP_S of each UAV's flight are skipped
-(the filter has not yet absorbed enough fixes to learn the wind and gust).
+At every planning period each prediction is kept at the horizons H in HORIZONS_S and compared,
+H seconds later, with the truth:
 
-    python benchmarks/calibration.py [--scenarios paper_three_uav ring_4] [--turbulence moderate]
-        [--seeds 0 1 ... 11] [--particles N] [--duration S] [--factors SIGMA TAU] [--quick]
+- along: |s_true - s_mean|, the along-path distance of the truth against the predicted mean's,
+  covered when <= the prediction's along-track quantile `along_q_m`;
+- cross: |(p_true - mean) . n|, n the normal of the leg at s_mean, against `cross_q_m`;
+- vert: |up_true - mean up| against `vert_q_m`;
+- 3d: |p_true - mean| against the 3-D radius `spread_q` (the draft's sphere).
 
-Defaults: both scenarios, moderate then light, seeds 0-11, the scenarios' 1000 particles (about
-1.5 min on one core). --quick: seeds 0-3 and 300 particles (about 20 s).
+An honest 95 % quantile covers about 95 % of the truths. Predictions whose UAV arrives before
+t + H are not scored, nor the first WARMUP_S of each UAV's flight.
 
-Prints a table per turbulence level; the LAST line is one JSON object: per level and horizon the
-coverage, mean and 95th-percentile error and mean spread_q, plus coverage95_min (smallest
-coverage over the horizons of the first level) and error30_mean_m.
+Held out: the gust factors (testbed.predict.model.GustCalibration) were fitted on FIT_SCENARIOS
+with FIT_SEEDS; the tracking gains and reserve were chosen on the same. By default this
+benchmark scores SCORE_SEEDS, disjoint from FIT_SEEDS, on SCORE_SCENARIOS, which include two
+scenarios never used in any fit (crossing_two, overtake) and the non-cooperative intruder.
+
+    python benchmarks/calibration.py [--scenarios ...] [--levels light moderate severe]
+        [--modes open closed] [--seeds 100 101 ...] [--particles N] [--jobs N] [--quick]
+        [--factors SIGMA TAU] [--fit]
+
+--fit: FIT_SCENARIOS and FIT_SEEDS instead (what the factors were chosen on). --quick: two
+never-fitted scenarios, three held-out seeds, moderate and severe (a few minutes on 2 cores).
+Every run uses the scenarios' own tracking law (the default schedule tracking); the open-mode
+moderate flights are flown a second time under speed hold for `along95_30s_m_speed`.
+
+The LAST line is one JSON object: per level, mode and tracking law, per horizon and direction,
+n, coverage, the 95th percentile of the true error and the mean predicted quantile; and
+coverage95_min / coverage95_max over every evaluated level, mode, horizon and direction (speed
+hold included), along95_30s_m (schedule tracking, moderate, open mode: the 95th percentile of
+the true along-track error at 30 s), along95_30s_m_speed (the same flights under speed hold),
+cross95_30s_m (schedule tracking, moderate, open).
 """
 
 from __future__ import annotations
@@ -31,6 +47,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import multiprocessing
 import sys
 import time
 from pathlib import Path
@@ -39,13 +56,25 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from testbed.guidance import path_geometry  # noqa: E402
 from testbed.predict.filter import predict_horizon_batch  # noqa: E402
 from testbed.predict.model import GustCalibration  # noqa: E402
+from testbed.predict.prediction import Prediction, leg_normals  # noqa: E402
+from testbed.run.loop import simulate  # noqa: E402
+from testbed.run.tracking import FleetTracker  # noqa: E402
 from testbed.scenario import Scenario, load_scenario  # noqa: E402
 from testbed.sim.fleet import Fleet  # noqa: E402
-from testbed.run.tracking import FleetTracker  # noqa: E402  (the loop's GPS + filters, make_filter)
 
 HORIZONS_S = (10.0, 20.0, 30.0)
+DIRECTIONS = ("along", "cross", "vert", "3d")
+LEVELS = ("light", "moderate", "severe")
+MODES = ("open", "closed")
+FIT_SCENARIOS = ("paper_three_uav", "ring_4")
+FIT_SEEDS = tuple(range(12))
+SCORE_SCENARIOS = ("crossing_two", "overtake", "noncoop_intruder", "paper_three_uav", "ring_4")
+SCORE_SEEDS = tuple(range(100, 106))
+QUICK_SCENARIOS = ("crossing_two", "overtake")
+QUICK_SEEDS = (100, 101, 102)
 WARMUP_S = 5.0
 """Seconds of a UAV's flight before its predictions are scored."""
 TIME_TOL_S = 1e-9
@@ -58,19 +87,24 @@ MIN_STEP_M = 1e-9
 
 @dataclasses.dataclass
 class Samples:
-    """Scored predictions: one row per (prediction, horizon)."""
+    """Scored predictions: one row per (prediction, horizon). Errors are signed (m): along the
+    path, across it (to the right), up; quantiles are the prediction's (m)."""
 
     horizon: list[float] = dataclasses.field(default_factory=list)
-    error: list[float] = dataclasses.field(default_factory=list)
-    spread: list[float] = dataclasses.field(default_factory=list)
     group: list[str] = dataclasses.field(default_factory=list)
+    """"<scenario>/<uid>/s<seed>": one UAV flight"""
     age: list[float] = dataclasses.field(default_factory=list)
-    """time since the UAV's first GPS fix when the prediction was made (s)"""
+    """time since the UAV's first truth record when the prediction was made (s)"""
+    error: list[float] = dataclasses.field(default_factory=list)
+    """3-D distance from the predicted mean (m)"""
+    spread: list[float] = dataclasses.field(default_factory=list)
+    """the 3-D radius spread_q (m)"""
     along: list[float] = dataclasses.field(default_factory=list)
-    """signed error along the predicted mean's horizontal direction of motion at t + H (m)"""
     cross: list[float] = dataclasses.field(default_factory=list)
-    """signed horizontal error across it, positive to the right (m)"""
     up: list[float] = dataclasses.field(default_factory=list)
+    along_q: list[float] = dataclasses.field(default_factory=list)
+    cross_q: list[float] = dataclasses.field(default_factory=list)
+    vert_q: list[float] = dataclasses.field(default_factory=list)
 
     def extend(self, other: "Samples") -> None:
         for f in dataclasses.fields(self):
@@ -81,148 +115,281 @@ class Samples:
         return (np.asarray(self.horizon), np.asarray(self.error), np.asarray(self.spread),
                 np.asarray(self.group))
 
+    def direction(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(|error|, quantile) (S,) of one of DIRECTIONS (m)."""
+        err, q = {"along": (self.along, self.along_q), "cross": (self.cross, self.cross_q),
+                  "vert": (self.up, self.vert_q), "3d": (self.error, self.spread)}[name]
+        return np.abs(np.asarray(err, dtype=float)), np.asarray(q, dtype=float)
 
-def fly(scenario: Scenario, seed: int, particles: int | None = None,
-        duration_s: float | None = None, gust: GustCalibration = GustCalibration()) -> Samples:
-    """Fly one scenario open loop (nominal profiles) and score its predictions.
+
+@dataclasses.dataclass(frozen=True)
+class Kept:
+    """One prediction at the scored horizons: the rows of its (T,) arrays at each H (H,)."""
+
+    uid: str
+    t0: float
+    horizons: np.ndarray
+    mean: np.ndarray  # (H, 3)
+    prev: np.ndarray  # (H, 3) the mean one sample earlier
+    s_mean: np.ndarray
+    spread_q: np.ndarray
+    along_q: np.ndarray
+    cross_q: np.ndarray
+    vert_q: np.ndarray
+
+    @classmethod
+    def of(cls, uid: str, t0: float, p: Prediction) -> "Kept | None":
+        t_rel = p.t - t0
+        idx = [int(np.argmin(np.abs(t_rel - hz))) for hz in HORIZONS_S]
+        ok = [j for j, hz in zip(idx, HORIZONS_S) if abs(t_rel[j] - hz) <= SAMPLE_TOL_S and j > 0]
+        if not ok:
+            return None
+        j = np.asarray(ok)
+        return cls(uid, t0, t_rel[j], p.mean[j], p.mean[j - 1], p.s_mean[j], p.spread_q[j],
+                   p.along_q_m[j], p.cross_q_m[j], p.vert_q_m[j])
+
+
+def fly_open(scenario: Scenario, seed: int, particles: int | None = None,
+             gust: GustCalibration = GustCalibration()) -> tuple[list[Kept], dict]:
+    """Fly one scenario with the planner off and keep its predictions (every period_s).
 
     Args:
         scenario: the scenario (its turbulence already set).
         seed: the run's seed; truth, GPS and particles derive from it as in the loop.
         particles: particles per UAV (default: the scenario's).
-        duration_s: simulated time (default: the scenario's duration).
         gust: the gust factors of the filters' process noise (default: the fitted ones).
-
-    Returns:
-        Samples with one row per scored (prediction, horizon); group = "<scenario>/<uid>/s<seed>".
     """
     n_particles = scenario.predictor.particles if particles is None else int(particles)
-    duration = scenario.duration_s if duration_s is None else float(duration_s)
     pr = scenario.predictor
     fleet = Fleet(scenario, seed)
-    tracker = FleetTracker(scenario, fleet, seed, n_particles, gust)  # the loop's GPS and filters
-    made = []  # (uid, t, age, t_rel (T,), mean (T, 3), spread_q (T,)) per scored prediction
+    tracker = FleetTracker(scenario, fleet, seed, n_particles, gust)
+    kept: list[Kept] = []
     next_pred = 0.0
-    while fleet.t_s < duration - TIME_TOL_S and not fleet.finished:
+    while fleet.t_s < scenario.duration_s - TIME_TOL_S and not fleet.finished:
         t = fleet.t_s
         tracker.measure()
         if t >= next_pred - TIME_TOL_S:
             tracked = tracker.tracked()
             if tracked:
                 tracker.catch_up(tracked)
-                # only the scored horizons are predicted (ring_4's own horizon is 60 s): the same
-                # law over 0-30 s, at half the cost
+                # only the scored horizons are predicted (ring_4's own horizon is 60 s)
                 preds = predict_horizon_batch([tracker.filters[i] for i in tracked], max(HORIZONS_S),
                                               pr.sample_s, [fleet.profiles[i] for i in tracked],
                                               n_keep=1, cache=tracker.propagators)
-                for uid, p in zip(tracked, preds):
-                    age = t - tracker.first_fix_s[uid]
-                    if age >= WARMUP_S - TIME_TOL_S:
-                        made.append((uid, t, age, p.t - t, p.mean, p.spread_q))
+                kept.extend(k for k in (Kept.of(u, t, p) for u, p in zip(tracked, preds)) if k)
             next_pred += pr.period_s
         fleet.step()
+    return kept, {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
 
+
+def fly_closed(scenario: Scenario, seed: int, particles: int | None = None) -> tuple[list[Kept], dict]:
+    """Fly one scenario closed loop (the planner on) and keep the loop's own predictions."""
+    kept: list[Kept] = []
+
+    def observe(t: float, preds: dict[str, Prediction]) -> None:
+        kept.extend(k for k in (Kept.of(u, t, p) for u, p in preds.items()) if k)
+
+    out = simulate(scenario, seed, particles=particles, rrd=False, write=False, observe=observe)
+    return kept, out.tracks
+
+
+def score(scenario: Scenario, seed: int, kept: list[Kept], tracks: dict) -> Samples:
+    """Score kept predictions against the truth tracks ({uid: TruthTrack.arrays()})."""
     out = Samples()
-    tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
-    for uid, t0, age, t_rel, mean, spread in made:
-        tr = tracks[uid]
-        for hz in HORIZONS_S:
-            j = int(np.argmin(np.abs(t_rel - hz)))
-            if abs(t_rel[j] - hz) > SAMPLE_TOL_S:
-                continue
-            k = int(np.searchsorted(tr["t"], t0 + hz - SAMPLE_TOL_S))
-            if k >= tr["t"].shape[0] or abs(tr["t"][k] - (t0 + hz)) > SAMPLE_TOL_S:
+    geoms = {u.id: path_geometry(u.waypoints_array) for u in scenario.uavs}
+    for k in kept:
+        tr = tracks[k.uid]
+        if k.t0 - tr["t"][0] < WARMUP_S - TIME_TOL_S:
+            continue
+        ue, un = leg_normals([geoms[k.uid]], k.s_mean[:, None].astype(np.float32))
+        for i, hz in enumerate(k.horizons):
+            at = int(np.searchsorted(tr["t"], k.t0 + hz - SAMPLE_TOL_S))
+            if at >= tr["t"].shape[0] or abs(tr["t"][at] - (k.t0 + hz)) > SAMPLE_TOL_S:
                 continue  # arrived (or the run ended) before t0 + H
-            out.horizon.append(hz)
-            d = tr["pos"][k] - mean[j]
-            vel = mean[j] - mean[j - 1]
-            u = vel[:2] / max(float(np.hypot(vel[0], vel[1])), MIN_STEP_M)
+            d = tr["pos"][at] - k.mean[i]
+            out.horizon.append(float(round(hz, 6)))
+            out.group.append(f"{scenario.name}/{k.uid}/s{seed}")
+            out.age.append(k.t0 - tr["t"][0])
             out.error.append(float(np.linalg.norm(d)))
-            out.along.append(float(d[0] * u[0] + d[1] * u[1]))
-            out.cross.append(float(d[0] * u[1] - d[1] * u[0]))
+            out.spread.append(float(k.spread_q[i]))
+            out.along.append(float(tr["s"][at] - k.s_mean[i]))
+            out.cross.append(float(d[0] * un[i, 0] - d[1] * ue[i, 0]))
             out.up.append(float(d[2]))
-            out.spread.append(float(spread[j]))
-            out.group.append(f"{scenario.name}/{uid}/s{seed}")
-            out.age.append(age)
+            out.along_q.append(float(k.along_q[i]))
+            out.cross_q.append(float(k.cross_q[i]))
+            out.vert_q.append(float(k.vert_q[i]))
     return out
 
 
-def summarise(samples: Samples, prefix: str = "") -> dict[str, dict[str, float]]:
-    """Per horizon: n, coverage of spread_q, mean / p95 error and mean spread_q (m).
+def fly(scenario: Scenario, seed: int, particles: int | None = None, duration_s: float | None = None,
+        gust: GustCalibration = GustCalibration(), mode: str = "open") -> Samples:
+    """Fly one scenario in `mode` ("open" or "closed") and score its predictions.
 
-    prefix: score only the groups starting with it (e.g. a scenario name).
+    duration_s: simulated time (default: the scenario's). The gust factors apply to the open
+    mode only (the closed loop builds its filters with the fitted ones).
     """
-    hz, err, spr, grp = samples.arrays()
-    keep = np.char.startswith(grp.astype(str), prefix) if prefix else np.ones(hz.shape, bool)
+    if duration_s is not None:
+        scenario = dataclasses.replace(scenario, duration_s=float(duration_s))
+    if mode == "open":
+        kept, tracks = fly_open(scenario, seed, particles, gust)
+    elif mode == "closed":
+        kept, tracks = fly_closed(scenario, seed, particles)
+    else:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    return score(scenario, seed, kept, tracks)
+
+
+def summarise(samples: Samples, prefix: str = "") -> dict[str, dict[str, float]]:
+    """Per horizon: n, and per direction the coverage, the p95 of the true |error| and the mean
+    predicted quantile (m); the 3-D figures also under their old names (coverage,
+    error_mean_m, error_p95_m, spread_q_mean_m). prefix: only the groups starting with it."""
+    hz = np.asarray(samples.horizon)
+    grp = np.asarray(samples.group).astype(str)
+    keep = np.char.startswith(grp, prefix) if prefix else np.ones(hz.shape, bool)
+    dirs = {d: samples.direction(d) for d in DIRECTIONS}
     res = {}
     for h in HORIZONS_S:
         sel = (hz == h) & keep
         if not sel.any():
             continue
-        e, s = err[sel], spr[sel]
-        res[f"{h:g}"] = {"n": int(sel.sum()), "coverage": float(np.mean(e <= s)),
-                         "error_mean_m": float(e.mean()), "error_p95_m": float(np.quantile(e, 0.95)),
-                         "spread_q_mean_m": float(s.mean())}
+        row: dict[str, float] = {"n": int(sel.sum())}
+        for d, (err, q) in dirs.items():
+            e, s = err[sel], q[sel]
+            row[f"{d}_coverage"] = float(np.mean(e <= s))
+            row[f"{d}_error_p95_m"] = float(np.quantile(e, 0.95))
+            row[f"{d}_q_mean_m"] = float(s.mean())
+        row["coverage"] = row["3d_coverage"]
+        row["error_mean_m"] = float(dirs["3d"][0][sel].mean())
+        row["error_p95_m"] = row["3d_error_p95_m"]
+        row["spread_q_mean_m"] = row["3d_q_mean_m"]
+        res[f"{h:g}"] = row
     return res
 
 
-def run_level(names: list[str], level: str, seeds: list[int], particles: int | None,
-              duration_s: float | None, gust: GustCalibration) -> tuple[Samples, float]:
-    all_s = Samples()
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One flight of the benchmark."""
+
+    scenario: str
+    level: str
+    mode: str
+    tracking: str
+    seed: int
+    particles: int | None
+    gust: GustCalibration
+    gain_per_s: float | None = None
+    max_correction_mps: float | None = None
+
+
+def run_job(job: Job) -> Samples:
+    sc = load_scenario(job.scenario)
+    pl = dataclasses.replace(sc.planner, tracking=job.tracking)
+    if job.gain_per_s is not None:
+        pl = dataclasses.replace(pl, tracking_gain_per_s=job.gain_per_s)
+    if job.max_correction_mps is not None:
+        pl = dataclasses.replace(pl, tracking_max_correction_mps=job.max_correction_mps)
+    sc = dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence=job.level),
+                             planner=pl)
+    return fly(sc, job.seed, job.particles, gust=job.gust, mode=job.mode)
+
+
+def run_all(jobs: list[Job], n_procs: int) -> list[Samples]:
+    """The jobs' samples in order, on n_procs processes, with a progress line."""
+    out: list[Samples] = []
     t0 = time.perf_counter()
-    for name in names:
-        sc = load_scenario(name)
-        sc = dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence=level))
-        for seed in seeds:
-            all_s.extend(fly(sc, seed, particles, duration_s, gust))
-    return all_s, time.perf_counter() - t0
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(n_procs) if n_procs > 1 else _Serial() as pool:
+        for i, s in enumerate(pool.imap(run_job, jobs)):
+            out.append(s)
+            print(f"\r  {i + 1}/{len(jobs)} flights, {time.perf_counter() - t0:.0f} s",
+                  end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    return out
+
+
+class _Serial:
+    """The Pool interface, in this process."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def imap(self, fn, items):
+        return map(fn, items)
+
+
+def print_table(title: str, res: dict[str, dict[str, float]]) -> None:
+    print(f"\n{title}")
+    print(f"{'H s':>4} {'n':>6} " + " ".join(f"{d + ' cov':>10} {'p95 m':>7} {'q m':>7}" for d in DIRECTIONS))
+    for h, r in res.items():
+        print(f"{h:>4} {r['n']:>6} " + " ".join(
+            f"{r[d + '_coverage']:>10.3f} {r[d + '_error_p95_m']:>7.1f} {r[d + '_q_mean_m']:>7.1f}"
+            for d in DIRECTIONS))
+
+
+def parse(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenarios", nargs="+", default=None)
+    ap.add_argument("--levels", nargs="+", default=None, choices=LEVELS)
+    ap.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    ap.add_argument("--seeds", nargs="+", type=int, default=None)
+    ap.add_argument("--particles", type=int, default=None, help="per UAV (default: the scenario's)")
+    ap.add_argument("--jobs", type=int, default=1, help="processes (default 1)")
+    ap.add_argument("--quick", action="store_true", help="two never-fitted scenarios, 3 seeds, "
+                    "moderate and severe")
+    ap.add_argument("--fit", action="store_true", help="the fitting scenarios and seeds")
+    ap.add_argument("--gain", type=float, default=None,
+                    help="tracking_gain_per_s instead of the scenarios' (1/s)")
+    ap.add_argument("--max-correction", type=float, default=None,
+                    help="tracking_max_correction_mps instead of the scenarios' (m/s)")
+    ap.add_argument("--factors", nargs=2, type=float, metavar=("SIGMA", "TAU"), default=None,
+                    help="gust factors (open mode) instead of the fitted GustCalibration()")
+    args = ap.parse_args(argv)
+    sc, seeds, levels = SCORE_SCENARIOS, SCORE_SEEDS, LEVELS
+    if args.fit:
+        sc, seeds = FIT_SCENARIOS, FIT_SEEDS
+    if args.quick:
+        sc, seeds, levels = QUICK_SCENARIOS, QUICK_SEEDS, ("moderate", "severe")
+    args.scenarios = args.scenarios or list(sc)
+    args.seeds = args.seeds if args.seeds is not None else list(seeds)
+    args.levels = args.levels or list(levels)
+    return args
 
 
 def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenarios", nargs="+", default=["paper_three_uav", "ring_4"])
-    ap.add_argument("--turbulence", nargs="+", default=["moderate", "light"])
-    ap.add_argument("--seeds", nargs="+", type=int, default=list(range(12)))
-    ap.add_argument("--particles", type=int, default=None, help="per UAV (default: the scenario's)")
-    ap.add_argument("--duration", type=float, default=None, help="simulated s per run (default: the scenario's)")
-    ap.add_argument("--quick", action="store_true",
-                    help="reduced run (< 1 min): seeds 0-3, 300 particles")
-    ap.add_argument("--factors", nargs=2, type=float, metavar=("SIGMA", "TAU"), default=None,
-                    help="gust factors instead of the fitted GustCalibration() of "
-                         "testbed.predict.model (e.g. 1 1: the uncalibrated Milspec values)")
-    args = ap.parse_args(argv)
+    args = parse(argv)
     gust = GustCalibration() if args.factors is None else GustCalibration(*args.factors)
-    if args.quick:
-        args.seeds = [0, 1, 2, 3]
-        args.particles = args.particles or 300
+    combos = [(lv, m, "schedule") for lv in args.levels for m in args.modes]
+    if "moderate" in args.levels and "open" in args.modes:
+        combos.append(("moderate", "open", "speed"))
+    jobs = [Job(name, lv, m, tr, seed, args.particles, gust, args.gain, args.max_correction)
+            for lv, m, tr in combos for name in args.scenarios for seed in args.seeds]
+    print(f"{len(jobs)} flights: {', '.join(args.scenarios)}; seeds {args.seeds}; "
+          f"levels {args.levels}; modes {args.modes}", file=sys.stderr)
+    results = run_all(jobs, args.jobs)
     out: dict = {"scenarios": args.scenarios, "seeds": args.seeds, "particles": args.particles,
                  "gust_sigma_factor": gust.sigma_factor, "gust_tau_factor": gust.tau_factor,
-                 "levels": {}}
-    for level in args.turbulence:
-        samples, wall = run_level(args.scenarios, level, args.seeds, args.particles, args.duration,
-                                  gust)
-        res = summarise(samples)
-        print(f"\n{level} turbulence: {', '.join(args.scenarios)}; seeds {args.seeds}; "
-              f"{len(set(samples.group))} UAV flights; {wall:.0f} s wall")
-        print(f"{'horizon s':>9} {'n':>6} {'coverage':>9} {'err mean m':>11} {'err p95 m':>10} "
-              f"{'spread_q m':>11}")
-        for h, r in res.items():
-            print(f"{h:>9} {r['n']:>6} {r['coverage']:>9.3f} {r['error_mean_m']:>11.1f} "
-                  f"{r['error_p95_m']:>10.1f} {r['spread_q_mean_m']:>11.1f}")
-        by_sc = {}
-        for name in args.scenarios:
-            r_sc = summarise(samples, name + "/")
-            by_sc[name] = {h: {k: round(v, 4) for k, v in r.items()} for h, r in r_sc.items()}
-            print(f"  {name}: " + "; ".join(
-                f"{h} s cov {r['coverage']:.3f} err {r['error_mean_m']:.1f} m spread {r['spread_q_mean_m']:.1f} m"
-                for h, r in r_sc.items()))
-        cov = [r["coverage"] for r in res.values()]
-        out["levels"][level] = {"horizons": res, "by_scenario": by_sc, "coverage95_min": min(cov),
-                                "coverage95_max": max(cov), "wall_s": round(wall, 1)}
-    first = out["levels"][args.turbulence[0]]
-    out["turbulence"] = args.turbulence[0]
-    out["coverage95_min"] = first["coverage95_min"]
-    out["error30_mean_m"] = first["horizons"].get("30", {}).get("error_mean_m")
+                 "results": {}}
+    covs = []
+    for lv, m, tr in combos:
+        s = Samples()
+        for job, r in zip(jobs, results):
+            if (job.level, job.mode, job.tracking) == (lv, m, tr):
+                s.extend(r)
+        res = summarise(s)
+        key = f"{lv}/{m}/{tr}"
+        print_table(f"{key}: {len(set(s.group))} UAV flights", res)
+        by_sc = {name: summarise(s, name + "/") for name in args.scenarios}
+        out["results"][key] = {"horizons": res, "by_scenario": by_sc}
+        covs += [r[f"{d}_coverage"] for r in res.values() for d in DIRECTIONS]
+    out["coverage95_min"] = min(covs)
+    out["coverage95_max"] = max(covs)
+    pick = lambda key, field: out["results"].get(key, {}).get("horizons", {}).get("30", {}).get(field)  # noqa: E731
+    out["along95_30s_m"] = pick("moderate/open/schedule", "along_error_p95_m")
+    out["along95_30s_m_speed"] = pick("moderate/open/speed", "along_error_p95_m")
+    out["cross95_30s_m"] = pick("moderate/open/schedule", "cross_error_p95_m")
     print(json.dumps(out))
     return out
 

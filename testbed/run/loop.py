@@ -33,6 +33,7 @@ from testbed.plan.planner import plan
 from testbed.plan.qp import QPSolver
 from testbed.plan.types import Detection, PlanResult, VehicleState
 from testbed.predict.filter import ParticleFilter, predict_horizon_batch
+from testbed.predict.prediction import Prediction
 from testbed.profile import SpeedProfile
 from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet
@@ -146,12 +147,14 @@ class _Run:
     log: LoopLog
     next_plan_s: float = 0.0
     colliding_before: set[tuple[str, str]] = field(default_factory=set)
+    observe: Callable[[float, dict[str, Prediction]], None] | None = None
 
 
 def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoidance: bool = True,
              particles: int | None = None, out_dir: str | Path = "runs", rrd: bool = True,
              stem: str | None = None, progress: Callable[[float], None] | None = None,
-             write: bool = True) -> RunOutcome:
+             write: bool = True,
+             observe: Callable[[float, dict[str, Prediction]], None] | None = None) -> RunOutcome:
     """Fly one scenario closed loop; write its metrics (and recording) and return everything.
 
     Args:
@@ -166,6 +169,8 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
         stem: output file stem (default <scenario>-s<seed>).
         progress: called with the simulation time (s) once per planning period.
         write: write the metrics JSON.
+        observe: called once per planning period with the time (s) and the predictions by UAV
+            id, before detection (benchmarks/calibration.py scores them against the truth).
 
     Returns:
         A RunOutcome; its metrics dict follows interfaces.md, plus "particles",
@@ -185,6 +190,7 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
     state, error = None, None
     try:
         state = _start(scenario, seed, n_particles, resolver, avoidance, log, rrd_path, stem)
+        state.observe = observe
         _fly(state, progress)
     except InputError:
         raise
@@ -253,6 +259,8 @@ def _planning_period(state: _Run, t: float) -> None:
         return
     state.tracker.catch_up(tracked)
     by_id = _predict(state, tracked)
+    if state.observe is not None:
+        state.observe(t, by_id)
     detection = _detect(state, t, by_id)
     result = None
     if state.avoidance and detection.has_collision:
