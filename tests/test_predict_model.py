@@ -413,3 +413,42 @@ def test_gust_calibration_scales_the_milspec_gust():
     for bad in ((-1.0, 0.5), (1.2, 0.0), (float("nan"), 0.5)):
         with pytest.raises(ValueError):
             GustCalibration(*bad)
+
+
+def test_altitude_hold_error_scales_with_the_vertical_intensity_and_is_read_from_model_toml(tmp_path):
+    """alt_sigma_m = alt_hold_s sigma_w, sigma_w = 0.1 W20 (15/30/45 kt); 0 without turbulence or
+    without a measured alt_hold_s (the draft). model.toml may say alt_hold_s = 0, not < 0."""
+    sig = {lv: ProcessNoise.for_turbulence(lv, alt_hold_s=0.5).alt_sigma_m
+           for lv in ("none", "light", "moderate", "severe")}
+    assert sig["none"] == 0.0
+    assert sig["moderate"] == pytest.approx(0.5 * 0.1 * 30.0 * 0.5144, rel=1e-12)
+    assert sig["light"] == pytest.approx(sig["moderate"] / 2) and sig["severe"] == pytest.approx(1.5 * sig["moderate"])
+    assert ProcessNoise.for_turbulence("severe").alt_sigma_m == 0.0
+    (tmp_path / "model.toml").write_text("[model]\nalt_hold_s = 0\n")
+    assert load_params(tmp_path).alt_hold_s == 0.0
+    (tmp_path / "model.toml").write_text("[model]\nalt_hold_s = 0.7\n")
+    assert load_params(tmp_path).alt_hold_s == 0.7
+    (tmp_path / "model.toml").write_text("[model]\nalt_hold_s = -0.1\n")
+    with pytest.raises(InputError, match="alt_hold_s.*>= 0"):
+        load_params(tmp_path)
+    with pytest.raises(ValueError):
+        ProcessNoise(alt_sigma_m=-1.0)
+
+
+def test_predicted_vertical_spread_adds_the_altitude_hold_error_in_quadrature():
+    """On a level path the particles' altitudes converge (the model's altitude channel is
+    deterministic); the predicted vertical 95 % quantile is then the altitude-hold term
+    1.96 alt_sigma_m, combined with the particles' own spread as independent Gaussians."""
+    wp = np.array([[0.0, 0.0, 100.0], [0.0, 3000.0, 100.0]])
+    quantiles = []
+    for alt_sigma in (0.0, 0.8):
+        f = ParticleFilter(path_geometry(wp), np.random.default_rng(4), n_particles=400,
+                           noise=ProcessNoise(alt_sigma_m=alt_sigma), v_min=15.0, v_max=40.0,
+                           profile=SpeedProfile.constant(20.0))
+        f.initialize([0.0, 0.0, 100.0], [0.0, 20.0, 0.0])
+        quantiles.append(f.predict_horizon(30.0, 1.0))
+    bare, held = quantiles
+    z95 = 1.959963984540054
+    np.testing.assert_allclose(held.vert_q_m, np.hypot(bare.vert_q_m, z95 * 0.8), rtol=1e-12)
+    assert held.vert_q_m[-1] == pytest.approx(z95 * 0.8, abs=0.05)
+    np.testing.assert_array_equal(held.along_q_m, bare.along_q_m)

@@ -169,7 +169,8 @@ def identify(ctx: typer.Context,
             if out.is_dir():
                 raise InputError(f"expected a file to write, got a folder: {out}", key="--out")
             writable_folder(out.parent)
-        note(f"flying the identification manoeuvres of {aircraft} (speed, heading and altitude steps, speed ramps)...")
+        note(f"flying the identification manoeuvres of {aircraft} (speed, heading and altitude "
+             "steps, speed ramps, altitude hold in turbulence)...")
         result, path = identify_aircraft(aircraft, out)
         say(format_fit(result))
         say(f"written: {path}")

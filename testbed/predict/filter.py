@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
 
@@ -347,10 +348,16 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
     t_rel = sample_s * np.arange(n_samples + 1)
     return [Prediction(vehicle=f.vehicle, t=f.t + t_rel, mean=st.mean, particles=st.particles,
                        stride=st.stride, spread_max=st.spread_max, spread_q=st.spread_q,
-                       along_q_m=st.along_q, cross_q_m=st.cross_q, vert_q_m=st.vert_q,
+                       along_q_m=st.along_q, cross_q_m=st.cross_q,
+                       vert_q_m=np.hypot(st.vert_q, _two_sided_z(quantile) * f.noise.alt_sigma_m),
                        quantile=float(quantile), s_mean=st.s_mean, s_particles=st.s,
                        path_m=f.geom.length_m)
             for f, st in zip(filters, _statistics(filters, recs, quantile, n_keep))]
+
+
+def _two_sided_z(quantile: float) -> float:
+    """z with P(|Z| <= z) = quantile for a standard normal Z (1.96 for 0.95)."""
+    return NormalDist().inv_cdf(0.5 + 0.5 * min(quantile, 1.0 - 1e-12))
 
 
 def _statistics(filters: list[ParticleFilter], recs: tuple[np.ndarray, ...], quantile: float,

@@ -72,6 +72,11 @@ class ModelParams:
             draft). Ours: the airframes' thrust (or, for decel_max, their drag at idle
             throttle) bounds what the autopilot's speed loop achieves.
         decel_max: limit d_max on its deceleration -dv/dt (m/s^2); inf: none (the draft).
+        alt_hold_s: std of the autopilot's altitude-hold error in Dryden turbulence over the
+            Milspec vertical intensity sigma_w = 0.1 W20 (m per m/s, i.e. s), measured by
+            `testbed identify` in level flight; 0: none (the draft's altitude channel is
+            deterministic). The prediction adds it to the vertical spread
+            (`ProcessNoise.alt_sigma_m`).
     """
 
     a_v: float = 1.48
@@ -81,11 +86,13 @@ class ModelParams:
     turn_rate_max: float = 0.28
     accel_max: float = math.inf
     decel_max: float = math.inf
+    alt_hold_s: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
-            if not (isinstance(val, (int, float)) and not isinstance(val, bool) and val > 0
+            if not (isinstance(val, (int, float)) and not isinstance(val, bool)
+                    and (val > 0 or (val == 0 and f.name in ZERO_FIELDS))
                     and (math.isfinite(val) or f.name in UNBOUNDED_FIELDS)):
                 what = "a number > 0 (inf: no limit)" if f.name in UNBOUNDED_FIELDS \
                     else "a finite number > 0"
@@ -94,6 +101,8 @@ class ModelParams:
 
 UNBOUNDED_FIELDS = frozenset({"accel_max", "decel_max"})
 """The ModelParams fields that may be +inf (no limit)."""
+ZERO_FIELDS = frozenset({"alt_hold_s"})
+"""The ModelParams fields that may be 0."""
 
 
 def load_params(aircraft_folder: str | Path) -> ModelParams:
@@ -119,10 +128,11 @@ def load_params(aircraft_folder: str | Path) -> ModelParams:
         if key not in known:
             raise InputError(f"unknown key; expected one of {sorted(known)}", file=str(path),
                              key=f"model.{key}")
-        unbounded = key in UNBOUNDED_FIELDS
+        unbounded, zero_ok = key in UNBOUNDED_FIELDS, key in ZERO_FIELDS
         if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isnan(val) \
-                or val <= 0 or (math.isinf(val) and not unbounded):
-            what = "a number > 0 or inf (no limit)" if unbounded else "a finite number > 0"
+                or val < 0 or (val == 0 and not zero_ok) or (math.isinf(val) and not unbounded):
+            what = ("a number > 0 or inf (no limit)" if unbounded
+                    else "a finite number >= 0" if zero_ok else "a finite number > 0")
             raise InputError(f"expected {what}, got {val!r}", file=str(path),
                              key=f"model.{key}")
         values[key] = float(val)
@@ -133,6 +143,13 @@ def load_params(aircraft_folder: str | Path) -> ModelParams:
 
 _W20_MPS = {level: kt * MPS_PER_KT_CALIBRATED for level, kt in W20_KT.items()}
 """Wind speed at 20 ft per turbulence level (MIL-F-8785C low-altitude model: 15/30/45 kt)."""
+
+
+def vertical_intensity_mps(level: str) -> float:
+    """The MIL-F-8785C low-altitude vertical gust intensity sigma_w = 0.1 W20 (m/s) of a level."""
+    if level not in _W20_MPS:
+        raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")
+    return 0.1 * _W20_MPS[level]
 
 
 @dataclass(frozen=True)
@@ -172,6 +189,10 @@ class ProcessNoise:
             interpolated in between: fewer random numbers, same statistics at the knots.
         roughen_wind_sigma: std of a jitter added to the wind of resampled particles (m/s), so
             that repeated resampling does not collapse the wind samples onto a few values.
+        alt_sigma_m: stationary std of the truth's altitude-hold error in turbulence (m), which
+            the simplified model's deterministic altitude channel leaves out: the prediction
+            adds it, as an independent Gaussian, to the particles' vertical quantile
+            (`predict_horizon_batch`); 0: none (the draft).
         mode: "gauss_markov" (wind sample + gust) or "paper" (wind sample fixed per particle).
     """
 
@@ -181,12 +202,14 @@ class ProcessNoise:
     gust_tau: float = 10.0
     gust_step_s: float = 3.0
     roughen_wind_sigma: float = 0.05
+    alt_sigma_m: float = 0.0
     mode: str = "gauss_markov"
 
     def __post_init__(self) -> None:
         if self.mode not in ("gauss_markov", "paper"):
             raise ValueError(f"ProcessNoise.mode must be 'gauss_markov' or 'paper', got {self.mode!r}")
-        for name in ("wind_speed_sigma", "wind_dir_sigma", "gust_sigma", "roughen_wind_sigma"):
+        for name in ("wind_speed_sigma", "wind_dir_sigma", "gust_sigma", "roughen_wind_sigma",
+                     "alt_sigma_m"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0):
                 raise ValueError(f"ProcessNoise.{name} must be finite and >= 0, got {val!r}")
@@ -214,7 +237,8 @@ class ProcessNoise:
 
     @classmethod
     def for_turbulence(cls, level: str, altitude_m: float = 100.0, airspeed_mps: float = 20.0,
-                       gust: GustCalibration = GustCalibration()) -> "ProcessNoise":
+                       gust: GustCalibration = GustCalibration(),
+                       alt_hold_s: float = 0.0) -> "ProcessNoise":
         """Gust intensity and time scale for a turbulence level, calibrated against the truth.
 
         Physics: the truth flies JSBSim's MIL-F-8785C Dryden turbulence, whose low-altitude
@@ -235,8 +259,11 @@ class ProcessNoise:
         and which decorrelates faster than L_u / airspeed (autocorrelation about 0.2 after
         5 s): the autopilot's speed and path loops act on the gust. Hence sigma a little above
         and tau half the Milspec values. The same factors hold in light turbulence (the truth's
-        ground-speed deviation scales with W20). The other fields keep their defaults
-        (`dataclasses.replace` changes them).
+        ground-speed deviation scales with W20). The altitude channel of the model is
+        deterministic, while the truth's altitude hold wanders with the vertical gust:
+        alt_sigma_m = alt_hold_s sigma_w, sigma_w = 0.1 W20 the Milspec low-altitude vertical
+        intensity, alt_hold_s the airframe's (`ModelParams.alt_hold_s`). The other fields keep their defaults (`dataclasses.replace`
+        changes them).
         """
         if level not in _W20_MPS:
             raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")
@@ -245,7 +272,9 @@ class ProcessNoise:
         sigma_u = 0.1 * _W20_MPS[level] / k ** 0.4
         length_m = min(h_ft, 1000.0) / k ** 1.2 * M_PER_FT
         tau = gust.tau_factor * length_m / max(airspeed_mps, 1.0)
-        return cls(gust_sigma=gust.sigma_factor * sigma_u, gust_tau=max(tau, 1.0))
+        sigma_w = vertical_intensity_mps(level)
+        return cls(gust_sigma=gust.sigma_factor * sigma_u, gust_tau=max(tau, 1.0),
+                   alt_sigma_m=alt_hold_s * sigma_w)
 
 
 @dataclass(frozen=True)

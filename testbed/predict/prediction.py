@@ -40,7 +40,9 @@ class Prediction:
         along_q_m, cross_q_m, vert_q_m: (T,) the `quantile` order statistics (m) of the
             particles' deviation from the mean by direction: along the path |s - s_mean|; across
             it, |the horizontal offset from the mean position normal to the leg at s_mean|;
-            vertically |up - mean up| (`direction_quantiles`).
+            vertically |up - mean up| (`direction_quantiles`), combined by
+            `predict_horizon_batch` with the altitude-hold error the model leaves out
+            (`ProcessNoise.alt_sigma_m`).
         quantile: the quantile used for spread_q and the directional spreads (e.g. 0.95).
         s_mean: (T,) mean along-path distance (m).
         s_particles: (T, M) float32 along-path distance of every particle (m), non-decreasing.

@@ -10,6 +10,7 @@ itself (least squares) is in testbed/predict/identify.py. The held-out manoeuvre
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -17,6 +18,7 @@ import numpy as np
 
 from testbed.config import GUIDANCE_STEP_S, default_of
 from testbed.predict.identify import FitResult, StepResponse, fit, write_model_toml
+from testbed.predict.model import vertical_intensity_mps
 from testbed.resources import aircraft_dir
 from testbed.scenario.catalogue import airframe_limits
 from testbed.scenario.schema import Uav
@@ -156,9 +158,36 @@ def held_out_speed_flights(aircraft: str, record_s: float = 0.1) -> list[StepRes
     return out
 
 
+ALT_HOLD_LEVEL = "moderate"
+ALT_HOLD_SEEDS = (1, 2)
+"""Turbulence level and JSBSim seeds of the altitude-hold flights (`altitude_hold_ratio`)."""
+
+
+def altitude_hold_ratio(aircraft: str, duration_s: float = 60.0, settle_s: float = 10.0,
+                        record_s: float = 0.1, dt_s: float = 0.01) -> float:
+    """The airframe's `ModelParams.alt_hold_s` (s): the RMS of its altitude about the set-point
+    in level flight in Milspec Dryden turbulence (ALT_HOLD_LEVEL, ALT_HOLD_SEEDS, at the three
+    test speeds, heading north at ALT_M, the first settle_s not counted) over the level's
+    vertical intensity sigma_w (m/s)."""
+    _, _, speeds = _speeds(aircraft)
+    per = max(1, int(round(record_s / dt_s)))
+    err = []
+    for v0 in speeds:
+        for seed in ALT_HOLD_SEEDS:
+            uav = UavFdm(aircraft, ORIGIN, dt_s=dt_s)
+            uav.initialise((0.0, 0.0, ALT_M), 0.0, v0, turbulence=ALT_HOLD_LEVEL, seed=seed)
+            uav.set_commands(0.0, ALT_M, v0)
+            uav.run(int(round(settle_s / dt_s)))
+            for _ in range(int(round(duration_s / record_s))):
+                uav.run(per)
+                err.append(uav.state().altitude_m - ALT_M)
+    return float(np.sqrt(np.mean(np.square(err)))) / vertical_intensity_mps(ALT_HOLD_LEVEL)
+
+
 def identify_aircraft(aircraft: str, out: str | Path | None = None,
                       record_s: float = 0.1) -> tuple[FitResult, Path]:
-    """Fly the training manoeuvres, fit the model and write its TOML file.
+    """Fly the training manoeuvres, fit the model, measure the altitude hold in turbulence
+    (`altitude_hold_ratio`) and write the TOML file.
 
     Args:
         aircraft: a folder of aircraft/.
@@ -169,7 +198,9 @@ def identify_aircraft(aircraft: str, out: str | Path | None = None,
         The fit and the path written.
     """
     result = fit(training_flights(aircraft, record_s))
+    params = dataclasses.replace(result.params, alt_hold_s=altitude_hold_ratio(aircraft))
+    result = dataclasses.replace(result, params=params)
     target = Path(out) if out is not None else aircraft_dir() / aircraft / "model.toml"
     path = write_model_toml(target, result, source=f"JSBSim {aircraft} step and ramp responses "
-                            "under its autopilot (testbed/run/identify.py)")
+                            "under its autopilot, altitude hold in turbulence (testbed/run/identify.py)")
     return result, path
