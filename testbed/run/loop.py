@@ -186,7 +186,9 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
     try:
         state = _start(scenario, seed, n_particles, resolver, avoidance, log, rrd_path, stem)
         _fly(state, progress)
-    except InputError:
+    except (InputError, KeyboardInterrupt):
+        if state is not None and state.recorder is not None:
+            state.recorder.flush()  # the periods recorded so far are kept in the file
         raise
     except Exception as exc:  # recorded as a failed run; what was computed so far is kept
         error = f"{type(exc).__name__}: {exc}"

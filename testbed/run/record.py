@@ -3,19 +3,28 @@
 Layout of a recording (timeline "sim_time", seconds):
 
     world/paths/<id>            planned waypoint path (static)
-    world/uav/<id>/trail/<k>    truth trajectory, one entity per `TRAIL_CHUNK_S` chunk, so that no
-                                ever-growing line is re-logged (the file stays linear in time)
+    world/uav/<id>/trail        truth trajectory, one segment of `TRAIL_UPDATE_S` per row, each
+                                logged once; the blueprint's visible time range (from the start
+                                of the timeline to the cursor) shows the segments flown so far
     world/uav/<id>/now          current position
+    world/uav/<id>/plan         where the plan being flown puts the UAV now (s_plan on its path)
     plots/airspeed/<id>/actual  true airspeed (m/s); .../command the commanded airspeed
     plots/altitude/<id>         height (ENU up, m)
+    plots/lag/<id>              behind schedule: s_plan - s (m)
     plots/separation/<a>-<b>/   true distance of the pair, the required separation sigma_req (m)
                                 predicted at each period, and the minimum separation (m)
-    world/uav/<id>/particles    predicted particles (every `stride`-th; the stride is in the
-                                entity's label), one cloud per horizon sample
+    world/uav/<id>/particles    predicted particles at each planning period, every `stride`-th
+                                particle at every horizon sample (the stride is in the text log
+                                world/uav/<id>/particles/info)
     world/uav/<id>/predicted    predicted mean trajectory over the horizon
     world/zones                 conflict-zone cells as boxes, coloured per pair of vehicles;
                                 the cells of zones with a predicted collision are red and larger
     events                      text log (collision detected, plan changed, loss of separation)
+
+Cost: no Rerun call per simulation step. The planning periods (particles, means, zones: one
+archetype per entity and period) are buffered and sent as columns every `FLUSH_S` of simulated
+time (sooner past `FLUSH_BYTES`) and at `close`; the truth (trails, current positions, airspeeds, schedule lag) and the
+separations are sent as columns once, at the end of the run.
 """
 
 from __future__ import annotations
@@ -29,8 +38,13 @@ import rerun.blueprint as rrb
 from testbed.guidance import path_geometry
 
 TIMELINE = "sim_time"
-TRAIL_CHUNK_S = 10.0
 TRAIL_UPDATE_S = 1.0
+"""Length (s) of the segments of a truth trail: one row of world/uav/<id>/trail each."""
+FLUSH_S = 20.0
+"""Planning periods are buffered and sent to Rerun as columns once per this much simulated time
+(Rerun's cost is mostly per call: 20 periods cost about what one does), or sooner: FLUSH_BYTES."""
+FLUSH_BYTES = 32 * 2**20
+"""The buffered periods are sent as soon as their particles and means reach this many bytes."""
 
 _PALETTE = np.array([
     [31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189],
@@ -55,12 +69,37 @@ def framing(waypoints: list[np.ndarray]) -> rrb.EyeControls3D:
                              eye_up=[0.0, 0.0, 1.0])
 
 
+def trail_segments(n: int, step: int) -> tuple[list[int], list[int]]:
+    """First and last sample indices of the segments of a trail of n >= 1 samples, `step`
+    samples each (the last one shorter): a segment starts at the last sample of the one before,
+    so that they join, and every other sample is in exactly one segment."""
+    ends = list(range(step, n - 1, step)) + [n - 1]
+    return [0] + ends[:-1], ends
+
+
+def _period_rows() -> dict[str, list]:
+    """The buffer of one UAV's planning periods: times (s), particles, info texts, means."""
+    return {"t": [], "particles": [], "info": [], "mean": []}
+
+
+def _zone_rows() -> dict[str, list]:
+    """The buffer of the conflict zones' planning periods: times (s), box centres, sizes, colours."""
+    return {"t": [], "centres": [], "half": [], "colors": []}
+
+
 def blueprint(uav_ids: list[str], waypoints: list[np.ndarray] | None = None) -> rrb.Blueprint:
-    """The default layout: the 3-D scene (framed on the paths) beside the time series and the log."""
+    """The default layout: the 3-D scene (framed on the paths) beside the time series and the log.
+
+    The trails show every segment logged up to the time cursor (a visible time range from the
+    start of the timeline), the rest of the scene its latest value.
+    """
     eye = framing(waypoints) if waypoints else None
+    history = rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                    end=rrb.TimeRangeBoundary.cursor_relative())
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="3-D scene", eye_controls=eye),
+            rrb.Spatial3DView(origin="world", name="3-D scene", eye_controls=eye,
+                              overrides={f"world/uav/{uid}/trail": history for uid in uav_ids}),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="plots/airspeed", name="airspeed (m/s)"),
                 rrb.TimeSeriesView(origin="plots/separation", name="pair distance vs required (m)"),
@@ -104,6 +143,15 @@ class Recorder:
             self.rec.log(f"plots/altitude/{u.id}",
                          rr.SeriesLines(colors=[self.colors[u.id]], names=[u.id]), static=True)
             self.rec.log(f"plots/lag/{u.id}", rr.SeriesLines(colors=[self.colors[u.id]], names=[u.id]), static=True)
+            self.rec.log(f"world/uav/{u.id}/particles",
+                         rr.Points3D.from_fields(colors=[np.append(self.colors[u.id], 90)], radii=[0.5]), static=True)
+            self.rec.log(f"world/uav/{u.id}/predicted",
+                         rr.LineStrips3D.from_fields(colors=[self.colors[u.id]], radii=[0.4]), static=True)
+            self.rec.log(f"world/uav/{u.id}/trail",
+                         rr.LineStrips3D.from_fields(colors=[self.colors[u.id]], radii=[0.8]), static=True)
+        self._rows = {uid: _period_rows() for uid in self.ids}
+        self._zones = _zone_rows()
+        self._buffered = 0  # bytes of particles and means in the buffer
 
     def event(self, t_s: float, text: str, level: str = "INFO") -> None:
         """A line of the event log at time t_s (s)."""
@@ -111,16 +159,12 @@ class Recorder:
         self.rec.log("events", rr.TextLog(text, level=level))
 
     def truth_tracks(self, tracks: dict[str, dict[str, np.ndarray]]) -> None:
-        """Log whole truth tracks ({id: TruthTrack.arrays()}) in bulk, as columns.
-
-        The trail of each chunk of TRAIL_CHUNK_S seconds is re-logged every TRAIL_UPDATE_S with
-        the points of that chunk only, so the file grows linearly with the run's length.
-        """
+        """Log whole truth tracks ({id: TruthTrack.arrays()}) in bulk, as columns: one
+        `send_columns` call per entity, every sample logged once (the file is linear in time)."""
         for uid, tr in tracks.items():
             t, pos = tr["t"], tr["pos"]
             if t.size == 0:
                 continue
-            color = self.colors[uid]
             times = rr.TimeColumn(TIMELINE, duration=t)
             self.rec.send_columns(f"plots/airspeed/{uid}/actual", indexes=[times],
                                   columns=rr.Scalars.columns(scalars=tr["airspeed"]))
@@ -130,19 +174,18 @@ class Recorder:
                                   columns=rr.Scalars.columns(scalars=pos[:, 2]))
             self.rec.send_columns(f"world/uav/{uid}/now", indexes=[times],
                                   columns=rr.Points3D.columns(positions=pos).partition(np.ones(t.size, dtype=int)))
-            self.rec.log(f"world/uav/{uid}/now", rr.Points3D.from_fields(colors=[color], radii=[4.0],
+            self.rec.log(f"world/uav/{uid}/now", rr.Points3D.from_fields(colors=[self.colors[uid]], radii=[4.0],
                                                                          labels=[uid]), static=True)
             self._schedule(uid, times, tr)
-            chunk = np.floor((t - t[0]) / TRAIL_CHUNK_S).astype(int)
-            update_every = max(1, int(round(TRAIL_UPDATE_S / np.median(np.diff(t))))) if t.size > 1 else 1
-            for k in np.unique(chunk):
-                idx = np.flatnonzero(chunk == k)
-                lo = max(idx[0] - 1, 0)  # overlap one sample so chunks join
-                ends = list(range(idx[0] + update_every - 1, idx[-1], update_every)) + [idx[-1]]
-                for end in ends:
-                    self.rec.set_time(TIMELINE, duration=float(t[end]))
-                    self.rec.log(f"world/uav/{uid}/trail/{k:03d}",
-                                 rr.LineStrips3D([pos[lo:end + 1]], colors=[color], radii=0.8))
+            self._trail(uid, t, pos)
+
+    def _trail(self, uid: str, t: np.ndarray, pos: np.ndarray) -> None:
+        """The truth trail (t (T,) s, pos (T, 3) m) as segments of TRAIL_UPDATE_S, each logged once
+        at the time of its last sample."""
+        step = max(1, int(round(TRAIL_UPDATE_S / np.median(np.diff(t))))) if t.size > 1 else 1
+        starts, ends = trail_segments(t.size, step)
+        self.rec.send_columns(f"world/uav/{uid}/trail", indexes=[rr.TimeColumn(TIMELINE, duration=t[ends])],
+                              columns=rr.LineStrips3D.columns(strips=[pos[i:j + 1] for i, j in zip(starts, ends)]))
 
     def _schedule(self, uid: str, times: rr.TimeColumn, tr: dict[str, np.ndarray]) -> None:
         """The ghost at s_plan(t) (where the plan says the UAV is now) and the lag s_plan - s."""
@@ -157,34 +200,70 @@ class Recorder:
                               columns=rr.Scalars.columns(scalars=tr["s_plan"] - tr["s"]))
 
     def period(self, t_s: float, predictions: dict, detection, cell_m: float, result=None) -> None:
-        """One planning period: particles, predicted means and conflict zones at time t_s (s)."""
-        rec = self.rec
-        rec.set_time(TIMELINE, duration=float(t_s))
+        """One planning period at time t_s (s): particles, predicted means and conflict zones.
+
+        Buffered (copies of the arrays, no Rerun call) and sent as columns, one call per entity,
+        every FLUSH_S of simulated time or FLUSH_BYTES, by `flush` and by `close`.
+        """
         for uid, p in predictions.items():
-            color = self.colors[uid]
-            pts = np.asarray(p.particles, dtype=np.float32).reshape(-1, 3)
-            rec.log(f"world/uav/{uid}/particles",
-                    rr.Points3D(pts, colors=[np.append(color, 90).astype(np.uint8)], radii=0.5))
-            rec.log(f"world/uav/{uid}/particles/info",
-                    rr.TextLog(f"{uid}: {p.particles.shape[1]} particles shown (stride {p.stride}), "
-                               f"sigma_max {p.sigma_max:.1f} m", level="DEBUG"))
-            rec.log(f"world/uav/{uid}/predicted", rr.LineStrips3D([p.mean], colors=[color], radii=0.4))
-        centres, colors, sizes = [], [], []
-        for z in detection.zones:
-            if z.cells.size == 0:
+            rows = self._rows[uid]
+            rows["t"].append(float(t_s))
+            rows["particles"].append(np.array(p.particles, dtype=np.float32).reshape(-1, 3))
+            rows["info"].append(f"{uid}: {p.particles.shape[1]} particles shown (stride {p.stride}), "
+                                f"sigma_max {p.sigma_max:.1f} m")
+            rows["mean"].append(np.array(p.mean, dtype=np.float32))
+            self._buffered += rows["particles"][-1].nbytes + rows["mean"][-1].nbytes
+        zones = self._zones
+        zones["t"].append(float(t_s))
+        for key, value in zip(("centres", "half", "colors"), self._zone_boxes(detection, cell_m)):
+            zones[key].append(value)
+        if t_s - zones["t"][0] >= FLUSH_S - 1e-9 or self._buffered >= FLUSH_BYTES:
+            self.flush()
+
+    def _zone_boxes(self, detection, cell_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The cells of every conflict zone as boxes: centres (N, 3) m, half sizes (N, 3) m and
+        RGBA colours (N, 4) uint8 (the pair's colour, red and larger for a predicted collision)."""
+        zs = [z for z in detection.zones if z.cells.size]
+        if not zs:
+            return np.empty((0, 3), np.float32), np.empty((0, 3), np.float32), np.empty((0, 4), np.uint8)
+        counts = [len(z.cells) for z in zs]
+        centres = (np.concatenate([z.cells for z in zs]).astype(float) + 0.5) * cell_m
+        rgba = np.array([self._zone_rgba(z) for z in zs], dtype=np.uint8)
+        half = 0.5 * cell_m * np.array([1.0 if z.collision else 0.9 for z in zs])
+        return (centres.astype(np.float32), np.repeat(np.repeat(half[:, None], 3, axis=1), counts, axis=0),
+                np.repeat(rgba, counts, axis=0))
+
+    def _zone_rgba(self, zone) -> np.ndarray:
+        if zone.collision:
+            return np.array([255, 30, 30, 200])
+        idx = [self.ids.index(v) for v in zone.vehicles if v in self.ids]
+        base = np.mean([uav_color(k) for k in idx], axis=0) if idx else np.array([200, 200, 200])
+        return np.append(base, 70)
+
+    def flush(self) -> None:
+        """Send the buffered planning periods to Rerun: per entity, one `send_columns` call."""
+        for uid, rows in self._rows.items():
+            if not rows["t"]:
                 continue
-            c = (z.cells.astype(float) + 0.5) * cell_m
-            centres.append(c)
-            idx = [self.ids.index(v) for v in z.vehicles if v in self.ids]
-            base = np.mean([uav_color(k) for k in idx], axis=0) if idx else np.array([200, 200, 200])
-            rgba = np.array([255, 30, 30, 200]) if z.collision else np.append(base, 70)
-            colors.append(np.tile(rgba.astype(np.uint8), (len(c), 1)))
-            sizes.append(np.full((len(c), 3), 0.5 * cell_m * (1.0 if z.collision else 0.9)))
-        if centres:
-            rec.log("world/zones", rr.Boxes3D(centers=np.vstack(centres), half_sizes=np.vstack(sizes),
-                                              colors=np.vstack(colors)))
-        else:
-            rec.log("world/zones", rr.Clear(recursive=False))
+            times = [rr.TimeColumn(TIMELINE, duration=rows["t"])]
+            pts = rows["particles"]
+            self.rec.send_columns(f"world/uav/{uid}/particles", indexes=times,
+                                  columns=rr.Points3D.columns(positions=np.concatenate(pts)).partition(
+                                      [len(a) for a in pts]))
+            self.rec.send_columns(f"world/uav/{uid}/particles/info", indexes=times,
+                                  columns=rr.TextLog.columns(text=rows["info"], level=["DEBUG"] * len(pts)))
+            self.rec.send_columns(f"world/uav/{uid}/predicted", indexes=times,
+                                  columns=rr.LineStrips3D.columns(strips=rows["mean"]))
+            self._rows[uid] = _period_rows()
+        zones = self._zones
+        if zones["t"]:
+            counts = [len(c) for c in zones["centres"]]
+            self.rec.send_columns("world/zones", indexes=[rr.TimeColumn(TIMELINE, duration=zones["t"])],
+                                  columns=rr.Boxes3D.columns(centers=np.concatenate(zones["centres"]),
+                                                             half_sizes=np.concatenate(zones["half"]),
+                                                             colors=np.concatenate(zones["colors"])).partition(counts))
+            self._zones = _zone_rows()
+        self._buffered = 0
 
     def separation(self, tracks: dict[str, dict[str, np.ndarray]],
                    required: dict[tuple[str, str], list[tuple[float, float]]], minimum_m: float) -> None:
@@ -211,6 +290,7 @@ class Recorder:
                                       columns=rr.Scalars.columns(scalars=arr[:, 1]))
 
     def close(self) -> None:
-        """Flush and close the file."""
+        """Send what is buffered, flush and close the file."""
+        self.flush()
         self.rec.flush()
         rr.disconnect(self.rec)
