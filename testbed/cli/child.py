@@ -106,6 +106,9 @@ def fly_job(job: RunJob, progress: Callable[[float], None]) -> tuple[dict[str, A
         return fly(job.scenario, job.seed, job.out, rrd=job.rrd, progress=progress), ()
     from testbed.run.loop import simulate
 
+    if job.rrd:  # Rerun (about 1 s) is imported with the rest of the code, before the run's clock
+        import testbed.run.record  # noqa: F401  starts (as testbed/batch/execute.py imports the loop)
+
     outcome = simulate(job.scenario, job.seed, resolver=job.resolver, avoidance=job.avoidance,
                        particles=job.particles, out_dir=job.out, rrd=job.rrd, progress=progress)
     if not job.plots:
