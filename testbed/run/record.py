@@ -23,8 +23,8 @@ Layout of a recording (timeline "sim_time", seconds):
 
 Cost: no Rerun call per simulation step. The planning periods (particles, means, zones: one
 archetype per entity and period) are buffered and sent as columns every `FLUSH_S` of simulated
-time (sooner past `FLUSH_BYTES`) and at `close`; the truth (trails, current positions, airspeeds, schedule lag) and the
-separations are sent as columns once, at the end of the run.
+time (sooner past `FLUSH_BYTES`) and at `close`; the truth (trails, current positions,
+airspeeds, schedule lag) and the separations are sent as columns once, at the end of the run.
 """
 
 from __future__ import annotations
