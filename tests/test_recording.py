@@ -13,7 +13,8 @@ from testbed.scenario import load_scenario
 EXPECTED = [
     "/world/paths/A", "/world/uav/A/trail", "/world/uav/A/now", "/world/uav/A/plan", "/world/uav/A/particles",
     "/world/uav/A/particles/info", "/world/uav/A/predicted", "/world/zones", "/plots/airspeed/A/actual",
-    "/plots/airspeed/A/command", "/plots/altitude/A", "/plots/lag/A",
+    "/plots/airspeed/A/command", "/plots/altitude/A", "/plots/lag/A", "/plots/lag/A/band_low",
+    "/plots/lag/A/band_high",
     "/plots/separation/A-B/distance", "/plots/separation/A-B/required", "/plots/separation/A-B/minimum",
     "/events",
 ]

@@ -11,6 +11,11 @@ Layout of a recording (timeline "sim_time", seconds):
     plots/airspeed/<id>/actual  true airspeed (m/s); .../command the commanded airspeed
     plots/altitude/<id>         height (ENU up, m)
     plots/lag/<id>              behind schedule: s_plan - s (m)
+    plots/lag/<id>/band_low, band_high
+                                the lag's predicted along-track 95 % band, `BAND_HORIZON_S`
+                                ahead: s_plan - s_mean -+ along_q_m of the prediction made
+                                BAND_HORIZON_S earlier, logged at the time it predicts (the lag
+                                leaves it about 5 % of the time when the predictor is honest)
     plots/separation/<a>-<b>/   true distance of the pair, the required separation sigma_req (m)
                                 predicted at each period, and the minimum separation (m)
     world/uav/<id>/particles    predicted particles at each planning period, every `stride`-th
@@ -40,6 +45,8 @@ from testbed.guidance import path_geometry
 TIMELINE = "sim_time"
 TRAIL_UPDATE_S = 1.0
 """Length (s) of the segments of a truth trail: one row of world/uav/<id>/trail each."""
+BAND_HORIZON_S = 10.0
+"""How far ahead (s) the along-track band of the lag plot was predicted."""
 FLUSH_S = 20.0
 """Planning periods are buffered and sent to Rerun as columns once per this much simulated time
 (Rerun's cost is mostly per call: 20 periods cost about what one does), or sooner: FLUSH_BYTES."""
@@ -143,6 +150,11 @@ class Recorder:
             self.rec.log(f"plots/altitude/{u.id}",
                          rr.SeriesLines(colors=[self.colors[u.id]], names=[u.id]), static=True)
             self.rec.log(f"plots/lag/{u.id}", rr.SeriesLines(colors=[self.colors[u.id]], names=[u.id]), static=True)
+            for side in ("low", "high"):
+                self.rec.log(f"plots/lag/{u.id}/band_{side}",
+                             rr.SeriesLines(colors=[self.colors[u.id]], widths=[0.5],
+                                            names=[f"{u.id} predicted 95 % ({BAND_HORIZON_S:g} s ahead)"]),
+                             static=True)
             self.rec.log(f"world/uav/{u.id}/particles",
                          rr.Points3D.from_fields(colors=[np.append(self.colors[u.id], 90)], radii=[0.5]), static=True)
             self.rec.log(f"world/uav/{u.id}/predicted",
@@ -150,6 +162,8 @@ class Recorder:
             self.rec.log(f"world/uav/{u.id}/trail",
                          rr.LineStrips3D.from_fields(colors=[self.colors[u.id]], radii=[0.8]), static=True)
         self._rows = {uid: _period_rows() for uid in self.ids}
+        self._band: dict[str, list[tuple[float, float, float]]] = {uid: [] for uid in self.ids}
+        """Per UAV: (t + BAND_HORIZON_S, s_mean, along_q_m) of each period's prediction (s, m, m)."""
         self._zones = _zone_rows()
         self._buffered = 0  # bytes of particles and means in the buffer
 
@@ -198,6 +212,14 @@ class Recorder:
                                                                       radii=[3.0], labels=[f"{uid} plan"]), static=True)
         self.rec.send_columns(f"plots/lag/{uid}", indexes=[times],
                               columns=rr.Scalars.columns(scalars=tr["s_plan"] - tr["s"]))
+        band = np.array(self._band.get(uid, []), dtype=float).reshape(-1, 3)
+        band = band[band[:, 0] <= tr["t"][-1] + 1e-9]
+        if band.size:
+            lag_mean = np.interp(band[:, 0], tr["t"], tr["s_plan"]) - band[:, 1]
+            at = [rr.TimeColumn(TIMELINE, duration=band[:, 0])]
+            for side, sign in (("low", -1.0), ("high", 1.0)):
+                self.rec.send_columns(f"plots/lag/{uid}/band_{side}", indexes=at,
+                                      columns=rr.Scalars.columns(scalars=lag_mean + sign * band[:, 2]))
 
     def period(self, t_s: float, predictions: dict, detection, cell_m: float, result=None) -> None:
         """One planning period at time t_s (s): particles, predicted means and conflict zones.
@@ -213,6 +235,9 @@ class Recorder:
                                 f"sigma_max {p.sigma_max:.1f} m")
             rows["mean"].append(np.array(p.mean, dtype=np.float32))
             self._buffered += rows["particles"][-1].nbytes + rows["mean"][-1].nbytes
+            j = int(np.searchsorted(p.t, t_s + BAND_HORIZON_S - 1e-6))
+            if j < p.t.size:
+                self._band[uid].append((float(p.t[j]), float(p.s_mean[j]), float(p.along_q_m[j])))
         zones = self._zones
         zones["t"].append(float(t_s))
         for key, value in zip(("centres", "half", "colors"), self._zone_boxes(detection, cell_m)):
