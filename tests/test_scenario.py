@@ -43,7 +43,7 @@ def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
 
 def test_library_has_the_required_scenarios():
     for name in ("paper_three_uav", "crossing_two", "head_on", "overtake", "ring_4", "ring_8",
-                 "noncoop_intruder"):
+                 "noncoop_intruder", "lanes_8", "ring_16"):
         assert name in LIBRARY
 
 
