@@ -138,7 +138,7 @@ class PlannerConfig:
     segments_per_interval: int = 8
     cost_unit_m: float = 10.0
     truncated: Truncation = "strict"
-    tracking: Tracking = "speed"
-    tracking_gain_per_s: float = 0.15
-    tracking_max_correction_mps: float = 3.0
-    tracking_reserve_mps: float = 1.0
+    tracking: Tracking = "schedule"
+    tracking_gain_per_s: float = 0.3
+    tracking_max_correction_mps: float = 5.0
+    tracking_reserve_mps: float = 1.5

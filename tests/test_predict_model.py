@@ -406,9 +406,10 @@ def test_gust_calibration_scales_the_milspec_gust():
     fitted = ProcessNoise.for_turbulence("moderate", 120.0, 22.0)
     milspec = ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration(1.0, 1.0))
     assert fitted == ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration())
-    assert fitted.gust_sigma == pytest.approx(1.2 * milspec.gust_sigma, rel=1e-12)
-    assert fitted.gust_tau == pytest.approx(max(0.5 * milspec.gust_tau, 1.0), rel=1e-12)
-    doubled = ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration(2.4, 1.0))
+    # the fitted factors (docs/predictor.md, Calibration)
+    assert fitted.gust_sigma == pytest.approx(1.6 * milspec.gust_sigma, rel=1e-12)
+    assert fitted.gust_tau == pytest.approx(max(0.28 * milspec.gust_tau, 1.0), rel=1e-12)
+    doubled = ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration(3.2, 1.0))
     assert doubled.gust_sigma == pytest.approx(2.0 * fitted.gust_sigma, rel=1e-12)
     for bad in ((-1.0, 0.5), (1.2, 0.0), (float("nan"), 0.5)):
         with pytest.raises(ValueError):

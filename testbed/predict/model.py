@@ -164,8 +164,8 @@ class GustCalibration:
     `GustCalibration(1.0, 1.0)` is the uncalibrated Milspec gust.
     """
 
-    sigma_factor: float = 1.2
-    tau_factor: float = 0.5
+    sigma_factor: float = 1.6
+    tau_factor: float = 0.28
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.sigma_factor) and self.sigma_factor >= 0):
@@ -250,20 +250,22 @@ class ProcessNoise:
         (at least 1 s), both proportional to the Milspec values, so the spread scales with
         W20, altitude and speed the way the turbulence does.
 
-        What was fitted (benchmarks/calibration.py: paper_three_uav and ring_4, planner off,
-        12 seeds, 1000 particles, moderate): the two factors, so that the predicted 95 % radius
-        (spread_q) covers the truth 10, 20 and 30 s ahead about 95 % of the time. The truth's
-        cross-track error stays within a few metres (the guidance corrects it, in the truth as
-        in the particles); what grows is the along-track error, driven by the ground-speed
-        deviation, whose std is 1.1-1.2 sigma_u (gust plus the autopilot's airspeed error)
-        and which decorrelates faster than L_u / airspeed (autocorrelation about 0.2 after
-        5 s): the autopilot's speed and path loops act on the gust. Hence sigma a little above
-        and tau half the Milspec values. The same factors hold in light turbulence (the truth's
-        ground-speed deviation scales with W20). The altitude channel of the model is
-        deterministic, while the truth's altitude hold wanders with the vertical gust:
-        alt_sigma_m = alt_hold_s sigma_w, sigma_w = 0.1 W20 the Milspec low-altitude vertical
-        intensity, alt_hold_s the airframe's (`ModelParams.alt_hold_s`). The other fields keep their defaults (`dataclasses.replace`
-        changes them).
+        What was fitted (benchmarks/calibration.py --fit: paper_three_uav and ring_4, planner
+        off, moderate, 1000 particles; docs/predictor.md): the two factors, so that the predicted
+        along-track 95 % quantile covers the truth 10, 20 and 30 s ahead about 95 % of the time
+        under both speed laws. What grows is the along-track error, driven by the ground-speed
+        deviation (gust plus the autopilot's airspeed error), which decorrelates faster than
+        L_u / airspeed (the autopilot's speed and path loops act on the gust). Under speed hold
+        the error is the integral of that deviation, whose 30 s spread depends on sigma^2 tau
+        only (sigma 1.2 x, tau 0.5 x were the first fit); under schedule tracking the law removes
+        the slow part, and what is left is the fast part, which a shorter tau with the same
+        sigma^2 tau (sigma 1.6 x, tau 0.28 x) represents. One gust law serves both horizontal
+        axes, so the cross-track spread comes out wide (the truth's guidance damps the lateral
+        gust more than the particles'). The altitude channel of the model is deterministic,
+        while the truth's altitude hold wanders with the vertical gust: alt_sigma_m =
+        alt_hold_s sigma_w, sigma_w = 0.1 W20 the Milspec low-altitude vertical intensity,
+        alt_hold_s the airframe's (`ModelParams.alt_hold_s`). The other fields keep their
+        defaults (`dataclasses.replace` changes them).
         """
         if level not in _W20_MPS:
             raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")

@@ -158,30 +158,35 @@ def held_out_speed_flights(aircraft: str, record_s: float = 0.1) -> list[StepRes
     return out
 
 
-ALT_HOLD_LEVEL = "moderate"
+ALT_HOLD_LEVELS = ("moderate", "severe")
 ALT_HOLD_SEEDS = (1, 2)
-"""Turbulence level and JSBSim seeds of the altitude-hold flights (`altitude_hold_ratio`)."""
+"""Turbulence levels and JSBSim seeds of the altitude-hold flights (`altitude_hold_ratio`)."""
 
 
 def altitude_hold_ratio(aircraft: str, duration_s: float = 60.0, settle_s: float = 10.0,
                         record_s: float = 0.1, dt_s: float = 0.01) -> float:
     """The airframe's `ModelParams.alt_hold_s` (s): the RMS of its altitude about the set-point
-    in level flight in Milspec Dryden turbulence (ALT_HOLD_LEVEL, ALT_HOLD_SEEDS, at the three
-    test speeds, heading north at ALT_M, the first settle_s not counted) over the level's
-    vertical intensity sigma_w (m/s)."""
+    in level flight in Milspec Dryden turbulence over the level's vertical intensity sigma_w
+    (m/s), the largest over ALT_HOLD_LEVELS and the three test speeds (the ratio falls with the
+    airspeed: rascal110 0.62 at 15 m/s to 0.48 at 40 m/s in moderate turbulence; at the very
+    minimum speed in severe turbulence it jumps, 0.71, which this value does not cover), each
+    the RMS over ALT_HOLD_SEEDS, heading north at ALT_M, the first settle_s not counted."""
     _, _, speeds = _speeds(aircraft)
     per = max(1, int(round(record_s / dt_s)))
-    err = []
-    for v0 in speeds:
-        for seed in ALT_HOLD_SEEDS:
-            uav = UavFdm(aircraft, ORIGIN, dt_s=dt_s)
-            uav.initialise((0.0, 0.0, ALT_M), 0.0, v0, turbulence=ALT_HOLD_LEVEL, seed=seed)
-            uav.set_commands(0.0, ALT_M, v0)
-            uav.run(int(round(settle_s / dt_s)))
-            for _ in range(int(round(duration_s / record_s))):
-                uav.run(per)
-                err.append(uav.state().altitude_m - ALT_M)
-    return float(np.sqrt(np.mean(np.square(err)))) / vertical_intensity_mps(ALT_HOLD_LEVEL)
+    ratios = []
+    for level in ALT_HOLD_LEVELS:
+        for v0 in speeds:
+            err = []
+            for seed in ALT_HOLD_SEEDS:
+                uav = UavFdm(aircraft, ORIGIN, dt_s=dt_s)
+                uav.initialise((0.0, 0.0, ALT_M), 0.0, v0, turbulence=level, seed=seed)
+                uav.set_commands(0.0, ALT_M, v0)
+                uav.run(int(round(settle_s / dt_s)))
+                for _ in range(int(round(duration_s / record_s))):
+                    uav.run(per)
+                    err.append(uav.state().altitude_m - ALT_M)
+            ratios.append(float(np.sqrt(np.mean(np.square(err)))) / vertical_intensity_mps(level))
+    return max(ratios)
 
 
 def identify_aircraft(aircraft: str, out: str | Path | None = None,
