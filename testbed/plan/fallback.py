@@ -14,6 +14,10 @@ The fallback puts a vehicle that cannot clear a non-cooperative one even at its 
 already inside a zone by who is ahead on a shared path (`_ahead_first`), and a vehicle that
 cannot yield enough stays as slow as it can through its range of the pair instead of speeding up
 again after it (schedule.VehicleSchedule.yield_to, hold_to).
+
+When the planner call's time budget passes before the fallback is built and checked
+(plan/deadline.py), the answer is `budget_result`: "infeasible" with the profiles being flown,
+unchanged (nothing new is claimed, and nothing unchecked is flown).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import numpy as np
 
 from testbed.config import ResolverName
 from testbed.errors import InternalError
+from testbed.plan.deadline import BudgetPhase, BudgetReached, Deadline
 from testbed.plan.kinematics import model_to_profile
 from testbed.plan.problem import Problem
 from testbed.plan.schedule import estimated_arrivals, fastest_times, first_orders, floors_from_profiles, schedule
@@ -44,11 +49,14 @@ def nominal_profiles(states: dict[str, VehicleState], current: dict[str, SpeedPr
 
 
 def profiles_from_model(problem: Problem, p: dict[str, np.ndarray], states: dict[str, VehicleState],
-                        current: dict[str, SpeedProfile] | None = None) -> dict[str, SpeedProfile]:
+                        current: dict[str, SpeedProfile] | None = None,
+                        deadline: Deadline | None = None) -> dict[str, SpeedProfile]:
     """Flown profiles of model slowness p ((K+1,) per vehicle); vehicles outside the problem keep
-    their nominal profile."""
+    their nominal profile. deadline: read per vehicle (BudgetReached once passed; None: no limit)."""
+    deadline = deadline or Deadline.never()
     out = nominal_profiles(states, current)
     for vid, m in problem.vehicles.items():
+        deadline.check()
         out[vid] = model_to_profile(m.s, p[vid], m.wind)
     return out
 
@@ -60,20 +68,27 @@ def clear_result(states: dict[str, VehicleState], current: dict[str, SpeedProfil
 
 
 def fallback(problem: Problem, detection: Detection, states: dict[str, VehicleState],
-             current: dict[str, SpeedProfile] | None = None) -> tuple[dict[str, SpeedProfile], dict[int, tuple[str, ...]]]:
+             current: dict[str, SpeedProfile] | None = None,
+             deadline: Deadline | None = None) -> tuple[dict[str, SpeedProfile], dict[int, tuple[str, ...]]]:
     """The documented fallback of an infeasible answer (module docstring): (profiles, orders).
 
     The direct vehicles (those of a collision) start from their maximum speed, as in the tree,
     every other planned vehicle from the profile it flies (`current`, else v_ref); zones are
     ordered by the arrival under those speeds, and each vehicle that must yield slows down as
     much as its limits allow where it cannot yield enough (best effort, within all limits).
+
+    Raises:
+        BudgetReached: the deadline (None: no limit) passed first.
     """
+    deadline = deadline or Deadline.never()
     direct = {c.a for c in detection.collisions} | {c.b for c in detection.collisions}
     floors = floors_from_profiles(problem, current or {}, fast=direct)
+    deadline.check()
     arrivals = estimated_arrivals(problem, floors)
+    deadline.check()
     orders = _yield_to_obstacles(problem, _ahead_first(detection, arrivals, first_orders(problem, arrivals)))
-    sc = schedule(problem, orders, base=floors, best_effort=True)
-    return profiles_from_model(problem, sc.p, states, current), orders
+    sc = schedule(problem, orders, base=floors, best_effort=True, deadline=deadline)
+    return profiles_from_model(problem, sc.p, states, current, deadline), orders
 
 
 def _ahead_first(detection: Detection, arrivals: dict[int, dict[str, float]],
@@ -138,15 +153,35 @@ def _yield_to_obstacles(problem: Problem, orders: dict[int, tuple[str, ...]]) ->
 
 def infeasible_result(problem: Problem, detection: Detection, states: dict[str, VehicleState],
                       current: dict[str, SpeedProfile] | None, message: str, nodes: int,
-                      resolver: ResolverName) -> PlanResult:
+                      resolver: ResolverName, deadline: Deadline | None = None,
+                      budget_phase: BudgetPhase | None = None) -> PlanResult:
     """The "infeasible" answer with the fallback's profiles and orders (checked within limits).
+
+    deadline: the planner call's deadline (None: no limit); when it passes first, the answer is
+    `budget_result`. budget_phase: the phase that already reached the budget, if any (kept in
+    the answer).
 
     Raises:
         InternalError: a fallback profile breaks its limits (it is built within them: a bug).
     """
-    profiles, orders = fallback(problem, detection, states, current)
-    bad = verify(problem, profiles, orders, states, check_orders=False)
+    deadline = (deadline or Deadline.never()).for_phase("fallback")
+    try:
+        profiles, orders = fallback(problem, detection, states, current, deadline)
+        bad = verify(problem, profiles, orders, states, check_orders=False, deadline=deadline)
+    except BudgetReached as reached:
+        return budget_result(states, current, f"{message}; {reached} before the fallback was checked", nodes,
+                             resolver, budget_phase or reached.phase)
     if bad:
         raise InternalError(f"fallback profile violates its limits: {bad[0]}")
     return PlanResult(status="infeasible", profiles=profiles, orders=orders, cost=math.nan, message=message,
-                      nodes=nodes, resolver=resolver)
+                      nodes=nodes, resolver=resolver, budget_phase=budget_phase)
+
+
+def budget_result(states: dict[str, VehicleState], current: dict[str, SpeedProfile] | None, message: str,
+                  nodes: int, resolver: ResolverName, budget_phase: BudgetPhase) -> PlanResult:
+    """The answer of a call whose time budget passed before anything new was verified:
+    "infeasible", the profiles being flown unchanged (`nominal_profiles`); message: why (it names
+    the budget and the phase), then what is flown."""
+    return PlanResult(status="infeasible", profiles=nominal_profiles(states, current), cost=math.nan,
+                      message=f"{message}; flying the profiles being flown unchanged", nodes=nodes, resolver=resolver,
+                      budget_phase=budget_phase)

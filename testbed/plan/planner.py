@@ -20,8 +20,14 @@ Statuses (testbed.config.PlanStatus):
 - "infeasible": no combination of arrival orders could be flown within the limits and the budget.
   The message names the zone and the vehicles of the (last) failure. The profiles are the
   fallback's (fallback.py: within speed and acceleration limits, checked), or, when only some
-  zones cannot be ordered at all, profiles that resolve (verified) all the others (paper.py);
+  zones cannot be ordered at all, profiles that resolve (verified) all the others (paper.py), or,
+  when the time budget passed before the fallback was checked, the profiles being flown;
 - "unresolved": only from the "none" resolver: a collision exists and it, by design, does nothing.
+
+Time budget: config.max_time_s bounds every call (plan/deadline.py). The phases read one
+deadline, passed down as a value; a call that reaches it returns the best answer found so far,
+its message says so and names the phase (PlanResult.budget_phase); "ok" only for what passed
+`verify`. Such a result depends on the machine's speed and load (docs/planner.md "Budget").
 
 Decisions (docs/planner.md): the margin of eq. 14 is a time margin (PlannerConfig.margin_s)
 between one vehicle's exit of a zone and the next one's entry; the QP is kept only when it is
@@ -32,7 +38,10 @@ nothing passes.
 
 from __future__ import annotations
 
+import time
+
 from testbed.config import PlannerConfig
+from testbed.plan.deadline import Clock, Deadline
 from testbed.plan.qp import QPSolver
 from testbed.plan.resolvers import get_resolver
 from testbed.plan.types import Detection, PlanResult, VehicleState
@@ -46,6 +55,7 @@ def plan(
     config: PlannerConfig,
     current: dict[str, SpeedProfile] | None = None,
     qp_solver: QPSolver | None = None,
+    clock: Clock = time.monotonic,
 ) -> PlanResult:
     """Plan the speed profiles of the cooperative vehicles for one planning period.
 
@@ -59,13 +69,17 @@ def plan(
         current: the profiles being flown (returned unchanged on "clear"); default: constant v_ref.
         qp_solver: a qp.QPSolver whose cache warm-starts the replans of one run (keep one per
             run; without it every call solves cold, which keeps runs independent).
+        clock: the monotonic clock (s) the time budget config.max_time_s is read on; a test may
+            pass a fake one (plan/deadline.py).
 
     Returns:
-        PlanResult (statuses in the module docstring).
+        PlanResult (statuses in the module docstring); budget_phase names the phase in which the
+        call reached its time budget (None: it did not).
 
     Raises:
         InputError: unknown resolver (key "planner.resolver").
         InternalError: a vehicle of a zone without a state, or another broken precondition.
         KeyboardInterrupt: SIGINT arrived during a QP solve (OSQP traps it; qp.py re-raises).
     """
-    return get_resolver(config.resolver)(detection, states, t_now, config, current, qp_solver)
+    resolver = get_resolver(config.resolver)
+    return resolver(detection, states, t_now, config, current, qp_solver, Deadline.after(config.max_time_s, clock))

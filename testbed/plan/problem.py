@@ -25,6 +25,7 @@ import numpy as np
 
 from testbed.config import PlannerConfig, Truncation, choices
 from testbed.errors import InternalError
+from testbed.plan.deadline import Deadline
 from testbed.plan.tolerances import KNOT_EPS_M
 from testbed.plan.types import ConflictZone, Detection, VehicleState, ZoneVisit
 
@@ -174,7 +175,7 @@ class Problem:
 
 
 def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: float,
-                  config: PlannerConfig) -> Problem:
+                  config: PlannerConfig, deadline: Deadline | None = None) -> Problem:
     """Turn a Detection and the vehicles' states into the planning problem.
 
     Every zone of the detection takes part (with or without a collision). Zone visits already left
@@ -195,8 +196,11 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
             than the encounter stays infeasible instead of being "resolved" by the horizon's edge;
             "sequence_end" counts the end of the sequence as the exit, the detector's numbers
             taken literally, the next periods' predictions seeing further).
+        deadline: the planner call's deadline (plan/deadline.py), read per vehicle and per zone;
+            None: no limit.
 
     Raises:
+        BudgetReached: the deadline passed.
         InternalError: a vehicle of a zone has no VehicleState (a vehicle whose detection role is
             "noncooperative" needs none), or v_min + along-path wind is not positive (the scenario
             loader refuses such a wind): the caller broke the planner's preconditions.
@@ -204,10 +208,12 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
     """
     if config.truncated not in choices(Truncation):
         raise ValueError(f"truncated must be 'strict' or 'sequence_end', got {config.truncated!r}")
+    deadline = deadline or Deadline.never()
     visits, pair_visits = _visits_by_vehicle(detection)
     is_coop = _cooperative(visits, detection, states)
     models: dict[str, SegmentModel] = {}
     for vid in (v for v in sorted(visits) if is_coop[v]):
+        deadline.check()
         seq = detection.sequences.get(vid)
         seq_end = float(seq.s_out[-1]) if seq is not None and len(seq.s_out) else None
         breaks = _breakpoints(states[vid], visits[vid] + pair_visits.get(vid, []), seq_end)
@@ -215,7 +221,12 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
         if m is not None:
             models[vid] = m
     passages = _Passages(detection, states, models, is_coop, float(t_now), config.truncated)
-    zones = [zp for zp in (_zone_problem(z, passages) for z in detection.zones) if zp is not None]
+    zones = []
+    for z in detection.zones:
+        deadline.check()
+        zp = _zone_problem(z, passages)
+        if zp is not None:
+            zones.append(zp)
     margin = float(config.margin_s)
     return Problem(t_now=float(t_now), margin_s=margin, plan_margin_s=margin + TIME_PAD_S, vehicles=models,
                    zones=tuple(zones))

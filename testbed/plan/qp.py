@@ -57,6 +57,7 @@ import osqp
 import scipy.sparse as sp
 
 from testbed.config import StayModel
+from testbed.plan.deadline import BudgetReached, Deadline
 from testbed.plan.problem import Passage, Problem, SegmentModel
 from testbed.plan.schedule import schedule_cost
 from testbed.plan.tolerances import SPEED_EPS_MPS
@@ -66,6 +67,7 @@ P_SCALE = 1.0 / 25.0
 """The QP's slowness variables are p / P_SCALE (order 1, like the stay times in seconds)."""
 MAX_ITER = 20000
 _CACHE_SIZE = 16
+OSQP_NO_TIME_LIMIT_S = 1e10  # OSQP's own default time_limit (s): no limit
 
 
 @dataclass(frozen=True)
@@ -228,12 +230,15 @@ def _exact_vehicle_rows(rows: _Rows, m: SegmentModel, o: int, ph: np.ndarray) ->
                 rows.add([o + k, o + k + 1], [ca * sc, cb * sc], -np.inf, -2.0)
 
 
-def _build(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray]) -> _ExactQP:
+def _build(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray],
+           deadline: Deadline) -> _ExactQP:
     """The exact model's QP (module docstring) in the scaled variables y = p / P_SCALE (all
-    vehicles' knots, sorted ids), starting from the tree's schedule."""
+    vehicles' knots, sorted ids), starting from the tree's schedule; BudgetReached once the
+    deadline (read per vehicle) passes."""
     lay = _Layout(problem)
     rows = _Rows()
     for vid in lay.ids:
+        deadline.check()
         _exact_vehicle_rows(rows, problem.vehicles[vid], lay.p_off[vid], p_tree[vid])
 
     def stay_sum(vid: str, J: int, sgn: float, cols: list, vals: list) -> None:
@@ -246,6 +251,7 @@ def _build(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[st
             vals += [bk, bk]
 
     shape_rows = _ordering_rows(rows, problem, orders, stay_sum)
+    deadline.check()
     A = rows.matrix(lay.n)
     A.sort_indices()
     Pm, q = _exact_cost(problem, lay)
@@ -344,19 +350,23 @@ def _build_chord_tangent(problem: Problem, orders: dict[int, tuple[str, ...]], p
 # --- solving -----------------------------------------------------------------------------------------
 
 
-def _osqp(Pm, q, A, lo, hi) -> osqp.OSQP:
-    """A new OSQP solver with the settings of the module docstring."""
+def _osqp(Pm, q, A, lo, hi, time_limit_s: float) -> osqp.OSQP:
+    """A new OSQP solver with the settings of the module docstring and OSQP's own time limit (s)."""
     solver = osqp.OSQP()
-    solver.setup(Pm, q, A, lo, hi, eps_abs=EPS, eps_rel=EPS, polishing=True, verbose=False, max_iter=MAX_ITER)
+    solver.setup(Pm, q, A, lo, hi, eps_abs=EPS, eps_rel=EPS, polishing=True, verbose=False, max_iter=MAX_ITER,
+                 time_limit=time_limit_s)
     return solver
 
 
-def _run(solver: osqp.OSQP):
+def _run(solver: osqp.OSQP, deadline: Deadline):
     """solver.solve(); KeyboardInterrupt when OSQP reports that SIGINT interrupted it (OSQP traps
-    Ctrl-C during a solve and returns early with that status)."""
+    Ctrl-C during a solve and returns early with that status), BudgetReached when it stopped at its
+    time limit (the deadline's; OSQP times itself in wall time)."""
     res = solver.solve(raise_error=False)
     if int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SIGINT):
         raise KeyboardInterrupt("interrupted during the QP solve (OSQP reported SIGINT)")
+    if int(res.info.status_val) == int(osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED):
+        raise BudgetReached(deadline.phase, deadline.budget_s)
     return res
 
 
@@ -387,25 +397,30 @@ class QPSolver:
         orders: dict[int, tuple[str, ...]],
         p_tree: dict[str, np.ndarray],
         stay_model: StayModel,
+        deadline: Deadline | None = None,
     ) -> QPResult:
         """Minimise J under the orders, starting from the tree's schedule p_tree (slowness per knot).
 
         stay_model: "exact" (module docstring) or "chord_tangent" (the draft's literal
-        linearisation, `_build_chord_tangent`; solved cold, not cached).
+        linearisation, `_build_chord_tangent`; solved cold, not cached). deadline: the planner
+        call's deadline for the QP, read while building it and given to OSQP as its time limit
+        (None: no limit).
 
         Raises:
             KeyboardInterrupt: SIGINT arrived during the solve.
+            BudgetReached: the deadline passed (the solver's cache then keeps its last solution).
         """
+        deadline = deadline or Deadline.never()
         if stay_model == "chord_tangent":
-            return self._solve_chord_tangent(problem, orders, p_tree)
+            return self._solve_chord_tangent(problem, orders, p_tree, deadline)
         if stay_model != "exact":
             raise ValueError(f"stay_model must be 'exact' or 'chord_tangent', got {stay_model!r}")
         t0 = time.perf_counter()
         if not problem.vehicles:  # only non-cooperative vehicles: nothing to choose
             return QPResult(solved=True, status="no variables", p={}, cost=0.0, iters=0, solve_ms=0.0, warm=False)
-        qp = _build(problem, orders, p_tree)
-        entry, warm = self._solver_for(qp)
-        res = _run(entry.solver)
+        qp = _build(problem, orders, p_tree, deadline)
+        entry, warm = self._solver_for(qp, min(deadline.left_s(), OSQP_NO_TIME_LIMIT_S))
+        res = _run(entry.solver, deadline)
         status = str(res.info.status)
         solved = int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
         ms = (time.perf_counter() - t0) * 1e3
@@ -418,18 +433,19 @@ class QPSolver:
         return QPResult(solved=True, status=status, p=p, cost=schedule_cost(problem, p), iters=int(res.info.iter),
                         solve_ms=ms, warm=warm)
 
-    def _solver_for(self, qp: _ExactQP) -> tuple[_CacheEntry, bool]:
+    def _solver_for(self, qp: _ExactQP, time_limit_s: float) -> tuple[_CacheEntry, bool]:
         """The cached solver of the QP's shape, updated and warm-started (True), or a new one
-        started from the tree's schedule (False)."""
+        started from the tree's schedule (False); either with OSQP's time limit (s)."""
         entry = self._cache.get(qp.key)
         if entry is not None and entry.fits(qp.A):
+            entry.solver.update_settings(time_limit=time_limit_s)
             entry.solver.update(q=qp.q, l=qp.lo, u=qp.hi, Px=qp.P.data, Ax=qp.A.data)
             if entry.x is not None:
                 entry.solver.warm_start(x=entry.x, y=entry.y)
             else:
                 entry.solver.warm_start(x=qp.x0)
             return entry, True
-        solver = _osqp(qp.P, qp.q, qp.A, qp.lo, qp.hi)
+        solver = _osqp(qp.P, qp.q, qp.A, qp.lo, qp.hi, time_limit_s)
         solver.warm_start(x=qp.x0)
         if len(self._cache) >= self._cache_size:
             self._cache.pop(next(iter(self._cache)))
@@ -438,12 +454,12 @@ class QPSolver:
         return entry, False
 
     def _solve_chord_tangent(self, problem: Problem, orders: dict[int, tuple[str, ...]],
-                             p_tree: dict[str, np.ndarray]) -> QPResult:
+                             p_tree: dict[str, np.ndarray], deadline: Deadline) -> QPResult:
         t0 = time.perf_counter()
         g_off, Pm, q, A, lo, hi, x0 = _build_chord_tangent(problem, orders, p_tree)
-        solver = _osqp(Pm, q, A, lo, hi)
+        solver = _osqp(Pm, q, A, lo, hi, min(deadline.left_s(), OSQP_NO_TIME_LIMIT_S))
         solver.warm_start(x=x0)
-        res = _run(solver)
+        res = _run(solver, deadline)
         status = str(res.info.status)
         solved = int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
         ms = (time.perf_counter() - t0) * 1e3
@@ -467,8 +483,10 @@ def solve_qp(
     p_tree: dict[str, np.ndarray],
     solver: QPSolver | None,
     stay_model: StayModel,
+    deadline: Deadline | None = None,
 ) -> QPResult:
-    """Solve the stay-time QP with `solver` (its cache warm-starts replans of the same shape).
+    """Solve the stay-time QP with `solver` (its cache warm-starts replans of the same shape),
+    within the deadline (QPSolver.solve).
 
     Without a solver a fresh one is used (a cold solve). There is deliberately no module-level
     cache: a warm start changes the answer within the solver's tolerance, so sharing one between
@@ -477,5 +495,6 @@ def solve_qp(
 
     Raises:
         KeyboardInterrupt: SIGINT arrived during the solve.
+        BudgetReached: the deadline passed.
     """
-    return (solver or QPSolver()).solve(problem, orders, p_tree, stay_model)
+    return (solver or QPSolver()).solve(problem, orders, p_tree, stay_model, deadline)

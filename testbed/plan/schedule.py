@@ -23,6 +23,7 @@ from typing import Literal, Union
 
 import numpy as np
 
+from testbed.plan.deadline import Deadline
 from testbed.plan.kinematics import accel_step, decel_reach, model_arrival_times, model_segment_times
 from testbed.plan.problem import Problem, SegmentModel
 from testbed.plan.tolerances import TIME_EPS_S
@@ -215,6 +216,7 @@ def schedule(
     base: Base = "max",
     best_effort: bool = False,
     max_sweeps: int | None = None,
+    deadline: Deadline | None = None,
 ) -> Schedule:
     """Evaluate one combination of arrival orders: the fastest profiles that respect them.
 
@@ -225,8 +227,16 @@ def schedule(
     constraint is still applied after a failure (each yield as deep as the limits allow).
 
     Returns a Schedule whose failure is None when every constraint holds (else the first one met).
+
+    Raises:
+        BudgetReached: the deadline (the planner call's, read per vehicle, per sweep and before
+            each yield; None: no limit) passed.
     """
-    sch = {vid: VehicleSchedule(m, reach(m), base_floor(m, base)) for vid, m in problem.vehicles.items()}
+    deadline = deadline or Deadline.never()
+    sch = {}
+    for vid, m in problem.vehicles.items():
+        deadline.check()
+        sch[vid] = VehicleSchedule(m, reach(m), base_floor(m, base))
     margin = problem.plan_margin_s
     zones = {z.zone_id: z for z in problem.zones}
     cons = {zid: zones[zid].constraints(o) for zid, o in orders.items()}
@@ -238,6 +248,7 @@ def schedule(
 
     first_fail: Failure | None = None
     for _ in range(sweeps):
+        deadline.check()
         changed = False
         for zid in sorted(orders):
             for a, b, pa, pb in cons[zid]:
@@ -256,6 +267,7 @@ def schedule(
                     continue
                 vs = sch[b]
                 if vs.T[pb.k_in] < req - TIME_EPS_S:
+                    deadline.check()
                     ok = vs.yield_to(pb.k_in, req, best_effort, hold_to=pb.k_out)
                     if not ok:
                         first_fail = first_fail or Failure(zid, (a, b), f"{b} cannot slow down enough to enter after {a}")

@@ -21,18 +21,19 @@ Search (as in the draft):
   combination is the same as without pruning); a zone with no order passing it proves the
   problem infeasible at once (TreeResult.unorderable lists every such zone);
 - a budget of nodes (schedules evaluated) and wall time bounds the search (PlannerConfig
-  max_nodes, max_time_s); when it runs out the answer is infeasible, with a message naming the
-  zone and vehicles of the last failure.
+  max_nodes; the planner call's deadline, plan/deadline.py, which the search reads per zone
+  bound, per order prefix, per node and inside each node's fixed point); when it runs out the
+  answer is infeasible, with a message naming the zone and vehicles of the last failure.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from testbed.plan.deadline import BudgetReached, Deadline
 from testbed.plan.problem import Passage, Problem, ZoneProblem
 from testbed.plan.schedule import (Base, Failure, Schedule, VehicleSchedule, estimated_arrivals, fastest_times,
                                    first_orders, reach, schedule)
@@ -50,6 +51,7 @@ class TreeResult:
         failure: the last failure met (None when feasible). exhausted: the budget ran out.
         message: one line. unorderable: ids of the zones that no order of their own passes (the
         relaxation proves each of them infeasible by itself; then no combination is tried).
+        budget_reached: the deadline passed (then exhausted is True too, and p is empty).
     """
 
     feasible: bool
@@ -60,6 +62,7 @@ class TreeResult:
     exhausted: bool
     message: str
     unorderable: tuple[int, ...] = ()
+    budget_reached: bool = False
 
 
 @dataclass
@@ -78,16 +81,18 @@ class _ZoneRelax:
     vlinks: dict[str, list[tuple[int, str, Passage, Passage]]]
 
 
-def zone_bounds(problem: Problem, base: Base = "max") -> dict[int, _ZoneRelax]:
+def zone_bounds(problem: Problem, base: Base = "max", deadline: Deadline | None = None) -> dict[int, _ZoneRelax]:
     """Bounds used by the relaxation that prunes the tree (_ZoneOrders).
 
     Cooperative vehicles: the fastest profile of the base speed is pointwise fastest, so its
     arrival at a knot is the earliest possible and its time between two knots the least; braking
     at once to v_min gives the latest possible arrival. Non-cooperative vehicles: their fixed
-    predicted times.
+    predicted times. deadline: read per vehicle (BudgetReached once passed; None: no limit).
     """
+    deadline = deadline or Deadline.never()
     fast, slow = {}, {}
     for vid, m in problem.vehicles.items():
+        deadline.check()
         fast[vid] = fastest_times(m, base)
         slow[vid] = VehicleSchedule(m, reach(m), np.full(m.K + 1, m.p_hi)).T
     out = {}
@@ -132,7 +137,9 @@ class _ZoneOrders:
     representative was skipped is never remembered as failed).
     """
 
-    def __init__(self, z: ZoneProblem, first: tuple[str, ...], relax: _ZoneRelax, margin: float, prune: bool = True):
+    def __init__(self, z: ZoneProblem, first: tuple[str, ...], relax: _ZoneRelax, margin: float, prune: bool = True,
+                 deadline: Deadline | None = None):
+        self._deadline = deadline or Deadline.never()
         self.items: list[tuple[str, ...]] = []
         self._prune = prune
         self.done = False
@@ -183,6 +190,7 @@ class _ZoneOrders:
         if not rest:
             yield prefix
             return True
+        self._deadline.check()
         placed = frozenset(prefix)
         state = None
         if self._prune:
@@ -232,7 +240,7 @@ class _ZoneOrders:
 
 
 def search(problem: Problem, *, max_nodes: int, max_time_s: float, base: Base = "max", prune: bool = True,
-           best_effort: bool = True) -> TreeResult:
+           best_effort: bool = True, deadline: Deadline | None = None) -> TreeResult:
     """Explore combinations of arrival orders (see module docstring) until one is feasible.
 
     Each zone's orders are enumerated by a depth-first search over order prefixes, pruned by a
@@ -243,40 +251,68 @@ def search(problem: Problem, *, max_nodes: int, max_time_s: float, base: Base = 
     Args:
         problem: from problem.build_problem.
         max_nodes: at most this many schedules are evaluated (PlannerConfig.max_nodes).
-        max_time_s: wall-time budget (s, PlannerConfig.max_time_s).
+        max_time_s: wall-time budget (s) from the start of the search, when no deadline is given.
         base: 'max' (the draft) or 'nominal'.
         prune: use the relaxation (False: every order is a node; for tests and comparisons).
         best_effort: on failure, TreeResult.p is the best-effort schedule of the first
             combination; False leaves it empty (the planner builds its own fallback).
+        deadline: the planner call's deadline for the search (plan/deadline.py); when it passes
+            the answer is infeasible with budget_reached (and no best-effort schedule).
     """
-    t0 = time.perf_counter()
-    arrivals = estimated_arrivals(problem, base)
-    first = first_orders(problem, arrivals)
+    deadline = deadline or Deadline.after(max_time_s).for_phase("search")
+    progress = _Progress()
+    try:
+        return _search(problem, max_nodes, base, prune, best_effort, deadline, progress)
+    except BudgetReached as reached:
+        msg = f"infeasible ({reached}, {progress.nodes} node(s))"
+        return TreeResult(feasible=False, orders=progress.first, p={}, nodes=progress.nodes, failure=None,
+                          exhausted=True, message=msg, budget_reached=True)
+
+
+@dataclass
+class _Progress:
+    """How far `_search` got: schedules evaluated, the first combination (once known)."""
+
+    nodes: int = 0
+    first: dict[int, tuple[str, ...]] = field(default_factory=dict)
+
+
+def _search(problem: Problem, max_nodes: int, base: Base, prune: bool, best_effort: bool, deadline: Deadline,
+            progress: _Progress) -> TreeResult:
+    """`search` under its deadline, counting its progress.
+
+    Raises:
+        BudgetReached: the deadline passed.
+    """
+    deadline.check()
+    first = first_orders(problem, estimated_arrivals(problem, base))
+    progress.first = first
     if not problem.zones:
         sc = schedule(problem, {}, base)
         return TreeResult(feasible=True, orders={}, p=sc.p, nodes=1, failure=None, exhausted=False, message="no zones")
-    bounds = zone_bounds(problem, base)
+    bounds = zone_bounds(problem, base, deadline)
     # zones with the highest T = mu - sigma are permuted first: they are the fastest digits
     digits = sorted(problem.zones, key=lambda z: (-z.priority, z.zone_id))
-    lists = [_ZoneOrders(z, first[z.zone_id], bounds[z.zone_id], problem.plan_margin_s, prune) for z in digits]
+    lists = [_ZoneOrders(z, first[z.zone_id], bounds[z.zone_id], problem.plan_margin_s, prune, deadline)
+             for z in digits]
     dead = [z for z, lst in zip(digits, lists) if lst.get(0) is None]
     if dead:
         z = dead[0]
         f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages), "no order of this zone fits the speed limits (relaxation)")
-        res = _infeasible(problem, first, base, 0, f, False, best_effort)
+        res = _infeasible(problem, first, base, 0, f, False, best_effort, deadline)
         return replace(res, unorderable=tuple(sorted(zz.zone_id for zz in dead)))
     index = [0] * len(digits)
-    nodes = 0
     last_fail: Failure | None = None
     while True:
-        if nodes >= max_nodes or time.perf_counter() - t0 > max_time_s:
-            return _infeasible(problem, first, base, nodes, last_fail, True, best_effort)
+        if progress.nodes >= max_nodes:
+            return _infeasible(problem, first, base, progress.nodes, last_fail, True, best_effort, deadline)
+        deadline.check()
         orders = {z.zone_id: lst.get(i) for z, lst, i in zip(digits, lists, index)}
-        nodes += 1
-        sc = schedule(problem, orders, base)
+        progress.nodes += 1
+        sc = schedule(problem, orders, base, deadline=deadline)
         if sc.failure is None:
-            return TreeResult(feasible=True, orders=orders, p=sc.p, nodes=nodes, failure=None, exhausted=False,
-                              message=f"feasible after {nodes} node(s)")
+            return TreeResult(feasible=True, orders=orders, p=sc.p, nodes=progress.nodes, failure=None,
+                              exhausted=False, message=f"feasible after {progress.nodes} node(s)")
         last_fail = sc.failure
         # odometer increment
         k = 0
@@ -287,14 +323,16 @@ def search(problem: Problem, *, max_nodes: int, max_time_s: float, base: Base = 
             index[k] = 0
             k += 1
         if k == len(digits):
-            return _infeasible(problem, first, base, nodes, last_fail, False, best_effort)
+            return _infeasible(problem, first, base, progress.nodes, last_fail, False, best_effort, deadline)
 
 
 def _infeasible(problem: Problem, first: dict[int, tuple[str, ...]], base: Base, nodes: int,
-                last_fail: Failure | None, exhausted: bool, best_effort: bool = True) -> TreeResult:
+                last_fail: Failure | None, exhausted: bool, best_effort: bool = True,
+                deadline: Deadline | None = None) -> TreeResult:
     """The infeasible TreeResult: the first combination, its best-effort schedule (when asked
-    for), and the message naming the last failure."""
-    fb = schedule(problem, first, base, best_effort=True) if best_effort or last_fail is None else Schedule({}, None)
+    for, under the deadline), and the message naming the last failure."""
+    fb = (schedule(problem, first, base, best_effort=True, deadline=deadline) if best_effort or last_fail is None
+          else Schedule({}, None))
     f = last_fail or fb.failure or Failure(-1, (), "no allowed order")
     why = "search budget exhausted" if exhausted else "every arrival order fails"
     msg = f"infeasible ({why}, {nodes} node(s)): zone {f.zone_id}, vehicles {', '.join(f.vehicles)}: {f.reason}"

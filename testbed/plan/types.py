@@ -14,6 +14,7 @@ import numpy as np
 
 from testbed.config import PlanStatus, ResolverName
 from testbed.contracts import Trajectory
+from testbed.plan.deadline import BudgetPhase
 from testbed.profile import SpeedProfile
 
 __all__ = ["Trajectory", "CellSequence", "ZoneVisit", "ConflictZone", "Collision", "Detection", "VehicleState",
@@ -181,6 +182,9 @@ class PlanResult:
         message: one human line; on "infeasible" it names the zone and the vehicles.
         nodes: search-tree nodes explored.
         resolver: the resolver's name.
+        budget_phase: None when the call finished within its time budget (PlannerConfig.max_time_s);
+            else the phase in which it reached it (plan/deadline.py BudgetPhase), and the answer
+            is the best one found until then (the message says so; "ok" only when verified).
     """
 
     status: PlanStatus
@@ -190,3 +194,4 @@ class PlanResult:
     message: str = ""
     nodes: int = 0
     resolver: ResolverName = "paper"
+    budget_phase: BudgetPhase | None = None

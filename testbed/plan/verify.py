@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from testbed.plan.deadline import Deadline
 from testbed.plan.kinematics import check_limits, profile_times
 from testbed.plan.problem import ACCEL_SAFETY, Passage, Problem
 from testbed.plan.tolerances import RELATIVE_EPS, SPEED_EPS_MPS, TIME_EPS_S
@@ -33,6 +34,7 @@ def verify(
     orders: dict[int, tuple[str, ...]],
     states: dict[str, VehicleState],
     check_orders: bool = True,
+    deadline: Deadline | None = None,
 ) -> list[str]:
     """Check profiles with the exact kinematics; one line per violation, empty when all hold.
 
@@ -40,11 +42,17 @@ def verify(
     its start at the current speed; with check_orders, for every zone and linked pair (m, l) with m
     before l in its order (ZoneProblem.constraints), exit time of m over the pair's range +
     problem.margin_s <= entry time of l (exact times; predicted fixed times for non-cooperative
-    vehicles).
+    vehicles). deadline: the planner call's deadline, read per vehicle and per zone (None: no
+    limit).
+
+    Raises:
+        BudgetReached: the deadline passed before every check was done.
     """
+    deadline = deadline or Deadline.never()
     out: list[str] = []
     exact: dict[str, np.ndarray] = {}
     for vid, m in problem.vehicles.items():
+        deadline.check()
         st = states[vid]
         prof = profiles[vid]
         for msg in check_limits(prof, float(m.s[0]), float(m.s[-1]), st.v_min, st.v_max, st.a_max, m.wind, v_now=m.v_now):
@@ -54,6 +62,7 @@ def verify(
         return out
     zones = {z.zone_id: z for z in problem.zones}
     for zid in sorted(orders):
+        deadline.check()
         for a, b, pa, pb in zones[zid].constraints(orders[zid]):
             if pa.open_exit:
                 out.append(f"zone {zid}: {a} leaves it beyond its prediction horizon and cannot pass before {b}")
@@ -94,15 +103,21 @@ def joined_profile(profile: SpeedProfile, s0: float, v_now: float, a_max: float,
                         np.concatenate(([v_now, vt], profile.v_mps[later])))
 
 
-def orders_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile]) -> dict[int, tuple[str, ...]] | None:
+def orders_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile],
+                         deadline: Deadline | None = None) -> dict[int, tuple[str, ...]] | None:
     """The arrival order per zone that the given profiles fly, or None when they fly none.
 
     For every link (directly conflicting pair) of every zone, the vehicle whose exact exit time
     plus margin is not after the other's entry passes first; a link that neither way round keeps
     the margin, or a cycle of such precedences, means the profiles fly no order. Each zone's order
-    is a topological order of the precedences (ties by entry time, then id).
+    is a topological order of the precedences (ties by entry time, then id). deadline: read per
+    vehicle and per zone (BudgetReached once passed; None: no limit).
     """
-    exact = {vid: profile_times(profiles[vid], float(m.s[0]), m.s, m.wind) for vid, m in problem.vehicles.items()}
+    deadline = deadline or Deadline.never()
+    exact = {}
+    for vid, m in problem.vehicles.items():
+        deadline.check()
+        exact[vid] = profile_times(profiles[vid], float(m.s[0]), m.s, m.wind)
 
     def t_in(p: Passage) -> float:
         return float(exact[p.vehicle][p.k_in]) if p.cooperative else p.t_in
@@ -112,6 +127,7 @@ def orders_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile]) ->
 
     out = {}
     for z in problem.zones:
+        deadline.check()
         before: dict[str, set[str]] = {p.vehicle: set() for p in z.passages}
         for lk in z.links.values():
             if t_out(lk.pa) + problem.margin_s <= t_in(lk.pb) + TIME_EPS_S:
@@ -144,8 +160,8 @@ def exact_cost(problem: Problem, profiles: dict[str, SpeedProfile]) -> float:
     return J
 
 
-def keep_current(problem: Problem, states: dict[str, VehicleState],
-                 current: dict[str, SpeedProfile] | None) -> dict[int, tuple[str, ...]] | None:
+def keep_current(problem: Problem, states: dict[str, VehicleState], current: dict[str, SpeedProfile] | None,
+                 deadline: Deadline | None = None) -> dict[int, tuple[str, ...]] | None:
     """The orders the plan being flown flies, if it still resolves the new problem; else None.
 
     Every planned vehicle must have a current profile; each is joined to its current speed
@@ -153,14 +169,17 @@ def keep_current(problem: Problem, states: dict[str, VehicleState],
     speed, every ordering constraint with the margin) under the order they fly. The profiles
     returned by the resolver are then the current ones, unchanged: the join is what the
     autopilot's speed loop does anyway, and it is the join that was checked.
+
+    Raises:
+        BudgetReached: the deadline (the planner call's, None: no limit) passed first.
     """
     if not current or any(vid not in current for vid in problem.vehicles):
         return None
     joined = {vid: joined_profile(current[vid], float(m.s[0]), m.v_now, states[vid].a_max, m.wind)
               for vid, m in problem.vehicles.items()}
-    orders = orders_from_profiles(problem, joined)
+    orders = orders_from_profiles(problem, joined, deadline)
     if orders is None:
         return None
-    if verify(problem, joined, orders, states):
+    if verify(problem, joined, orders, states, deadline=deadline):
         return None
     return orders
