@@ -93,12 +93,14 @@ def test_the_record_writes_the_documented_keys_in_order():
     settings = RunSettings.of(sc, 4, "paper", 300, False)
     m = build_metrics(scenario=sc, seed=4, resolver="paper", avoidance=True, tracks=tracks,
                       arrival_s={"A": 61.23456, "B": None}, sim_time_s=2.0, wall_time_s=0.12345,
-                      planner_ms=[1.0, 2.0, 4.0], predictor_ms=[3.0], particles=300, settings=settings).to_dict()
+                      planner_ms=[1.0, 2.0, 4.0], predictor_ms=[3.0], particles=300, settings=settings,
+                      planner_budget_reached=2).to_dict()
     assert list(m) == DOCUMENTED_ORDER + ["particles", "settings"] and tuple(DOCUMENTED_ORDER) == REQUIRED_KEYS
     assert m["status"] == "ok" and m["wall_time_s"] == 0.123 and m["los_events"] == 0
     assert list(m["pairs"][0]) == ["a", "b", "min_separation_m", "at_s"]
     assert m["pairs"][0]["min_separation_m"] == pytest.approx(np.hypot(20.0, 30.0), abs=1e-3)
-    assert m["planner"] == {"calls": 0, "replans": 0, "p50_ms": 2.0, "p95_ms": 3.8, "max_ms": 4.0}
+    assert m["planner"] == {"calls": 0, "replans": 0, "p50_ms": 2.0, "p95_ms": 3.8, "max_ms": 4.0,
+                            "budget_reached": 2}
     assert m["predictor"] == {"p50_ms": 3.0, "p95_ms": 3.0}
     assert m["uavs"][0] == {"id": "A", "arrival_s": 61.235, "nominal_arrival_s": 60.0, "delay_s": 1.235,
                             "path_m": 1200.0}

@@ -7,6 +7,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from testbed.errors import InputError
@@ -41,10 +42,36 @@ def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
     return p
 
 
+SCALE = ("lanes_32", "lanes_64")
+"""The library's scale scenarios (issue 13): built to be large, checked against the budget apart."""
+
+
 def test_library_has_the_required_scenarios():
     for name in ("paper_three_uav", "crossing_two", "head_on", "overtake", "ring_4", "ring_8",
-                 "noncoop_intruder"):
+                 "noncoop_intruder", *SCALE):
         assert name in LIBRARY
+
+
+@pytest.mark.parametrize("name,per_family", [("lanes_32", 16), ("lanes_64", 32)])
+def test_lane_scenarios_cross_two_families_of_parallel_lanes(name, per_family):
+    sc = load_scenario(name)
+    east = [u for u in sc.uavs if u.id.startswith("E")]
+    north = [u for u in sc.uavs if u.id.startswith("N")]
+    assert len(east) == len(north) == per_family and len(sc.uavs) == 2 * per_family
+    assert sc.predictor.particles == 1000 and sc.separation.minimum_m == 20.0
+    ys = sorted(u.waypoints[0][1] for u in east)
+    xs = sorted(u.waypoints[0][0] for u in north)
+    assert ys == xs  # the two families share their lane positions: lane i meets lane i at the diagonal
+    gaps = np.diff(ys)
+    assert np.allclose(gaps, gaps[0]) and gaps[0] > 2 * 90.0 + sc.separation.minimum_m  # the file's reason
+    for u in east:
+        assert u.waypoints[0][1] == u.waypoints[-1][1] and u.waypoints[0][0] < u.waypoints[-1][0]
+    for u in north:
+        assert u.waypoints[0][0] == u.waypoints[-1][0] and u.waypoints[0][1] < u.waypoints[-1][1]
+    # lane i of each family reaches the diagonal crossing at the same time: the collisions
+    for e, n in zip(sorted(east, key=lambda u: u.waypoints[0][1]), sorted(north, key=lambda u: u.waypoints[0][0])):
+        c = e.waypoints[0][1]
+        assert (c - e.waypoints[0][0]) / e.nominal_speed_mps == pytest.approx((c - n.waypoints[0][1]) / n.nominal_speed_mps)
 
 
 @pytest.mark.parametrize("name", LIBRARY)
@@ -294,6 +321,10 @@ def test_library_scenarios_are_far_inside_the_budget():
 
     for name in LIBRARY:
         est = estimate_run(load_scenario(name))
+        if name in SCALE:  # 64 UAVs x 1000 particles: inside the budget, though not as far
+            assert 0 < est.memory_bytes < MAX_MEMORY_BYTES / 3, name
+            assert 0 < est.time_s < MAX_RUN_S / 50, name
+            continue
         assert 0 < est.memory_bytes < MAX_MEMORY_BYTES / 20, name
         assert 0 < est.time_s < MAX_RUN_S / 100, name
 

@@ -61,6 +61,7 @@ class LoopLog:
     predictor_ms: list[float] = field(default_factory=list)
     planner_ms: list[float] = field(default_factory=list)
     planner_calls: int = 0
+    planner_budget_reached: int = 0
     replans: int = 0
     infeasible: bool = False
     infeasible_periods: int = 0
@@ -344,7 +345,7 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
         scenario=scenario, seed=seed, resolver=settings.resolver, avoidance=avoidance, tracks=tracks,
         arrival_s=fleet.arrival_s if fleet is not None else {}, sim_time_s=fleet.t_s if fleet is not None else 0.0,
         wall_time_s=wall_s, error=error, infeasible=log.infeasible, planner_calls=log.planner_calls,
-        replans=log.replans, planner_ms=log.planner_ms, predictor_ms=log.predictor_ms, rrd=rrd,
+        planner_budget_reached=log.planner_budget_reached, replans=log.replans, planner_ms=log.planner_ms, predictor_ms=log.predictor_ms, rrd=rrd,
         particles=settings.particles, loop=loop, settings=settings).to_dict()
 
 
@@ -361,6 +362,10 @@ def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter]
     log.phase_s["planning"] += time.perf_counter() - c0
     log.planner_calls += 1
     log.plan_statuses.append((t, result.status))
+    if result.budget_phase is not None:
+        log.planner_budget_reached += 1
+        if log.planner_budget_reached == 1:
+            log.event(t, f"planner: time budget reached ({result.budget_phase}): {result.message}", "WARN")
     if result.status == "infeasible":
         log.infeasible_periods += 1
         soonest = min((c.t_start for c in detection.collisions), default=float("inf"))

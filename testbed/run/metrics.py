@@ -130,7 +130,8 @@ def _uav_metrics(u: Uav, arrival_s: float | None) -> UavMetrics:
 def build_metrics(*, scenario: Scenario, seed: int, resolver: ResolverName, avoidance: bool,
                   tracks: dict[str, dict[str, np.ndarray]], arrival_s: dict[str, float | None],
                   sim_time_s: float, wall_time_s: float, error: str | None = None,
-                  infeasible: bool = False, planner_calls: int = 0, replans: int = 0,
+                  infeasible: bool = False, planner_calls: int = 0, planner_budget_reached: int = 0,
+                  replans: int = 0,
                   planner_ms: Iterable[float] = (), predictor_ms: Iterable[float] = (),
                   rrd: str | None = None, particles: int | None = None, loop: LoopStats | None = None,
                   settings: RunSettings | None = None) -> RunMetrics:
@@ -143,6 +144,7 @@ def build_metrics(*, scenario: Scenario, seed: int, resolver: ResolverName, avoi
         error: why the run could not finish (status "failed"), None if it did.
         infeasible: the planner gave up on an imminent collision (status "infeasible").
         planner_ms, predictor_ms: wall time of each planner call / prediction (ms).
+        planner_budget_reached: planner calls that reached their time budget (max_time_s).
         particles, loop, settings: the closed loop's extension keys (None: not written).
     """
     threshold = scenario.separation.minimum_m
@@ -155,7 +157,8 @@ def build_metrics(*, scenario: Scenario, seed: int, resolver: ResolverName, avoi
         sim_time_s=round(float(sim_time_s), 6), wall_time_s=round(float(wall_time_s), 3),
         minimum_separation_m=threshold, min_separation_m=round(min(finite), 3) if finite else None,
         los_events=int(los), pairs=tuple(_pair_metrics(p) for p in pairs),
-        planner=PlannerStats(int(planner_calls), int(replans), **_ms_stats(planner_ms, ("p50_ms", "p95_ms", "max_ms"))),
+        planner=PlannerStats(int(planner_calls), int(replans), **_ms_stats(planner_ms, ("p50_ms", "p95_ms", "max_ms")),
+                             budget_reached=int(planner_budget_reached)),
         predictor=PredictorStats(**_ms_stats(predictor_ms, ("p50_ms", "p95_ms"))),
         uavs=tuple(_uav_metrics(u, arrival_s.get(u.id)) for u in scenario.uavs),
         rrd=rrd, particles=particles, loop=loop, settings=settings)

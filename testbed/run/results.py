@@ -54,17 +54,19 @@ class UavMetrics:
 
 @dataclass(frozen=True)
 class PlannerStats:
-    """Planner calls, the replans among them, and the wall time per call (ms; None: no call)."""
+    """Planner calls, the replans among them, the wall time per call (ms; None: no call), and the
+    calls that reached their time budget ([planner] max_time_s; PlanResult.budget_phase)."""
 
     calls: int = 0
     replans: int = 0
     p50_ms: float | None = None
     p95_ms: float | None = None
     max_ms: float | None = None
+    budget_reached: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"calls": self.calls, "replans": self.replans, "p50_ms": self.p50_ms, "p95_ms": self.p95_ms,
-                "max_ms": self.max_ms}
+                "max_ms": self.max_ms, "budget_reached": self.budget_reached}
 
 
 @dataclass(frozen=True)
