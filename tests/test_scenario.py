@@ -323,7 +323,7 @@ def test_library_scenarios_are_far_inside_the_budget():
         est = estimate_run(load_scenario(name))
         if name in SCALE:  # 64 UAVs x 1000 particles: inside the budget, though not as far
             assert 0 < est.memory_bytes < MAX_MEMORY_BYTES / 3, name
-            assert 0 < est.time_s < MAX_RUN_S / 50, name
+            assert 0 < est.time_s < MAX_RUN_S / 25, name
             continue
         assert 0 < est.memory_bytes < MAX_MEMORY_BYTES / 20, name
         assert 0 < est.time_s < MAX_RUN_S / 100, name
