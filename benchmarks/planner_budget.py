@@ -7,6 +7,12 @@ wall time per call (the run's own metrics), how many calls reached the budget
 planner_p95_ms_lanes32, planner_p95_ms_lanes64 and max_time_ms (the scenarios' budget), the
 goal being both p95 below max_time_ms (issue 13).
 
+Then one planner call on a synthetic worst case, at budgets of 2, 0.5 and 0.1 s: plan_speed.py's
+lanes with 16 + 16 lanes 100 m apart (196 zones; the relaxation proves one unorderable, so the
+partial resolution and the fallback run, which without the budget take several seconds), with
+the plan being flown as `current`: the call's wall time against its budget and the phase that
+reached it (JSON: synthetic_call_ms, per budget in seconds).
+
     python benchmarks/planner_budget.py [--seconds 30] [--seed 0]
 
 Wall times depend on the machine and its load; run it on an idle machine for the issue's figures.
@@ -16,10 +22,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from dataclasses import replace
 
+from plan_speed import lanes_case
+
+from testbed.config import PlannerConfig
+from testbed.plan.planner import plan
+from testbed.plan.qp import QPSolver
+from testbed.profile import SpeedProfile
 from testbed.run.loop import simulate
 from testbed.scenario import load_scenario
+
+SYNTHETIC_BUDGETS_S = (2.0, 0.5, 0.1)
 
 
 def measure(name: str, seconds: float, seed: int) -> dict:
@@ -33,6 +48,19 @@ def measure(name: str, seconds: float, seed: int) -> dict:
             "p95_ms": pl["p95_ms"], "max_ms": pl["max_ms"], "budget_reached": pl["budget_reached"],
             "max_time_ms": 1e3 * sc.planner.max_time_s, "status": m["status"],
             "infeasible_periods": m["infeasible_periods"], "planning_s": m["phase_wall_s"]["planning"]}
+
+
+def synthetic() -> dict[str, dict]:
+    """One call per budget on the synthetic worst case (module docstring): wall ms and phase."""
+    det, states, _, t_now = lanes_case(16, gap_m=100.0)
+    current = {vid: SpeedProfile.constant(st.v_ref) for vid, st in states.items()}
+    out = {}
+    for budget in SYNTHETIC_BUDGETS_S:
+        t0 = time.perf_counter()
+        res = plan(det, states, t_now, PlannerConfig(max_time_s=budget), current=current, qp_solver=QPSolver())
+        out[f"{budget:g}"] = {"ms": round((time.perf_counter() - t0) * 1e3, 1), "status": res.status,
+                              "budget_phase": res.budget_phase}
+    return out
 
 
 def _ms(x: float | None) -> str:
@@ -52,13 +80,18 @@ def main() -> None:
               f"{r['calls']:>6}{_ms(r['p50_ms']):>8}{_ms(r['p95_ms']):>8}{_ms(r['max_ms']):>8}"
               f"{r['max_time_ms']:>10.0f}{r['budget_reached']:>8}  {r['status']} "
               f"({r['infeasible_periods']} infeasible period(s))")
+    syn = synthetic()
+    for budget, r in syn.items():
+        print(f"synthetic worst case, max_time_s {budget} s: {r['ms']:.0f} ms, {r['status']}, "
+              f"budget reached in {r['budget_phase']}")
     a, b = rows
     print(json.dumps({"planner_p95_ms_lanes32": a["p95_ms"], "planner_p95_ms_lanes64": b["p95_ms"],
                       "max_time_ms": a["max_time_ms"], "planner_p50_ms_lanes32": a["p50_ms"],
                       "planner_p50_ms_lanes64": b["p50_ms"], "budget_reached_lanes32": a["budget_reached"],
                       "budget_reached_lanes64": b["budget_reached"], "calls_lanes32": a["calls"],
                       "calls_lanes64": b["calls"], "lanes32_realtime": round(a["realtime"], 3),
-                      "lanes64_realtime": round(b["realtime"], 3), "sim_seconds": args.seconds}))
+                      "lanes64_realtime": round(b["realtime"], 3), "sim_seconds": args.seconds,
+                      "synthetic_call_ms": {k: v["ms"] for k, v in syn.items()}}))
 
 
 if __name__ == "__main__":
