@@ -3,7 +3,10 @@ purpose, with the reason in the commit.
 
 Each case flies one library scenario at its own particle count (no recording) and compares, to
 the last digit, the smallest true separation of every pair, the run's status, every UAV's arrival
-time, the planner's call and replan counts and the status of every planner call. Regenerate with
+time, the planner's call and replan counts and the status of every planner call. The planner's
+time budget is lifted to its largest value (60 s, and no call may reach it): a call that reaches
+`max_time_s` returns what it found so far, which depends on the machine's speed and load
+(docs/planner.md, Budget), and the golden file records the algorithm's results. Regenerate with
 `python tests/test_golden.py --update` (only when a behaviour change is intended).
 """
 
@@ -18,14 +21,20 @@ import pytest
 GOLDEN = Path(__file__).with_name("golden") / "closed_loop.json"
 CASES = (("paper_three_uav", 0), ("paper_three_uav", 1), ("paper_three_uav", 2), ("crossing_two", 0),
          ("ring_4", 0), ("noncoop_intruder", 0), ("overtake", 0))
+GOLDEN_BUDGET_S = 60.0
+"""max_time_s of the golden runs (s): the loader's upper limit."""
 
 
 def fly(name: str, seed: int) -> dict:
     """The compared figures of one closed-loop run (floats unrounded)."""
+    import dataclasses
+
     from testbed import load_scenario, simulate
     from testbed.run.metrics import all_pairs
 
-    out = simulate(load_scenario(name), seed, rrd=False, write=False)
+    sc = load_scenario(name)
+    sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, max_time_s=GOLDEN_BUDGET_S))
+    out = simulate(sc, seed, rrd=False, write=False)
     m = out.metrics
     pairs = {f"{p.a}-{p.b}": p.min_m for p in all_pairs(out.tracks)}
     return {
@@ -36,6 +45,7 @@ def fly(name: str, seed: int) -> dict:
         "planner_calls": m["planner"]["calls"],
         "replans": m["planner"]["replans"],
         "plan_statuses": [e["status"] for e in m["plan_events"]],
+        "budget_reached": m["planner"]["budget_reached"],
     }
 
 
