@@ -6,7 +6,11 @@ modes:
 - open: the planner off, every UAV on its constant nominal profile; the scenario's GPS and one
   particle filter per UAV from the loop's own `testbed.run.tracking.FleetTracker`;
 - closed: the closed loop itself (`testbed.run.loop.simulate` with the planner on, profiles
-  changing), its predictions taken as the loop makes them (`simulate(observe=...)`).
+  changing), its predictions taken as the loop makes them (`simulate(observe=...)`). A prediction
+  is made for the profile being flown; a UAV that gets a new profile at t_c (the planner's
+  answer, `LoopLog.profile_changes`; that of the same period included) flies another plan from
+  then on, so its predictions made at t <= t_c are not scored at horizons t + H >= t_c (those of
+  the other UAVs are). What is scored: is the prediction honest for the plan it was made for.
 
 At every planning period each prediction is kept at the horizons H in HORIZONS_S and compared,
 H seconds later, with the truth:
@@ -182,27 +186,39 @@ def fly_open(scenario: Scenario, seed: int, particles: int | None = None,
     return kept, {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
 
 
-def fly_closed(scenario: Scenario, seed: int, particles: int | None = None) -> tuple[list[Kept], dict]:
-    """Fly one scenario closed loop (the planner on) and keep the loop's own predictions."""
+def fly_closed(scenario: Scenario, seed: int, particles: int | None = None
+               ) -> tuple[list[Kept], dict, dict[str, np.ndarray]]:
+    """Fly one scenario closed loop (the planner on) and keep the loop's own predictions; also
+    the times (s) each UAV got a new profile."""
     kept: list[Kept] = []
 
     def observe(t: float, preds: dict[str, Prediction]) -> None:
         kept.extend(k for k in (Kept.of(u, t, p) for u, p in preds.items()) if k)
 
     out = simulate(scenario, seed, particles=particles, rrd=False, write=False, observe=observe)
-    return kept, out.tracks
+    changes = {u.id: np.array([t for t, uid in out.log.profile_changes if uid == u.id])
+               for u in scenario.uavs}
+    return kept, out.tracks, changes
 
 
-def score(scenario: Scenario, seed: int, kept: list[Kept], tracks: dict) -> Samples:
-    """Score kept predictions against the truth tracks ({uid: TruthTrack.arrays()})."""
+def score(scenario: Scenario, seed: int, kept: list[Kept], tracks: dict,
+          changes: dict[str, np.ndarray] | None = None) -> Samples:
+    """Score kept predictions against the truth tracks ({uid: TruthTrack.arrays()}); a
+    prediction of a UAV that got a new profile at some t_c in [t0, t0 + H] (`changes`: the times
+    per UAV, s) is not scored at H."""
     out = Samples()
+    changes = changes or {}
     geoms = {u.id: path_geometry(u.waypoints_array) for u in scenario.uavs}
     for k in kept:
         tr = tracks[k.uid]
         if k.t0 - tr["t"][0] < WARMUP_S - TIME_TOL_S:
             continue
         ue, un = leg_normals([geoms[k.uid]], k.s_mean[:, None].astype(np.float32))
+        replanned = changes.get(k.uid, np.empty(0))
+        replanned = replanned[replanned >= k.t0 - TIME_TOL_S]
         for i, hz in enumerate(k.horizons):
+            if replanned.size and replanned.min() <= k.t0 + hz + TIME_TOL_S:
+                continue  # flying another plan by then
             at = int(np.searchsorted(tr["t"], k.t0 + hz - SAMPLE_TOL_S))
             if at >= tr["t"].shape[0] or abs(tr["t"][at] - (k.t0 + hz)) > SAMPLE_TOL_S:
                 continue  # arrived (or the run ended) before t0 + H
@@ -231,12 +247,10 @@ def fly(scenario: Scenario, seed: int, particles: int | None = None, duration_s:
     if duration_s is not None:
         scenario = dataclasses.replace(scenario, duration_s=float(duration_s))
     if mode == "open":
-        kept, tracks = fly_open(scenario, seed, particles, gust)
-    elif mode == "closed":
-        kept, tracks = fly_closed(scenario, seed, particles)
-    else:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    return score(scenario, seed, kept, tracks)
+        return score(scenario, seed, *fly_open(scenario, seed, particles, gust))
+    if mode == "closed":
+        return score(scenario, seed, *fly_closed(scenario, seed, particles))
+    raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
 
 
 def summarise(samples: Samples, prefix: str = "") -> dict[str, dict[str, float]]:

@@ -108,18 +108,36 @@ def test_predicted_95_radius_covers_the_truth(flights):
     assert ratio >= 0.6745 / 1.96 - 3.0 * sd, (ratio, sd)
 
 
-def test_errors_grow_with_the_horizon_and_stay_along_track(flights):
-    """The truth leaves the prediction along its path, not across it (guidance corrects the
-    cross-track error in both), and the error grows with the horizon."""
-    samples = flights
-    res = calibration.summarise(samples)
-    e = [res[f"{h:g}"]["error_mean_m"] for h in calibration.HORIZONS_S]
+@pytest.fixture(scope="module")
+def speed_hold_flights():
+    """The same flights as `flights` under the draft's speed hold."""
+    import dataclasses
+
+    sc = load_scenario(SCENARIO)
+    sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, tracking="speed"))
+    out = calibration.Samples()
+    for seed in SEEDS:
+        out.extend(calibration.fly(sc, seed))
+    return out
+
+
+def test_errors_grow_under_speed_hold_stay_along_track_and_schedule_tracking_bounds_them(
+        flights, speed_hold_flights):
+    """Speed hold (the draft): the truth leaves the prediction along its path, not across it
+    (guidance corrects the cross-track error in both), and the error grows with the horizon.
+    Schedule tracking (ring_4's default): the law pulls the truth back to its plan, so the error
+    30 s ahead is well under the speed-hold one (measured 12 m against 37 m mean)."""
+    assert load_scenario(SCENARIO).planner.tracking == "schedule"
+    hold = calibration.summarise(speed_hold_flights)
+    e = [hold[f"{h:g}"]["error_mean_m"] for h in calibration.HORIZONS_S]
     assert e[0] < e[1] < e[2]
-    hz = np.asarray(samples.horizon)
+    hz = np.asarray(speed_hold_flights.horizon)
     sel = hz == 30.0
-    along = np.std(np.asarray(samples.along)[sel])
-    cross = np.std(np.asarray(samples.cross)[sel])
+    along = np.std(np.asarray(speed_hold_flights.along)[sel])
+    cross = np.std(np.asarray(speed_hold_flights.cross)[sel])
     assert cross < 0.25 * along, (along, cross)
+    tracked = calibration.summarise(flights)
+    assert tracked["30"]["error_mean_m"] < 0.5 * hold["30"]["error_mean_m"], (tracked["30"], hold["30"])
 
 
 def test_gust_factors_reach_the_filters_as_a_parameter():
@@ -127,7 +145,8 @@ def test_gust_factors_reach_the_filters_as_a_parameter():
     nothing module-level changes."""
     import dataclasses
 
-    from testbed.predict.model import GustCalibration, ProcessNoise
+    from testbed.predict.model import GustCalibration, ProcessNoise, load_params
+    from testbed.resources import aircraft_dir
     from testbed.run.tracking import FleetTracker
     from testbed.sim.fleet import Fleet
 
@@ -139,6 +158,8 @@ def test_gust_factors_reach_the_filters_as_a_parameter():
         assert tracker.measure()
         for uid, f in tracker.filters.items():
             u = sc.uav(uid)
+            alt_hold = load_params(aircraft_dir() / u.aircraft).alt_hold_s
+            assert alt_hold > 0
             assert f.noise == ProcessNoise.for_turbulence("light", u.altitude_m, u.nominal_speed_mps,
-                                                          gust)
+                                                          gust, alt_hold_s=alt_hold)
     assert ProcessNoise.for_turbulence("light") != ProcessNoise.for_turbulence("light", gust=milspec)

@@ -69,6 +69,8 @@ class LoopLog:
     first_collision_s: float | None = None
     events: list[tuple[float, str, str]] = field(default_factory=list)
     plan_statuses: list[tuple[float, str]] = field(default_factory=list)
+    profile_changes: list[tuple[float, str]] = field(default_factory=list)
+    """(t (s), UAV id) of every new profile sent to a UAV (its schedule restarts there)."""
     required_sep_m: dict[tuple[str, str], list[tuple[float, float]]] = field(default_factory=dict)
     phase_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
 
@@ -396,6 +398,7 @@ def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter]
                      + (f"; orders {orders}" if orders else ""))
         for uid in changed:
             fleet.set_profile(uid, result.profiles[uid], t, states[uid].s_m)
+            log.profile_changes.append((t, uid))
             filters[uid].set_profile(result.profiles[uid], fleet.schedules[uid])
     return result
 
