@@ -1,15 +1,25 @@
-"""Conflicting cell pairs: the cells of different vehicles that are neighbours (step 2 of detect).
+"""Conflicting cells of pairs of vehicles, as rectangles of consecutive cells (step 2 of detect).
 
 Input: the cell sequences of every vehicle concatenated (N cells), with the spread sigma of each
-cell in cells (plan/spread.py). Output: every pair of cells (a, b) of two different vehicles whose
-box-to-box gap (grid.cell_gap) is < sigma_req = sigma[a] + sigma[b] + sigma_safe, the definition
-of a conflict in detect.py's docstring.
+cell in cells (plan/spread.py). A conflict is a pair of cells (x, y) of two different vehicles
+whose box-to-box gap (grid.cell_gap) is < sigma_req = sigma[x] + sigma[y] + sigma_safe, the
+definition in detect.py's docstring; it is decided on the integer squared gap:
+gap2 < sigma_req * sigma_req, both in float64.
+
+Output (ConflictRects): the conflicts grouped into rectangles, a run of consecutive cells
+a0..a1 of one vehicle against a run b0..b1 of another, such that every conflict lies in a
+rectangle and every cell of a rectangle conflicts with a cell of its other run. That is all the
+pair zones need (zones.py): which cells of a vehicle conflict with the other, and which runs of
+them are linked, with the largest sigma_req of the links.
 
 How (docs/detector.md section 8): with buckets of edge ceil(max sigma_req) cells every partner of
 a cell lies in the same or one of the 26 adjacent buckets. Each vehicle's sequence is cut into
-runs (at most RUN_CAP consecutive cells inside one bucket); run pairs of different vehicles in
-adjacent buckets are pruned by their bounding boxes, and only the survivors are expanded to cell
-pairs, as (R, RUN_CAP, RUN_CAP) blocks compared in float32 and decided exactly in float64.
+runs (at most RUN_CAP consecutive cells inside one bucket). Run pairs of different vehicles in
+adjacent buckets are decided on their bounding boxes where the boxes suffice: apart by more than
+the largest sigma_req (no conflict) or, at their farthest, closer than the smallest (every cell
+pair conflicts: one rectangle). Only the others are expanded, as (R, RUN_CAP, RUN_CAP) blocks;
+a block whose conflicting cells are consecutive on both sides is one rectangle, any other block
+gives one rectangle per conflicting cell pair.
 """
 
 from __future__ import annotations
@@ -18,13 +28,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-RUN_CAP = 6
-"""Longest run of consecutive cells of one vehicle in one bucket handled as one block."""
+RUN_CAP = 3
+"""Longest run of consecutive cells of one vehicle in one bucket handled as one block (short
+runs let more run pairs be decided on their boxes alone; 3 measured fastest, docs/detector.md)."""
 
-FLOAT32_SUPERSET_REL = 1e-5
-"""Relative widening of the float32 threshold sigma_req^2 of the block test, so that float32
-rounding of the spreads keeps a superset of the conflicting pairs; every pair kept is decided
-again exactly in float64 (the squared gaps are integers, exact in float32 below 2**24)."""
+DENSE_BUCKETS = 4
+"""The runs of each bucket are looked up in a table over every bucket of the grid when the grid
+has at most this many buckets per lookup (else by binary search)."""
 
 _OFFSETS = np.stack(
     np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), axis=-1
@@ -32,16 +42,44 @@ _OFFSETS = np.stack(
 """(27, 3) the 26 neighbour offsets of the bucket grid plus (0, 0, 0)."""
 
 
+class ConflictRects(NamedTuple):
+    """Conflicts of pairs of vehicles as rectangles of consecutive cells (M rectangles).
+
+    Attributes:
+        a0, a1: (M,) int first and last index (inclusive, into the N cells) of consecutive cells
+            of one vehicle; b0, b1: the same for another vehicle, veh[a0] < veh[b0].
+        sreq: (M,) the largest sigma_req of the conflicting cell pairs inside the rectangle
+            (cells).
+
+    Every conflicting cell pair (x, y) with veh[x] < veh[y] has a0 <= x <= a1 and b0 <= y <= b1
+    for at least one rectangle; every cell of a0..a1 conflicts with a cell of b0..b1 and every
+    cell of b0..b1 with a cell of a0..a1.
+    """
+
+    a0: np.ndarray
+    a1: np.ndarray
+    b0: np.ndarray
+    b1: np.ndarray
+    sreq: np.ndarray
+
+    @staticmethod
+    def concat(parts: list[ConflictRects]) -> ConflictRects:
+        """The rectangles of several parts, in order."""
+        return ConflictRects(*(np.concatenate(x) for x in zip(*parts)))
+
+
 class _Runs(NamedTuple):
     """Runs of consecutive cells of one vehicle inside one bucket (R runs, in cell order).
+
+    Per-axis arrays are (3, R), the long axis last, so that numpy's inner loops run over runs.
 
     Attributes:
         start: (R,) index of the run's first cell into the N cells.
         length: (R,) number of cells of the run, 1..RUN_CAP.
         key: (R,) bucket key of the run.
         veh: (R,) vehicle number of the run.
-        lo, hi: (R, 3) inclusive bounding box of the run's cells (cell indices).
-        sig: (R,) largest sigma of the run's cells (cells).
+        lo, hi: (3, R) inclusive bounding box of the run's cells (cell indices); ext: hi - lo.
+        sig_min, sig_max: (R,) smallest and largest sigma of the run's cells (cells).
     """
 
     start: np.ndarray
@@ -50,10 +88,12 @@ class _Runs(NamedTuple):
     veh: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-    sig: np.ndarray
+    ext: np.ndarray
+    sig_min: np.ndarray
+    sig_max: np.ndarray
 
 
-def _expand(lo: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def expand_ranges(lo: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For ranges [lo, lo + cnt): (owner range number, value) of every element, concatenated."""
     total = int(cnt.sum())
     own = np.repeat(np.arange(cnt.size), cnt)
@@ -80,135 +120,160 @@ def _bucket_keys(cells: np.ndarray, edge: int) -> tuple[np.ndarray, np.ndarray]:
     return key, dims
 
 
-def _runs(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray, key: np.ndarray) -> _Runs:
+def _runs(cells_t: np.ndarray, veh: np.ndarray, sig: np.ndarray, key: np.ndarray) -> _Runs:
     """Cut the cells into runs: a new run starts at a new vehicle, a new bucket, or after RUN_CAP
     cells, so that run pairs can be expanded as fixed (RUN_CAP x RUN_CAP) blocks.
 
     Args:
-        cells: (N, 3) cell indices; veh: (N,) vehicle numbers; sig: (N,) sigma (cells);
-        key: (N,) bucket keys (_bucket_keys).
+        cells_t: (3, N) cell indices, one row per axis; veh: (N,) vehicle numbers; sig: (N,)
+        sigma (cells); key: (N,) bucket keys (_bucket_keys).
     """
-    n = cells.shape[0]
+    n = veh.size
     new = np.ones(n, dtype=bool)
     new[1:] = (key[1:] != key[:-1]) | (veh[1:] != veh[:-1])
     rs = np.flatnonzero(new)
     inrun = np.arange(n) - np.repeat(rs, np.diff(np.append(rs, n)))
     new |= inrun % RUN_CAP == 0
     rs = np.flatnonzero(new)
-    return _Runs(
-        start=rs,
-        length=np.diff(np.append(rs, n)),
-        key=key[rs],
-        veh=veh[rs],
-        lo=np.minimum.reduceat(cells, rs, axis=0),
-        hi=np.maximum.reduceat(cells, rs, axis=0),
-        sig=np.maximum.reduceat(sig, rs),
-    )
+    lo = np.minimum.reduceat(cells_t, rs, axis=1)
+    hi = np.maximum.reduceat(cells_t, rs, axis=1)
+    return _Runs(start=rs, length=np.diff(np.append(rs, n)), key=key[rs], veh=veh[rs], lo=lo,
+                 hi=hi, ext=hi - lo, sig_min=np.minimum.reduceat(sig, rs),
+                 sig_max=np.maximum.reduceat(sig, rs))
 
 
-def _candidate_run_pairs(runs: _Runs, dims: np.ndarray,
-                         safety_cells: float) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs of runs that may hold conflicting cells.
+def _neighbour_run_pairs(runs: _Runs, dims: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of runs of different vehicles (veh[ra] < veh[rb]) in the same or adjacent buckets.
 
-    The runs of the same or an adjacent bucket, of different vehicles (veh[ra] < veh[rb]), whose
-    bounding-box gap (a lower bound of every cell gap between them) is < the largest sigma_req
-    of their cells.
+    The runs of each bucket are found in a table over all buckets when the bucket grid is small
+    (DENSE_BUCKETS), else by binary search in the sorted keys.
 
     Returns:
-        (ra, rb): (R,) run numbers of each candidate pair.
+        (ra, rb): (R,) run numbers of each pair.
     """
     order = np.argsort(runs.key, kind="stable")
     skey = runs.key[order]
     off = (_OFFSETS[:, 0] * dims[1] + _OFFSETS[:, 1]) * dims[2] + _OFFSETS[:, 2]
     nkey = (runs.key[:, None] + off[None, :]).ravel()
-    lo = np.searchsorted(skey, nkey, side="left")
-    cnt = np.searchsorted(skey, nkey, side="right") - lo
-    q, pos = _expand(lo, cnt)
+    n_buckets = int(np.prod(dims))
+    if n_buckets <= DENSE_BUCKETS * max(nkey.size, 1024):
+        per_bucket = np.bincount(skey, minlength=n_buckets)
+        cnt = per_bucket[nkey]
+        lo = (np.cumsum(per_bucket) - per_bucket)[nkey]
+    else:
+        lo = np.searchsorted(skey, nkey, side="left")
+        cnt = np.searchsorted(skey, nkey, side="right") - lo
+    q, pos = expand_ranges(lo, cnt)
     ra = q // off.size
     rb = order[pos]
     keep = runs.veh[ra] < runs.veh[rb]
-    ra, rb = ra[keep], rb[keep]
-    g = np.maximum(np.maximum(runs.lo[rb] - runs.hi[ra], runs.lo[ra] - runs.hi[rb]) - 1, 0)
-    lim = runs.sig[ra] + runs.sig[rb] + safety_cells
-    keep = np.einsum("ij,ij->i", g, g) < lim * lim
     return ra[keep], rb[keep]
 
 
-def _block_cells(runs: _Runs, ra: np.ndarray, rb: np.ndarray,
-                 n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The cells of each candidate run pair as (R, RUN_CAP) index blocks into the N cells.
-
-    Slots past a run's end point at a sentinel cell far from everything (index n for a, n + 1
-    for b, placed on opposite sides by _block_gap2), so they never conflict.
-    """
-    j = np.arange(RUN_CAP)
-    ia = runs.start[ra][:, None] + j[None, :]
-    ia[j[None, :] >= runs.length[ra][:, None]] = n
-    ib = runs.start[rb][:, None] + j[None, :]
-    ib[j[None, :] >= runs.length[rb][:, None]] = n + 1
-    return ia, ib
+def _box_gap2(d: np.ndarray) -> np.ndarray:
+    """(R,) squared box-to-box gap sum(max(0, |d| - 1)^2) of (3, R) int index differences (>= 0
+    where the boxes are apart), as float64 (exact integers)."""
+    g = np.maximum(d - 1, 0)
+    return (g * g).sum(axis=0).astype(float)
 
 
-def _block_gap2(cells: np.ndarray, ia: np.ndarray, ib: np.ndarray, spanned: np.ndarray,
-                far: np.float32) -> np.ndarray:
-    """Squared box-to-box gap of every cell of run a against every cell of run b (float32).
-
-    Args:
-        cells: (N, 3) cell indices.
-        ia, ib: (R, RUN_CAP) cell indices of the blocks, n and n + 1 for the sentinels.
-        spanned: (R, 3) largest |index difference| per axis between the two runs' boxes.
-        far: sentinel coordinate (cells): +far for a's sentinel, -far for b's.
+def _decided_by_boxes(runs: _Runs, ra: np.ndarray, rb: np.ndarray, safety_cells: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which run pairs the bounding boxes decide.
 
     Returns:
-        (R, RUN_CAP, RUN_CAP) float32 sum over the axes of max(0, |di| - 1)^2 (integers).
+        (maybe, full, far): (R,) bool maybe: the boxes' gap (a lower bound of every cell gap
+        between the runs) is < the largest sigma_req of their cells, so they may conflict;
+        (R,) bool full: the boxes' farthest gap (an upper bound of every cell gap) is < the
+        smallest sigma_req, so every cell pair conflicts; (3, R) far: the largest |index
+        difference| per axis between cells of the two runs. Both sigma_req bounds are exact:
+        float addition is monotone.
     """
-    gap2 = None
+    lo_a, hi_a = np.take(runs.lo, ra, axis=1), np.take(runs.hi, ra, axis=1)
+    lo_b, hi_b = np.take(runs.lo, rb, axis=1), np.take(runs.hi, rb, axis=1)
+    near = np.maximum(lo_b - hi_a, lo_a - hi_b)
+    far = near + np.take(runs.ext, ra, axis=1) + np.take(runs.ext, rb, axis=1)
+    hi_req = runs.sig_max[ra] + runs.sig_max[rb] + safety_cells
+    lo_req = runs.sig_min[ra] + runs.sig_min[rb] + safety_cells
+    maybe = _box_gap2(near) < hi_req * hi_req
+    full = _box_gap2(far) < lo_req * lo_req
+    return maybe, full & maybe, far
+
+
+def _block_mask(cells_f: np.ndarray, sig: np.ndarray, safety_cells: float, runs: _Runs,
+                ra: np.ndarray, rb: np.ndarray, far: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every cell of run a against every cell of run b, as (RUN_CAP, RUN_CAP, R) blocks (cell of
+    a, cell of b, run pair; the long axis last).
+
+    Args:
+        cells_f: (3, N) float64 cell indices; sig: (N,) sigma (cells); safety_cells: cells.
+        runs, ra, rb: the run pairs; far: (3, R) their largest |index difference| per axis.
+
+    Returns:
+        (hit, sr): (RUN_CAP, RUN_CAP, R) bool conflict of each cell pair (False in the slots
+        past a run's end) and float64 sigma_req of each cell pair (cells).
+    """
+    j = np.arange(RUN_CAP)[:, None]
+    la, lb = runs.length[ra], runs.length[rb]
+    ia = runs.start[ra] + np.minimum(j, la - 1)  # (RUN_CAP, R); past the end: the last cell
+    ib = runs.start[rb] + np.minimum(j, lb - 1)
+    gap2 = np.zeros((RUN_CAP, RUN_CAP, ra.size))
     for k in range(3):
-        # where every |di| <= 1 on this axis there is no gap along it (axis 0 is always done,
-        # so that the sentinel is seen)
-        if k > 0 and np.all(spanned[:, k] <= 1):
+        if np.all(far[k] <= 1):  # no gap along this axis for any cell pair
             continue
-        ck = np.append(cells[:, k].astype(np.float32), [far, -far])
-        d = np.abs(ck[ia][:, :, None] - ck[ib][:, None, :])
-        d -= 1
-        np.maximum(d, 0, out=d)
+        d = np.take(cells_f[k], ia)[:, None, :] - np.take(cells_f[k], ib)[None, :, :]
+        np.abs(d, out=d)
+        d -= 1.0
+        np.maximum(d, 0.0, out=d)
         d *= d
-        if gap2 is None:
-            gap2 = d
-        else:
-            gap2 += d
-    return gap2
+        gap2 += d
+    sr = np.take(sig, ia)[:, None, :] + np.take(sig, ib)[None, :, :]
+    sr += safety_cells
+    hit = gap2 < sr * sr
+    hit &= (j < la)[:, None, :] & (j < lb)[None, :, :]
+    return hit, sr
 
 
-def _block_conflicts(sig: np.ndarray, safety_cells: float, ia: np.ndarray, ib: np.ndarray,
-                     gap2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The conflicting cell pairs of the blocks: gap < sigma_req, found in float32 with a margin
-    (FLOAT32_SUPERSET_REL) and decided exactly in float64.
-
-    Args:
-        sig: (N,) sigma of each cell (cells); safety_cells: sigma_safe (cells).
-        ia, ib: (R, RUN_CAP) block cell indices (_block_cells); gap2: their squared gaps.
-
-    Returns:
-        (a, b, sigma_req): (P,) cell indices and (P,) required separation (cells).
-    """
-    sg = np.append(sig.astype(np.float32), np.zeros(2, dtype=np.float32))
-    sreq = sg[ia][:, :, None] + sg[ib][:, None, :]
-    sreq += np.float32(safety_cells)
-    sreq *= sreq
-    sreq *= np.float32(1.0 + FLOAT32_SUPERSET_REL)
-    c = gap2 < sreq  # gap < sigma_req, both non-negative
-    r, x, y = np.nonzero(c)
-    a, b = ia[r, x], ib[r, y]
-    sr = sig[a] + sig[b] + safety_cells
-    # gap2 holds integers, exact in float32 below 2**24 (gaps under 4096 cells)
-    exact = gap2[r, x, y] < sr * sr
-    return a[exact], b[exact], sr[exact]
+def _one_run(flags: np.ndarray) -> np.ndarray:
+    """(R,) whether the True entries of each column of (C, R) bool flags are consecutive (and
+    there is at least one)."""
+    starts = flags[0] + np.count_nonzero(flags[1:] & ~flags[:-1], axis=0)
+    return starts == 1
 
 
-def conflict_pairs(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
-                   safety_cells: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All conflicting cell pairs between different vehicles.
+def _span(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first, last) position of the True entries of each column of (C, R) bool flags (each
+    column has one)."""
+    return np.argmax(flags, axis=0), flags.shape[0] - 1 - np.argmax(flags[::-1], axis=0)
+
+
+def _partial_rects(cells_f: np.ndarray, sig: np.ndarray, safety_cells: float, runs: _Runs,
+                   ra: np.ndarray, rb: np.ndarray, far: np.ndarray) -> ConflictRects:
+    """The rectangles of the run pairs the boxes do not decide: a block whose conflicting cells
+    are consecutive on both sides is one rectangle, their span on each side (every cell of either
+    span conflicts with one of the other); any other block gives each conflicting cell pair
+    alone."""
+    hit, sr = _block_mask(cells_f, sig, safety_cells, runs, ra, rb, far)
+    rows = hit.any(axis=1)
+    cols = hit.any(axis=0)
+    one = _one_run(rows) & _one_run(cols)
+    rect = np.flatnonzero(one)
+    x0, x1 = _span(rows[:, rect])
+    y0, y1 = _span(cols[:, rect])
+    sreq = np.where(hit[:, :, rect], sr[:, :, rect], 0.0).max(axis=(0, 1), initial=0.0)
+    base_a, base_b = runs.start[ra[rect]], runs.start[rb[rect]]
+    spans = ConflictRects(base_a + x0, base_a + x1, base_b + y0, base_b + y1, sreq)
+    rest = np.flatnonzero(~one)
+    x, y, blk = np.nonzero(hit[:, :, rest])
+    a = runs.start[ra[rest[blk]]] + x
+    b = runs.start[rb[rest[blk]]] + y
+    pairs = ConflictRects(a, a, b, b, sr[:, :, rest][x, y, blk])
+    return ConflictRects.concat([spans, pairs])
+
+
+def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
+                   safety_cells: float) -> ConflictRects:
+    """Every conflict between cells of different vehicles, as rectangles (ConflictRects).
 
     Args:
         cells: (N, 3) cell indices of every vehicle's sequence, concatenated by vehicle, each in
@@ -218,21 +283,21 @@ def conflict_pairs(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
         safety_cells: sigma_safe (cells).
 
     Returns:
-        (a, b, sigma_req): (P,) indices into the N cells with veh[a] < veh[b], and (P,) the
-        required separation of each conflicting pair (cells).
+        The rectangles, in no particular order (none when nothing conflicts).
     """
-    n = cells.shape[0]
     reach = float(2.0 * sig.max() + safety_cells)
     # gap < sigma_req needs |di| - 1 < sigma_req on every axis, i.e. |di| <= ceil(sigma_req):
     # with buckets of that edge, every partner is in the same or an adjacent bucket.
     edge = max(int(np.ceil(reach)), 1)
     key, dims = _bucket_keys(cells, edge)
-    runs = _runs(cells, veh, sig, key)
-    ra, rb = _candidate_run_pairs(runs, dims, safety_cells)
-    if ra.size == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
-    ia, ib = _block_cells(runs, ra, rb, n)
-    far = np.float32(4.0 * (np.abs(cells).max() + reach + 1.0))
-    spanned = np.maximum(runs.hi[rb] - runs.lo[ra], runs.hi[ra] - runs.lo[rb])
-    gap2 = _block_gap2(cells, ia, ib, spanned, far)
-    return _block_conflicts(sig, safety_cells, ia, ib, gap2)
+    cells_t = np.ascontiguousarray(cells.T)
+    runs = _runs(cells_t, veh, sig, key)
+    ra, rb = _neighbour_run_pairs(runs, dims)
+    maybe, full, far = _decided_by_boxes(runs, ra, rb, safety_cells)
+    fa, fb = ra[full], rb[full]
+    whole = ConflictRects(runs.start[fa], runs.start[fa] + runs.length[fa] - 1, runs.start[fb],
+                          runs.start[fb] + runs.length[fb] - 1,
+                          runs.sig_max[fa] + runs.sig_max[fb] + safety_cells)
+    part = np.flatnonzero(maybe & ~full)
+    return ConflictRects.concat([whole, _partial_rects(cells_t.astype(float), sig, safety_cells,
+                                                       runs, ra[part], rb[part], far[:, part])])

@@ -70,7 +70,7 @@ from typing import NamedTuple
 import numpy as np
 
 from testbed.config import SeparationConfig, SpreadMode, default_of
-from testbed.plan.conflicts import conflict_pairs
+from testbed.plan.conflicts import conflict_rects, expand_ranges
 from testbed.plan.grid import traverse
 from testbed.plan.spread import cell_sigma, check_spread_mode
 from testbed.plan.types import (
@@ -81,7 +81,7 @@ from testbed.plan.types import (
     Trajectory,
     ZoneVisit,
 )
-from testbed.plan.zones import Group, PairZones, merge_pair_zones, pair_zones
+from testbed.plan.zones import PairZones, merge_pair_zones, pair_zones
 
 PATH_END_TOL_M = 1e-6
 """extend_trajectory: a prediction that ends this close to the path's end (m) is not continued."""
@@ -102,7 +102,8 @@ class _FleetCells(NamedTuple):
         veh: (N,) vehicle number (0..V-1, non-decreasing).
         sig: (N,) the vehicle's spread at that cell (cells), >= 0.
         kidx: (N,) index of the cell in its vehicle's sequence.
-        counts: (V,) number of cells of each vehicle.
+        counts: (V,) number of cells of each vehicle; first: (V,) index of its first cell.
+        t_in, t_out, s_in, s_out: (N,) the sequences' times (s) and distances (m).
     """
 
     cells: np.ndarray
@@ -110,28 +111,25 @@ class _FleetCells(NamedTuple):
     sig: np.ndarray
     kidx: np.ndarray
     counts: np.ndarray
+    first: np.ndarray
+    t_in: np.ndarray
+    t_out: np.ndarray
+    s_in: np.ndarray
+    s_out: np.ndarray
 
 
-class _ZoneDraft(NamedTuple):
-    """A merged zone before it is numbered: its ConflictZone fields and its sort key.
+class _Visits(NamedTuple):
+    """Visits of vehicles to merged zones (M visits), ordered by zone, then vehicle number.
 
     Attributes:
-        t_first: earliest entry time of its vehicles (s); vehicles: their ids, sorted.
-        visits: one ZoneVisit per vehicle, sorted by id; cells: (C, 3) its unique cells.
-        mu, sd: mean and standard deviation of the entry times (s).
-        sig: largest sigma_req of its conflicts (cells).
-        pairs, pair_visits: the directly conflicting pairs and their visits (ConflictZone).
+        zone: (M,) merged zone number (0..G-1); veh: (M,) vehicle number.
+        k0, k1: (M,) first and last cell index (inclusive) in the vehicle's sequence.
     """
 
-    t_first: float
-    vehicles: tuple[str, ...]
-    visits: list[ZoneVisit]
-    cells: np.ndarray
-    mu: float
-    sd: float
-    sig: float
-    pairs: tuple[tuple[str, str], ...]
-    pair_visits: tuple[tuple[ZoneVisit, ZoneVisit], ...]
+    zone: np.ndarray
+    veh: np.ndarray
+    k0: np.ndarray
+    k1: np.ndarray
 
 
 def _check_arguments(trajectories: Sequence[Trajectory], cell_m: float, safety_cells: float,
@@ -152,15 +150,17 @@ def _check_arguments(trajectories: Sequence[Trajectory], cell_m: float, safety_c
 def _fleet_cells(seqs: list[CellSequence], sig_v: list[np.ndarray]) -> _FleetCells:
     """Concatenate the V sequences and their (K_v,) sigmas (cells) into one fleet array."""
     counts = np.array([sq.cells.shape[0] for sq in seqs])
+    first = np.cumsum(counts) - counts
     cells = np.concatenate([sq.cells for sq in seqs])
     sig = np.maximum(np.concatenate(sig_v), 0.0)
     veh = np.repeat(np.arange(len(seqs)), counts)
-    kidx = np.arange(cells.shape[0]) - np.repeat(np.cumsum(counts) - counts, counts)
-    return _FleetCells(cells, veh, sig, kidx, counts)
+    kidx = np.arange(cells.shape[0]) - np.repeat(first, counts)
+    return _FleetCells(cells, veh, sig, kidx, counts, first,
+                       *(np.concatenate([getattr(sq, f) for sq in seqs])
+                         for f in ("t_in", "t_out", "s_in", "s_out")))
 
 
-def _drop_unpredicted(pz: PairZones, seqs: list[CellSequence],
-                      trajs: list[Trajectory]) -> PairZones:
+def _drop_unpredicted(pz: PairZones, fleet: _FleetCells, trajs: list[Trajectory]) -> PairZones:
     """The pair zones that both vehicles enter before their prediction proper ends.
 
     Continued trajectories (extend_trajectory): a pair zone that one of the two vehicles enters
@@ -171,110 +171,126 @@ def _drop_unpredicted(pz: PairZones, seqs: list[CellSequence],
     until = np.array([tr.predicted_until_s for tr in trajs], dtype=float)
     if not np.isfinite(until).any():
         return pz
-    t_a = np.array([seqs[v].t_in[k] for v, k in zip(pz.va.tolist(), pz.ka0.tolist())])
-    t_b = np.array([seqs[v].t_in[k] for v, k in zip(pz.vb.tolist(), pz.kb0.tolist())])
+    t_a = fleet.t_in[fleet.first[pz.va] + pz.ka0]
+    t_b = fleet.t_in[fleet.first[pz.vb] + pz.kb0]
     return pz.select((t_a < until[pz.va]) & (t_b < until[pz.vb]))
 
 
-def _unique_rows(c: np.ndarray) -> np.ndarray:
-    """Unique rows of an (M, 3) int array, in lexicographic order (np.unique(axis=0), faster)."""
-    lo = c.min(axis=0)
-    span = c.max(axis=0) - lo + 1
-    key = ((c[:, 0] - lo[0]) * span[1] + (c[:, 1] - lo[1])) * span[2] + (c[:, 2] - lo[2])
-    u = np.unique(key)
-    z = u % span[2]
-    y = (u // span[2]) % span[1]
-    x = u // (span[2] * span[1])
-    return np.stack([x + lo[0], y + lo[1], z + lo[2]], axis=1)
+def _hulls(key: np.ndarray, k0: np.ndarray, k1: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(unique keys, smallest k0, largest k1 of each): the hull of the ranges [k0, k1] that share
+    a key, keys in increasing order."""
+    u, inv = np.unique(key, return_inverse=True)
+    h0 = np.full(u.size, np.iinfo(np.int64).max); np.minimum.at(h0, inv, k0)
+    h1 = np.full(u.size, -1); np.maximum.at(h1, inv, k1)
+    return u, h0, h1
 
 
-def _visit(seqs: list[CellSequence], ids: list[str], v: int, k0: int, k1: int) -> ZoneVisit:
-    """Vehicle number v's visit of its cells k0..k1 (inclusive): times (s) and distances (m)."""
-    sq = seqs[v]
-    return ZoneVisit(ids[v], int(k0), int(k1), float(sq.t_in[k0]), float(sq.t_out[k1]),
-                     float(sq.s_in[k0]), float(sq.s_out[k1]))
-
-
-def _pair_ranges(members: list[int], pz_veh: list[tuple[int, int]],
-                 pz_rng: list[tuple[tuple[int, int], tuple[int, int]]]
-                 ) -> dict[tuple[int, int], list[int]]:
-    """Each directly conflicting pair's own ranges in a merged zone: {(va, vb): [a0, a1, b0, b1]},
-    the hull per vehicle of that pair's pair zones among `members` (inclusive cell indices)."""
-    prange: dict[tuple[int, int], list[int]] = {}
-    for i in members:
-        (va_, vb_), ((a0, a1), (b0, b1)) = pz_veh[i], pz_rng[i]
-        r = prange.setdefault((va_, vb_), [a0, a1, b0, b1])
-        r[0], r[1], r[2], r[3] = min(r[0], a0), max(r[1], a1), min(r[2], b0), max(r[3], b1)
-    return prange
-
-
-def _pair_zone_rows(pz: PairZones) -> tuple[list[tuple[int, int]],
-                                             list[tuple[tuple[int, int], tuple[int, int]]]]:
-    """The pair zones as Python rows: [(va, vb)] and [((ka0, ka1), (kb0, kb1))]."""
-    pz_veh = list(zip(pz.va.tolist(), pz.vb.tolist()))
-    pz_rng = list(zip(zip(pz.ka0.tolist(), pz.ka1.tolist()), zip(pz.kb0.tolist(), pz.kb1.tolist())))
-    return pz_veh, pz_rng
-
-
-def _zone_drafts(groups: list[Group], pz_veh: list[tuple[int, int]],
-                 pz_rng: list[tuple[tuple[int, int], tuple[int, int]]], psig: np.ndarray,
-                 seqs: list[CellSequence], ids: list[str]) -> list[_ZoneDraft]:
-    """The merged zones as drafts, sorted by earliest entry time, then vehicle ids.
+def _zone_visits(pz: PairZones, zone: np.ndarray, n_veh: int) -> tuple[_Visits, _Visits,
+                                                                        _Visits]:
+    """The visits of every merged zone, and the visits of its directly conflicting pairs.
 
     Args:
-        groups: the merged zones (zones.merge_pair_zones) of the pair zones pz_veh, pz_rng
-            (_pair_zone_rows); psig: (Z,) their sigma_req (cells).
-        seqs, ids: the vehicles' cell sequences and ids, by vehicle number.
+        pz: the pair zones (Z rows); zone: (Z,) the merged zone number of each; n_veh: V.
+
+    Returns:
+        (visits, pair_a, pair_b): each vehicle's hull over the zone's pair zones; and per pair
+        of the zone (P pairs, ordered by zone, then (va, vb)), the hull of each of its two
+        vehicles over that pair's pair zones.
     """
-    drafts = []
-    for members, hull in groups:
-        visits = [_visit(seqs, ids, v, *hull[v]) for v in sorted(hull)]
-        prange = _pair_ranges(members, pz_veh, pz_rng)
-        pkeys = sorted(prange)  # vehicle numbers follow the sorted ids, so this sorts by ids
-        pairs = tuple((ids[va_], ids[vb_]) for va_, vb_ in pkeys)
-        pvis = tuple((_visit(seqs, ids, va_, prange[(va_, vb_)][0], prange[(va_, vb_)][1]),
-                      _visit(seqs, ids, vb_, prange[(va_, vb_)][2], prange[(va_, vb_)][3]))
-                     for va_, vb_ in pkeys)
-        zcells = _unique_rows(np.concatenate([seqs[v].cells[hull[v][0]:hull[v][1] + 1]
-                                              for v in sorted(hull)]))
-        t_in = np.array([vi.t_in for vi in visits])
-        drafts.append(_ZoneDraft(float(t_in.min()), tuple(vi.vehicle for vi in visits), visits,
-                                 zcells, float(t_in.mean()), float(t_in.std()),
-                                 float(psig[members].max()), pairs, pvis))
-    drafts.sort(key=lambda d: (d.t_first, d.vehicles))
-    return drafts
+    key, h0, h1 = _hulls(np.concatenate([zone * n_veh + pz.va, zone * n_veh + pz.vb]),
+                         np.concatenate([pz.ka0, pz.kb0]), np.concatenate([pz.ka1, pz.kb1]))
+    visits = _Visits(key // n_veh, key % n_veh, h0, h1)
+    pkey = (zone * n_veh + pz.va) * n_veh + pz.vb
+    pk, a0, a1 = _hulls(pkey, pz.ka0, pz.ka1)
+    _, b0, b1 = _hulls(pkey, pz.kb0, pz.kb1)
+    pzone = pk // (n_veh * n_veh)
+    return visits, _Visits(pzone, pk // n_veh % n_veh, a0, a1), _Visits(pzone, pk % n_veh, b0, b1)
 
 
-def _overlap(t_in_a: float, t_out_a: float, t_in_b: float, t_out_b: float,
-             margin: float) -> tuple[bool, float, float]:
-    """Whether two occupancy intervals overlap (or come closer than margin), and the interval.
+def _zone_visit_objects(vis: _Visits, fleet: _FleetCells, ids: list[str]
+                        ) -> tuple[list[ZoneVisit], np.ndarray, np.ndarray]:
+    """The visits as ZoneVisit objects, with their (M,) entry and exit times (s)."""
+    i0 = fleet.first[vis.veh] + vis.k0
+    i1 = fleet.first[vis.veh] + vis.k1
+    t_in, t_out = fleet.t_in[i0], fleet.t_out[i1]
+    objs = [ZoneVisit(ids[v], k0, k1, a, b, c, d) for v, k0, k1, a, b, c, d in zip(
+        vis.veh.tolist(), vis.k0.tolist(), vis.k1.tolist(), t_in.tolist(), t_out.tolist(),
+        fleet.s_in[i0].tolist(), fleet.s_out[i1].tolist())]
+    return objs, t_in, t_out
 
-    Intervals that only touch (one leaves at the instant the other enters) do not collide: at
-    that instant both are on the boundary of cells outside each other's conflicts. A visit of
-    zero duration (a one-sample trajectory) collides with any interval that contains it.
-    Times and margin in s.
+
+def _zone_cells(vis: _Visits, fleet: _FleetCells, n_zones: int) -> list[np.ndarray]:
+    """(C, 3) the unique cells of each zone's visits, in lexicographic order."""
+    own, k = expand_ranges(vis.k0, vis.k1 - vis.k0 + 1)
+    c = fleet.cells[fleet.first[vis.veh[own]] + k]
+    zone = vis.zone[own]
+    lo = c.min(axis=0)
+    span = c.max(axis=0) - lo + 1
+    if float(n_zones) * float(np.prod(span.astype(float))) >= 2.0 ** 62:
+        return [np.unique(c[zone == g], axis=0) for g in range(n_zones)]
+    key = ((zone * span[0] + (c[:, 0] - lo[0])) * span[1] + (c[:, 1] - lo[1])) * span[2] \
+        + (c[:, 2] - lo[2])
+    u = np.unique(key)
+    z = u % span[2] + lo[2]
+    y = (u // span[2]) % span[1] + lo[1]
+    x = (u // (span[2] * span[1])) % span[0] + lo[0]
+    rows = np.stack([x, y, z], axis=1)
+    bounds = np.searchsorted(u // (span[0] * span[1] * span[2]), np.arange(n_zones + 1))
+    return [rows[bounds[g]:bounds[g + 1]].copy() for g in range(n_zones)]
+
+
+def _collides(a_in: np.ndarray, a_out: np.ndarray, b_in: np.ndarray, b_out: np.ndarray,
+              margin: float) -> np.ndarray:
+    """(P,) whether occupancy intervals [a_in, a_out] and [b_in, b_out] (s) collide.
+
+    They collide when they overlap or, with margin > 0 (s), come closer than margin. Intervals
+    that only touch (one leaves at the instant the other enters) do not collide: at that instant
+    both are on the boundary of cells outside each other's conflicts. A visit of zero duration
+    (a one-sample trajectory) collides with any interval that contains it.
     """
-    lo = max(t_in_a, t_in_b)
-    hi = min(t_out_a, t_out_b)
-    degenerate = t_in_a == t_out_a or t_in_b == t_out_b
-    hit = (lo - hi < margin) if margin > 0 else (lo < hi or (degenerate and lo <= hi))
-    return hit, min(lo, hi), max(lo, hi)
+    lo = np.maximum(a_in, b_in)
+    hi = np.minimum(a_out, b_out)
+    if margin > 0:
+        return lo - hi < margin
+    return (lo < hi) | (((a_in == a_out) | (b_in == b_out)) & (lo <= hi))
 
 
-def _zones_and_collisions(drafts: list[_ZoneDraft], time_margin_s: float
-                          ) -> tuple[list[ConflictZone], list[Collision]]:
-    """Number the drafts (zone_id = position) and find the collisions of their pairs."""
+def _zones_and_collisions(pz: PairZones, zone: np.ndarray, fleet: _FleetCells, ids: list[str],
+                          time_margin_s: float) -> tuple[list[ConflictZone], list[Collision]]:
+    """The merged zones as ConflictZones sorted by earliest entry time, then vehicle ids (zone_id
+    = position), and the collisions of their pairs (docstring of the module).
+
+    Args:
+        pz: the pair zones; zone: (Z,) the merged zone number of each (0..G-1).
+        fleet: the fleet's cells; ids: vehicle ids by vehicle number; time_margin_s: s.
+    """
+    n_zones = int(zone.max()) + 1
+    vis, pa, pb = _zone_visits(pz, zone, len(ids))
+    visits, v_in, _ = _zone_visit_objects(vis, fleet, ids)
+    a_vis, a_in, a_out = _zone_visit_objects(pa, fleet, ids)
+    b_vis, b_in, b_out = _zone_visit_objects(pb, fleet, ids)
+    hit = _collides(a_in, a_out, b_in, b_out, time_margin_s).tolist()
+    sig = np.full(n_zones, -np.inf); np.maximum.at(sig, zone, pz.sig)
+    cells = _zone_cells(vis, fleet, n_zones)
+    vb = np.searchsorted(vis.zone, np.arange(n_zones + 1)).tolist()
+    pbnd = np.searchsorted(pa.zone, np.arange(n_zones + 1)).tolist()
+    firsts = [float(v_in[vb[g]:vb[g + 1]].min()) for g in range(n_zones)]
+    names = [tuple(v.vehicle for v in visits[vb[g]:vb[g + 1]]) for g in range(n_zones)]
     zones, collisions = [], []
-    for zid, d in enumerate(drafts):
-        hit_any = False
-        # only the pairs whose cells conflict directly can collide (module docstring)
-        for p, q in d.pair_visits:
-            hit, t0, t1 = _overlap(p.t_in, p.t_out, q.t_in, q.t_out, time_margin_s)
-            if hit:
-                hit_any = True
-                collisions.append(Collision(zid, p.vehicle, q.vehicle, t0, t1))
-        zones.append(ConflictZone(zid, tuple(d.visits), d.cells, d.mu, d.sd, d.sig, hit_any,
-                                  d.pairs, d.pair_visits))
+    for zid, g in enumerate(sorted(range(n_zones), key=lambda g: (firsts[g], names[g]))):
+        t_in = v_in[vb[g]:vb[g + 1]]
+        pairs = range(pbnd[g], pbnd[g + 1])
+        for p in pairs:
+            if hit[p]:
+                p_, q_ = a_vis[p], b_vis[p]
+                lo, hi = max(p_.t_in, q_.t_in), min(p_.t_out, q_.t_out)
+                collisions.append(Collision(zid, p_.vehicle, q_.vehicle, min(lo, hi), max(lo, hi)))
+        zones.append(ConflictZone(
+            zid, tuple(visits[vb[g]:vb[g + 1]]), cells[g], float(t_in.mean()), float(t_in.std()),
+            float(sig[g]), any(hit[p] for p in pairs),
+            tuple((a_vis[p].vehicle, b_vis[p].vehicle) for p in pairs),
+            tuple((a_vis[p], b_vis[p]) for p in pairs)))
     return zones, collisions
 
 
@@ -331,16 +347,16 @@ def detect(
         return Detection(sequences, (), (), roles)
 
     fleet = _fleet_cells(seqs, [cell_sigma(mode, tr, w, cell_m) for tr, (_, w) in zip(trajs, trav)])
-    a, b, sreq = conflict_pairs(fleet.cells, fleet.veh, fleet.sig, float(safety_cells))
-    if a.size == 0:
+    rects = conflict_rects(fleet.cells, fleet.veh, fleet.sig, float(safety_cells))
+    if rects.a0.size == 0:
         return Detection(sequences, (), (), roles)
-    pz = pair_zones(a, b, sreq, fleet.veh, fleet.kidx, len(trajs), int(fleet.counts.max()))
-    pz = _drop_unpredicted(pz, seqs, trajs)
+    pz = pair_zones(rects, fleet.veh, fleet.kidx, len(trajs), int(fleet.counts.max()))
+    pz = _drop_unpredicted(pz, fleet, trajs)
     if pz.va.size == 0:
         return Detection(sequences, (), (), roles)
-    pz_veh, pz_rng = _pair_zone_rows(pz)
-    drafts = _zone_drafts(merge_pair_zones(pz_veh, pz_rng), pz_veh, pz_rng, pz.sig, seqs, ids)
-    zones, collisions = _zones_and_collisions(drafts, time_margin_s)
+    label = merge_pair_zones(pz, len(trajs))
+    zone = np.unique(label, return_inverse=True)[1]  # numbered by their smallest row
+    zones, collisions = _zones_and_collisions(pz, zone, fleet, ids, time_margin_s)
     _assign_roles(roles, trajs, zones, collisions)
     return Detection(sequences, tuple(zones), tuple(collisions), roles)
 

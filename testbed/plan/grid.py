@@ -156,28 +156,65 @@ class _Pieces(NamedTuple):
     owner: np.ndarray
 
 
-def _segments(trajectories: Sequence[Trajectory]) -> _Segments:
-    """The segments of every trajectory, concatenated (see _Segments)."""
-    p0s, p1s, t0s, t1s, s0s, s1s, w0s, w1s, owner = [], [], [], [], [], [], [], [], []
-    for n, tr in enumerate(trajectories):
+class _Samples(NamedTuple):
+    """Every trajectory's samples concatenated in trajectory order (S samples, n trajectories).
+
+    Attributes:
+        t: (S,) times (s); pos: (S, 3) ENU positions (m); s: (S,) along-path distances (m);
+        w: (S,) spreads (m), all float64.
+        counts: (n,) number of samples of each trajectory (>= 1).
+    """
+
+    t: np.ndarray
+    pos: np.ndarray
+    s: np.ndarray
+    w: np.ndarray
+    counts: np.ndarray
+
+
+def _samples(trajectories: Sequence[Trajectory]) -> _Samples:
+    """The samples of every trajectory, concatenated and checked.
+
+    The shapes are checked per trajectory, the values once over the concatenation; only when
+    that finds a fault are the trajectories checked one by one (_check_trajectory), so that the
+    error names the trajectory and the fault.
+
+    Raises:
+        ValueError: as _check_trajectory.
+    """
+    ts, ps, ss, ws = [], [], [], []
+    for k, tr in enumerate(trajectories):
         t = np.asarray(tr.t, dtype=float)
-        p = np.asarray(tr.pos, dtype=float)
-        s = np.asarray(tr.s, dtype=float)
-        w = np.asarray(tr.spread_m, dtype=float)
-        if t.size == 1:
-            a = b = slice(0, 1)
-        else:
-            a, b = slice(0, -1), slice(1, None)
-        p0s.append(p[a]); p1s.append(p[b])
-        t0s.append(t[a]); t1s.append(t[b])
-        s0s.append(s[a]); s1s.append(s[b])
-        w0s.append(w[a]); w1s.append(w[b])
-        owner.append(np.full(max(t.size - 1, 1), n, dtype=np.int64))
-    return _Segments(
-        np.concatenate(p0s), np.concatenate(p1s), np.concatenate(t0s), np.concatenate(t1s),
-        np.concatenate(s0s), np.concatenate(s1s), np.concatenate(w0s), np.concatenate(w1s),
-        np.concatenate(owner),
-    )
+        n = t.size
+        p, sd, w = np.asarray(tr.pos, dtype=float), np.asarray(tr.s, dtype=float), np.asarray(
+            tr.spread_m, dtype=float)
+        if t.ndim != 1 or n == 0 or p.shape != (n, 3) or sd.shape != (n,) or w.shape != (n,) \
+                or not 0 < tr.v_min <= tr.v_max:
+            for earlier in trajectories[:k + 1]:  # the first fault in input order is reported
+                _check_trajectory(earlier)
+        ts.append(t); ps.append(p); ss.append(sd); ws.append(w)
+    smp = _Samples(np.concatenate(ts), np.concatenate(ps), np.concatenate(ss),
+                   np.concatenate(ws), np.array([t.size for t in ts]))
+    dt = np.diff(smp.t)
+    dt[np.cumsum(smp.counts)[:-1] - 1] = 1.0  # no step between two trajectories
+    if not (np.all(dt > 0) and np.isfinite(smp.t).all() and np.isfinite(smp.pos).all()
+            and np.isfinite(smp.s).all() and np.isfinite(smp.w).all() and np.all(smp.w >= 0)):
+        for tr in trajectories:
+            _check_trajectory(tr)
+    return smp
+
+
+def _segments(smp: _Samples) -> _Segments:
+    """The segments of every trajectory, concatenated (see _Segments)."""
+    n_tr = smp.counts.size
+    last = np.cumsum(smp.counts) - 1
+    keep = np.ones(smp.t.size, dtype=bool)
+    keep[last[smp.counts > 1]] = False  # a single sample is its own (zero-length) segment
+    i0 = np.flatnonzero(keep)
+    i1 = i0 + (smp.counts > 1)[np.repeat(np.arange(n_tr), np.maximum(smp.counts - 1, 1))]
+    owner = np.repeat(np.arange(n_tr, dtype=np.int64), np.maximum(smp.counts - 1, 1))
+    return _Segments(smp.pos[i0], smp.pos[i1], smp.t[i0], smp.t[i1], smp.s[i0], smp.s[i1],
+                     smp.w[i0], smp.w[i1], owner)
 
 
 def _plane_crossings(p0: np.ndarray, p1: np.ndarray, d: np.ndarray,
@@ -332,9 +369,7 @@ def traverse(
         raise ValueError(f"cell_m must be > 0, got {cell_m}")
     if len(trajectories) == 0:
         return []
-    for tr in trajectories:
-        _check_trajectory(tr)
-    sg = _segments(trajectories)
+    sg = _segments(_samples(trajectories))
     d = sg.p1 - sg.p0
     seg_c, u_c = _plane_crossings(sg.p0, sg.p1, d, cell_m)
     seg_b, u_b = _breakpoints(sg.p0.shape[0], seg_c, u_c)

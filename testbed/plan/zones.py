@@ -15,9 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-Group = tuple[list[int], dict[int, list[int]]]
-"""A merged zone: (the pair-zone rows it holds, {vehicle number: [k_first, k_last]} hull)."""
-
+from testbed.plan.conflicts import ConflictRects, expand_ranges
 
 class PairZones(NamedTuple):
     """Zones of pairs of vehicles, one row each (Z rows).
@@ -78,24 +76,33 @@ def _dense_unique(keys: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
     return u, rank[keys]
 
 
-def pair_zones(a: np.ndarray, b: np.ndarray, sreq: np.ndarray, veh: np.ndarray,
-               kidx: np.ndarray, n_veh: int, kmax: int) -> PairZones:
-    """Group conflicting cell pairs into zones of vehicle pairs.
+def pair_zones(rects: ConflictRects, veh: np.ndarray, kidx: np.ndarray, n_veh: int,
+               kmax: int) -> PairZones:
+    """Group conflicts into zones of vehicle pairs.
 
     Args:
-        a, b: (P,) conflicting cells (indices into the N cells, veh[a] < veh[b]).
-        sreq: (P,) sigma_req of each conflict (cells).
+        rects: the conflicts as rectangles of consecutive cells (conflicts.ConflictRects; a
+            single conflicting cell pair is a rectangle with a0 == a1 and b0 == b1).
         veh: (N,) vehicle number of each cell; kidx: (N,) its index in its vehicle's sequence.
         n_veh: number of vehicles V; kmax: the longest sequence (cells).
 
     Returns:
         The pair zones, ordered by (pair, first run of va).
     """
-    pairs, pc = _dense_unique(veh[a] * n_veh + veh[b], n_veh * n_veh)
+    pairs, pc = _dense_unique(veh[rects.a0] * n_veh + veh[rects.b0], n_veh * n_veh)
     stride = kmax + 2  # a run never continues from one pair's last index into the next pair
     size = pairs.size * stride
-    ua, inv_a = _dense_unique(pc * stride + kidx[a], size)
-    ub, inv_b = _dense_unique(pc * stride + kidx[b], size)
+    # every cell of every rectangle conflicts: mark them all, by (pair, index in the sequence)
+    len_a, len_b = rects.a1 - rects.a0 + 1, rects.b1 - rects.b0 + 1
+    own_a, k_a = expand_ranges(kidx[rects.a0], len_a)
+    own_b, k_b = expand_ranges(kidx[rects.b0], len_b)
+    ua, inv_a = _dense_unique(pc[own_a] * stride + k_a, size)
+    ub, inv_b = _dense_unique(pc[own_b] * stride + k_b, size)
+    # a rectangle's cells are consecutive and all conflict, so they lie in one run on each
+    # side: its first cell names the runs it links
+    inv_a = inv_a[np.cumsum(len_a) - len_a]
+    inv_b = inv_b[np.cumsum(len_b) - len_b]
+    sreq = rects.sreq
 
     def runs(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(run of each key, first index, last index, pair) of the runs of consecutive keys."""
@@ -132,73 +139,38 @@ def pair_zones(a: np.ndarray, b: np.ndarray, sreq: np.ndarray, veh: np.ndarray,
     return PairZones(pz // n_veh, ka0, ka1, pz % n_veh, kb0, kb1, sig)
 
 
-def _unite_overlapping(groups: list[Group]) -> tuple[list[int], bool]:
-    """One pass of merging: groups whose hulls overlap for a shared vehicle are united.
+def merge_pair_zones(pz: PairZones, n_veh: int) -> np.ndarray:
+    """Merge pair zones whose ranges overlap for a shared vehicle, repeated to a fixed point.
 
-    Returns:
-        (root, merged): (G,) the smallest group number each group is united with, and whether
-        any two groups were united.
-    """
-    intervals = sorted(
-        (v, r[0], r[1], g) for g, (_, hull) in enumerate(groups) for v, r in hull.items()
-    )
-    parent = list(range(len(groups)))
-
-    def find(x: int) -> int:
-        """The root of group x (with path halving)."""
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    merged = False
-    cur_v, cur_end, cur_g = None, None, None
-    for v, k0, k1, g in intervals:
-        if v == cur_v and k0 <= cur_end:
-            ra, rb = find(cur_g), find(g)
-            if ra != rb:
-                parent[max(ra, rb)] = min(ra, rb)
-                merged = True
-            cur_end = max(cur_end, k1)
-        else:
-            cur_v, cur_end, cur_g = v, k1, g
-    return [find(g) for g in range(len(groups))], merged
-
-
-def _join(groups: list[Group], root: list[int]) -> list[Group]:
-    """The groups with the same root joined into one (members concatenated in group order, hulls
-    united per vehicle), ordered by root."""
-    new: dict[int, Group] = {}
-    for g, (members, hull) in enumerate(groups):
-        tgt = new.setdefault(root[g], ([], {}))
-        tgt[0].extend(members)
-        for v, (k0, k1) in hull.items():
-            if v in tgt[1]:
-                h = tgt[1][v]
-                h[0] = min(h[0], k0)
-                h[1] = max(h[1], k1)
-            else:
-                tgt[1][v] = [k0, k1]
-    return [new[r] for r in sorted(new)]
-
-
-def merge_pair_zones(pz_veh: list[tuple[int, int]],
-                     pz_rng: list[tuple[tuple[int, int], tuple[int, int]]]) -> list[Group]:
-    """Merge pair zones whose ranges overlap for a shared vehicle (repeated to a fixed point).
+    Each pass takes the hull of every (group, vehicle) range, sorts them by vehicle and start,
+    and unites the groups of ranges that reach into one another (a range starting at or before
+    the farthest end of the ranges before it, of the same vehicle). The fixed point does not
+    depend on the order of the unions: groups whose hulls overlap must end in one zone.
 
     Args:
-        pz_veh: per pair zone, its (va, vb) vehicle numbers.
-        pz_rng: per pair zone, ((ka0, ka1), (kb0, kb1)) its inclusive cell-index ranges.
+        pz: the pair zones (Z rows); n_veh: number of vehicles V.
 
     Returns:
-        The merged zones (Group), each with the rows of its pair zones and its hull per vehicle.
+        (Z,) the merged zone of each pair zone, labelled by its smallest row.
     """
-    groups: list[Group] = [
-        ([i], {pz_veh[i][0]: list(pz_rng[i][0]), pz_veh[i][1]: list(pz_rng[i][1])})
-        for i in range(len(pz_veh))
-    ]
+    z = pz.va.size
+    row = np.concatenate([np.arange(z), np.arange(z)])
+    veh = np.concatenate([pz.va, pz.vb])
+    k0 = np.concatenate([pz.ka0, pz.kb0])
+    k1 = np.concatenate([pz.ka1, pz.kb1])
+    stride = int(k1.max()) + 2
+    lab = np.arange(z)
     while True:
-        root, merged = _unite_overlapping(groups)
-        if not merged:
-            return groups
-        groups = _join(groups, root)
+        # the hull of each (group, vehicle), ordered by vehicle, then start
+        hk, inv = np.unique(veh * z + lab[row], return_inverse=True)
+        h0 = np.full(hk.size, stride); np.minimum.at(h0, inv, k0)
+        h1 = np.full(hk.size, -1); np.maximum.at(h1, inv, k1)
+        hv, hg = hk // z, hk % z
+        order = np.lexsort((h0, hv))
+        hv, h0, h1, hg = hv[order], h0[order], h1[order], hg[order]
+        reach = np.maximum.accumulate(hv * stride + h1)  # farthest end so far, per vehicle
+        joins = hv[1:] * stride + h0[1:] <= reach[:-1]
+        ga, gb = hg[:-1][joins], hg[1:][joins]
+        if np.all(ga == gb):
+            return lab
+        lab = _components(z, ga, gb)[lab]
