@@ -17,7 +17,7 @@ a cell lies in the same or one of the 26 adjacent buckets. Each vehicle's sequen
 runs (at most RUN_CAP consecutive cells inside one bucket). Run pairs of different vehicles in
 adjacent buckets are decided on their bounding boxes where the boxes suffice: apart by more than
 the largest sigma_req (no conflict) or, at their farthest, closer than the smallest (every cell
-pair conflicts: one rectangle). Only the others are expanded, as (R, RUN_CAP, RUN_CAP) blocks;
+pair conflicts: one rectangle). Only the others are expanded, as (RUN_CAP, RUN_CAP, R) blocks;
 a block whose conflicting cells are consecutive on both sides is one rectangle, any other block
 gives one rectangle per conflicting cell pair.
 """
@@ -28,9 +28,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-RUN_CAP = 3
-"""Longest run of consecutive cells of one vehicle in one bucket handled as one block (short
-runs let more run pairs be decided on their boxes alone; 3 measured fastest, docs/detector.md)."""
+RUN_CAP = 6
+"""Longest run of consecutive cells of one vehicle in one bucket handled as one block. Shorter
+runs let more run pairs be decided on their boxes alone but make more pairs; 4, 6 and 8 cost
+about the same (6 fewest instructions, docs/detector.md section 8)."""
 
 DENSE_BUCKETS = 4
 """The runs of each bucket are looked up in a table over every bucket of the grid when the grid

@@ -59,7 +59,8 @@ lost by not checking them. Its premise for the planner: for every pair of every 
 that passes first leaves its range of the pair (s_out) before the other enters its own (s_in).
 Tests: tests/test_detect.py (zone coverage by pairs against a brute force, the separation
 guarantee on random turning fleets, which holds merged zones with unlinked pairs),
-tests/test_plan.py::test_only_directly_conflicting_pairs_are_ordered.
+tests/test_plan.py::test_only_directly_conflicting_pairs_are_ordered; tests/test_detect_reference.py
+holds this fast path to the plain one of detect_reference.py, bit for bit.
 """
 
 from __future__ import annotations
@@ -227,11 +228,17 @@ def _zone_cells(vis: _Visits, fleet: _FleetCells, n_zones: int) -> list[np.ndarr
     zone = vis.zone[own]
     lo = c.min(axis=0)
     span = c.max(axis=0) - lo + 1
-    if float(n_zones) * float(np.prod(span.astype(float))) >= 2.0 ** 62:
+    size = float(n_zones) * float(np.prod(span.astype(float)))
+    if size >= 2.0 ** 62:
         return [np.unique(c[zone == g], axis=0) for g in range(n_zones)]
     key = ((zone * span[0] + (c[:, 0] - lo[0])) * span[1] + (c[:, 1] - lo[1])) * span[2] \
         + (c[:, 2] - lo[2])
-    u = np.unique(key)
+    if size <= 8 * key.size + (1 << 16):  # small key space: mark instead of sorting
+        mark = np.zeros(int(size), dtype=bool)
+        mark[key] = True
+        u = np.flatnonzero(mark)
+    else:
+        u = np.unique(key)
     z = u % span[2] + lo[2]
     y = (u // span[2]) % span[1] + lo[1]
     x = (u // (span[2] * span[1])) % span[0] + lo[0]

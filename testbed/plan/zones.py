@@ -1,4 +1,5 @@
-"""Conflict zones from conflicting cell pairs: pair zones, then their merging (step 3 of detect).
+"""Conflict zones from the conflicts (conflicts.ConflictRects): pair zones, then their merging
+(step 3 of detect).
 
 A pair zone belongs to two vehicles: the cells of each in conflict with the other form maximal
 runs of consecutive indices, runs linked by a conflict are joined (connected components), and a
