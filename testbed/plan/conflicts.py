@@ -218,19 +218,21 @@ def _block_mask(cells_f: np.ndarray, sig: np.ndarray, safety_cells: float, runs:
     la, lb = runs.length[ra], runs.length[rb]
     ia = runs.start[ra] + np.minimum(j, la - 1)  # (RUN_CAP, R); past the end: the last cell
     ib = runs.start[rb] + np.minimum(j, lb - 1)
-    gap2 = np.zeros((RUN_CAP, RUN_CAP, ra.size))
+    shape = (RUN_CAP, RUN_CAP, ra.size)
+    gap2, d = np.zeros(shape), np.empty(shape)  # one scratch buffer: fewer fresh pages
     for k in range(3):
         if np.all(far[k] <= 1):  # no gap along this axis for any cell pair
             continue
-        d = np.take(cells_f[k], ia)[:, None, :] - np.take(cells_f[k], ib)[None, :, :]
+        np.subtract(np.take(cells_f[k], ia)[:, None, :], np.take(cells_f[k], ib)[None, :, :],
+                    out=d)
         np.abs(d, out=d)
         d -= 1.0
         np.maximum(d, 0.0, out=d)
         d *= d
         gap2 += d
-    sr = np.take(sig, ia)[:, None, :] + np.take(sig, ib)[None, :, :]
+    sr = np.add(np.take(sig, ia)[:, None, :], np.take(sig, ib)[None, :, :])
     sr += safety_cells
-    hit = gap2 < sr * sr
+    hit = gap2 < np.multiply(sr, sr, out=d)
     hit &= (j < la)[:, None, :] & (j < lb)[None, :, :]
     return hit, sr
 
