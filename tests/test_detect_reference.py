@@ -124,7 +124,18 @@ def test_fast_path_matches_the_reference_on_the_ring(n):
     assert len(fast.collisions) > 0
 
 
-@pytest.mark.parametrize("name", sorted(p.stem for p in scenarios_dir().glob("*.toml")))
+REFERENCE_MAX_UAVS = 16
+"""The brute-force reference compares every cell pair of every vehicle pair; the scale scenarios
+(lanes_32, lanes_64) would take it many minutes, so the library test stops at 16 UAVs (the
+random fleets and the ring of 16 cover the same code paths)."""
+
+
+def _reference_sized_library() -> list[str]:
+    names = sorted(p.stem for p in scenarios_dir().glob("*.toml"))
+    return [n for n in names if len(load_scenario(n).uavs) <= REFERENCE_MAX_UAVS]
+
+
+@pytest.mark.parametrize("name", _reference_sized_library())
 def test_fast_path_matches_the_reference_on_library_scenarios(name):
     sc = load_scenario(name)
     cell_m, safety = sc.separation.cell_m, sc.separation.safety_cells
