@@ -1,16 +1,19 @@
 """Reproduce the draft's Section V account on `paper_three_uav` and write the figures of
 docs/paper_reproduction.md.
 
-    python docs/reproduce_paper.py [--seed 0] [--out docs/figures]
+    python docs/reproduce_paper.py [--seed 0] [--out docs/figures] [--tracking speed]
 
 Flies the scenario closed loop (the paper's resolver) and with the planner off, same seed and
 same turbulence, prints the facts the draft reports (when the collision is detected, who yields,
-the separation required and achieved) and writes three PNG figures.
+the separation required and achieved) and writes three PNG figures. The UAVs hold their profiles'
+speed as in the draft (`--tracking speed`, the default here); `--tracking schedule` flies the
+testbed's default schedule tracking instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -35,9 +38,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures")
     ap.add_argument("--runs", type=Path, default=Path("runs"))
+    ap.add_argument("--tracking", choices=("speed", "schedule"), default="speed",
+                    help="the UAVs' speed law (default: the draft's speed hold)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     sc = load_scenario("paper_three_uav")
+    sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, tracking=args.tracking))
     avoid = simulate(sc, args.seed, out_dir=args.runs, rrd=True)
     none = simulate(sc, args.seed, avoidance=False, out_dir=args.runs, rrd=False, write=False,
                     stem=f"{sc.name}-s{args.seed}-none")

@@ -81,18 +81,22 @@ def test_predicted_95_radius_covers_the_truth(flights):
     (`coverage_se`) is the larger of the binomial one over the independent windows (about 94
     at 10 s and 31 at 30 s here: 8 UAV flights of about 110 s scored) and the cluster-robust
     one over the 8 flights; the bounds come out at 0.88 (10 s), 0.86 (20 s) and 0.83 (30 s).
-    Measured with these seeds: 0.944 / 0.944 / 0.953 calibrated; the draft's gust-free
-    `ProcessNoise.paper()` (its spread collapses to about 1 m in the calm mean wind) covers
-    below 0.01 and fails. The uncalibrated Milspec gust (factors 1: 0.870 / 0.905 / 0.946)
-    fails only just, at 10 s: telling such calibrations apart is the benchmark's job.
+    Measured with these seeds under schedule tracking and the factors (1.6, 0.28): 0.961 /
+    0.957 / 0.967 (`python benchmarks/calibration.py --scenarios ring_4 --seeds 0 1 --levels
+    moderate --modes open`). Under speed hold with the first factors (1.2, 0.5): 0.944 / 0.944 /
+    0.953; the draft's gust-free `ProcessNoise.paper()` (its spread collapses to about 1 m in
+    the calm mean wind) covered below 0.01 and failed; the uncalibrated Milspec gust (factors 1:
+    0.870 / 0.905 / 0.946) failed only just, at 10 s: telling such calibrations apart is the
+    benchmark's job.
 
     Too wide (one-sided, the narrow side is the coverage check): the truth's error is
     along-track and close to Gaussian, so for an honest radius r = 1.96 sigma the ratio
     error / r is |Z| / 1.96 with median 0.6745 / 1.96 = 0.344. The sample median over n_eff
     independent values has std 1 / (2 f sqrt(n_eff)) / 1.96, f = 0.636 the density of |Z| at
     its median; with n_eff the 10 s count (the ratio is scale-free, pooled over the horizons)
-    that is 0.041, and the median must be at least 0.344 - 3 std = 0.22. Measured: 0.354
-    calibrated; 0.179 with twice the gust sigma (coverage 1.000), which fails.
+    that is 0.041, and the median must be at least 0.344 - 3 std = 0.22. Measured under speed
+    hold with the first factors: 0.354; 0.179 with twice the gust sigma (coverage 1.000), which
+    fails.
     """
     samples = flights
     res = calibration.summarise(samples)
