@@ -138,6 +138,8 @@ def test_fitted_model_beats_the_drafts_values_on_a_held_out_jsbsim_manoeuvre(tmp
     # lag-only fit on the same flights on every held-out set (docs/predictor.md)
     assert res.unsupported == ()
     assert res.params.accel_max < 10.0 and res.params.decel_max < 10.0
+    # the altitude hold in turbulence: 0.48-0.62 sigma_w at the test speeds (docs/autopilot.md)
+    assert 0.45 < res.params.alt_hold_s < 0.75
     lag_only = fit(flights.training_flights("rascal110"), limits=False).params
     level = flights.held_out_speed_flights("rascal110")
     for resps in (held, level):

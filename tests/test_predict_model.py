@@ -434,6 +434,9 @@ def test_altitude_hold_error_scales_with_the_vertical_intensity_and_is_read_from
         load_params(tmp_path)
     with pytest.raises(ValueError):
         ProcessNoise(alt_sigma_m=-1.0)
+    assert ModelParams(alt_hold_s=0.0).alt_hold_s == 0.0
+    with pytest.raises(ValueError, match="alt_hold_s must be a finite number >= 0"):
+        ModelParams(alt_hold_s=-0.1)
 
 
 def test_predicted_vertical_spread_adds_the_altitude_hold_error_in_quadrature():

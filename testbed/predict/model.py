@@ -94,8 +94,8 @@ class ModelParams:
             if not (isinstance(val, (int, float)) and not isinstance(val, bool)
                     and (val > 0 or (val == 0 and f.name in ZERO_FIELDS))
                     and (math.isfinite(val) or f.name in UNBOUNDED_FIELDS)):
-                what = "a number > 0 (inf: no limit)" if f.name in UNBOUNDED_FIELDS \
-                    else "a finite number > 0"
+                what = ("a number > 0 (inf: no limit)" if f.name in UNBOUNDED_FIELDS
+                        else "a finite number >= 0" if f.name in ZERO_FIELDS else "a finite number > 0")
                 raise ValueError(f"ModelParams.{f.name} must be {what}, got {val!r}")
 
 
