@@ -4,9 +4,10 @@ For every library scenario with a solvable conflict: among seeds 0..SCAN-1 the u
 (the same truth as `testbed run --no-avoidance`) must lose separation on some seeds, so these
 tests can fail; on those seeds, with avoidance, no pair ever comes closer than the scenario's
 minimum. `head_on` cannot be solved by speed changes: it must be reported infeasible, never ok.
-`overtake` (in-trail on one path) is reported infeasible too: the draft's conflict zone of two
-vehicles on one path is the whole shared path, and "one vehicle at a time in a zone" cannot
-express in-trail spacing (docs/detector.md); the planner must say so rather than claim it solved.
+`overtake` (in-trail on one path): the draft's conflict zone of two vehicles on one path is the
+whole shared path, and "one vehicle at a time in a zone" cannot express in-trail spacing
+(docs/detector.md); under speed hold the planner said "infeasible", under schedule tracking it
+finds a plan; it must never claim "ok" while separation is lost.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import pytest
 
 from testbed.run.loop import run
 from testbed.run.metrics import all_pairs
+from testbed.run.tracking import GpsNavigation
 from testbed.scenario import load_scenario
 from testbed.sim.fleet import Fleet
 
@@ -32,8 +34,12 @@ def moderate(name: str):
 
 
 def unavoided_min_separation(sc, seed: int) -> float:
+    """The truth alone, with the GPS navigation its schedule-tracking law runs on (`testbed fly`)."""
     fleet = Fleet(sc, seed)
-    fleet.run_until(sc.duration_s)
+    navigation = GpsNavigation(sc, fleet, seed)
+    while fleet.t_s < sc.duration_s - 1e-9 and not fleet.finished:
+        navigation.measure()
+        fleet.step()
     tracks = {uid: tr.arrays() for uid, tr in fleet.tracks.items()}
     return min(p.min_m for p in all_pairs(tracks))
 
@@ -74,14 +80,18 @@ def test_head_on_is_reported_infeasible_never_ok(seed, tmp_path):
     assert all(e["status"] != "ok" for e in m["plan_events"])
 
 
-def test_in_trail_conflict_is_reported_infeasible(tmp_path):
-    # once the follower has overtaken (after the loss of separation the fallback could not
-    # prevent) the planner may rightly answer "ok": only the in-trail phase must be infeasible
+def test_in_trail_conflict_never_claims_ok_while_separation_is_lost(tmp_path):
+    # The draft's zone of two vehicles on one path is the whole shared path. Under speed hold
+    # the planner answered "infeasible" here; under schedule tracking (the default) the spreads
+    # shrink and it finds a plan (seeds 0-4 in docs/monte_carlo.md: status ok, 155 m or more).
+    # What must hold either way: "ok" only with separation kept, and no "ok" before a loss.
     sc = moderate("overtake")
     m = run(sc, 2, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
-    assert m["status"] == "infeasible"
+    assert m["status"] in ("ok", "infeasible")
+    if m["status"] == "ok":
+        assert m["los_events"] == 0 and m["min_separation_m"] >= sc.separation.minimum_m
     events = m["plan_events"]
-    assert events and events[0]["status"] == "infeasible"
+    assert events
     first_ok = next((e["t_s"] for e in events if e["status"] == "ok"), None)
     if m["los_events"]:
         loss_at = next(p["at_s"] for p in m["pairs"] if p["a"] == "FAST" and p["b"] == "SLOW")

@@ -19,6 +19,11 @@ def _with(sc, **env):
 
 
 def _fly(sc, seed, seconds=None):
+    """The truth under constant airspeed set-points (speed hold): these tests are about the
+    autopilot and the turbulence. Schedule tracking has its own (tests/test_schedule_tracking.py):
+    at the paper's 15 m/s minimum it can only speed a UAV up, and UAVs drift ahead of their
+    nominal arrival (docs/autopilot.md)."""
+    sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, tracking="speed"))
     fleet = Fleet(sc, seed)
     fleet.run_until(sc.duration_s if seconds is None else seconds)
     return fleet

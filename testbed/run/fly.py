@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from testbed.run.metrics import build_metrics, write_json_atomic
+from testbed.run.tracking import GpsNavigation
 from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet
 
@@ -29,8 +30,10 @@ def fly(scenario: Scenario, seed: int, out_dir: str | Path = "runs", rrd: bool =
     stem = f"{scenario.name}-s{seed}"
     wall0 = time.perf_counter()
     fleet = Fleet(scenario, seed)
+    navigation = GpsNavigation(scenario, fleet, seed)  # what schedule tracking runs on, as in the loop
     next_report = 1.0
     while fleet.t_s < scenario.duration_s - 1e-9 and not fleet.finished:
+        navigation.measure()
         fleet.step()
         if progress is not None and fleet.t_s >= next_report:
             progress(fleet.t_s)

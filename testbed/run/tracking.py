@@ -52,6 +52,31 @@ def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Gener
                           schedule=fleet.schedules.get(uid))
 
 
+class GpsNavigation:
+    """The scenario's GPS at its rate, each fix fed to the UAV's own navigation
+    (`Fleet.navigation_fix`), which the truth's schedule-tracking law runs on. The GPS draws from
+    the seed's "sensors" stream, so `testbed fly` (the truth alone) and the closed loop with the
+    planner off fly the same truth."""
+
+    def __init__(self, scenario: Scenario, fleet: Fleet, seed: int):
+        self.fleet = fleet
+        self.gps = Gps(scenario.sensors.gps_position_sigma_m, scenario.sensors.gps_velocity_sigma_mps,
+                       scenario.sensors.rate_hz, np.random.default_rng(seed_streams(seed)["sensors"]))
+
+    def measure(self):
+        """At the fleet's current time: a GPS fix of every active UAV if one is due, fed to its
+        navigation. Returns (active ids, the fix) or None when no fix was due."""
+        fleet, t = self.fleet, self.fleet.t_s
+        active = fleet.active
+        if not active or not self.gps.due(t):
+            return None
+        fix = self.gps.measure(t, np.array([fleet.state[i].pos_enu_m for i in active]),
+                               np.array([fleet.state[i].vel_enu_mps for i in active]))
+        for k, uid in enumerate(active):
+            fleet.navigation_fix(uid, t, fix.pos_m[k], fix.vel_mps[k])  # the UAV's own navigation
+        return active, fix
+
+
 class FleetTracker:
     """GPS at the scenario's rate and one particle filter per UAV, created at its first fix.
 
@@ -76,8 +101,7 @@ class FleetTracker:
         self.fleet = fleet
         self.particles = int(particles)
         self.gust = gust
-        self.gps = Gps(scenario.sensors.gps_position_sigma_m, scenario.sensors.gps_velocity_sigma_mps,
-                       scenario.sensors.rate_hz, np.random.default_rng(streams["sensors"]))
+        self.navigation = GpsNavigation(scenario, fleet, seed)
         self._rngs = {uid: np.random.default_rng(ss)
                       for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
         self.filters: dict[str, ParticleFilter] = {}
@@ -88,13 +112,11 @@ class FleetTracker:
         """At the fleet's current time: take a GPS fix if one is due and feed it to the filters
         (propagated to now first; a UAV's first fix initialises its filter). True if a fix was taken."""
         fleet, t = self.fleet, self.fleet.t_s
-        active = fleet.active
-        if not active or not self.gps.due(t):
+        measured = self.navigation.measure()
+        if measured is None:
             return False
-        fix = self.gps.measure(t, np.array([fleet.state[i].pos_enu_m for i in active]),
-                               np.array([fleet.state[i].vel_enu_mps for i in active]))
+        active, fix = measured
         for k, uid in enumerate(active):
-            fleet.navigation_fix(uid, t, fix.pos_m[k], fix.vel_mps[k])  # the UAV's own navigation
             f = self.filters.get(uid)
             if f is None:
                 f = self.filters[uid] = make_filter(self.scenario, fleet, uid, self._rngs[uid],
