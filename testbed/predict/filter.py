@@ -346,10 +346,11 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
                     sample_every=per, reuse_positions=True, schedules=schedules,
                     t0_s=[f.t for f in filters])
     t_rel = sample_s * np.arange(n_samples + 1)
+    z = _two_sided_z(quantile)
     return [Prediction(vehicle=f.vehicle, t=f.t + t_rel, mean=st.mean, particles=st.particles,
                        stride=st.stride, spread_max=st.spread_max, spread_q=st.spread_q,
                        along_q_m=st.along_q, cross_q_m=st.cross_q,
-                       vert_q_m=np.hypot(st.vert_q, _two_sided_z(quantile) * f.noise.alt_sigma_m),
+                       vert_q_m=np.hypot(st.vert_q, z * f.noise.alt_sigma_m),
                        quantile=float(quantile), s_mean=st.s_mean, s_particles=st.s,
                        path_m=f.geom.length_m)
             for f, st in zip(filters, _statistics(filters, recs, quantile, n_keep))]

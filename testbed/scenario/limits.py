@@ -152,7 +152,7 @@ RANGES: dict[str, Range] = {
     "planner.max_time_s": Range(0.0, 60.0, _S, "the search budget per planning call (wall time)",
                                 lo_open=True),
     "planner.tracking_gain_per_s": Range(0.0, 2.0, "1/s", "the schedule law's gain; above 2 /s it fights the "
-                                         "airframe's own speed lag (about 0.4 /s) and oscillates"),
+                                         "airframe's own speed lag (a_v 1.2-2.5 /s) and oscillates"),
     "planner.tracking_max_correction_mps": Range(0.0, 10.0, "m/s", "the law's correction limit; more than "
                                                  "10 m/s is most of a small UAV's speed range"),
     "planner.tracking_reserve_mps": Range(0.0, 10.0, "m/s", "the speed kept free for the law at each limit "
