@@ -73,9 +73,9 @@ HORIZONS_S = (10.0, 20.0, 30.0)
 DIRECTIONS = ("along", "cross", "vert", "3d")
 LEVELS = ("light", "moderate", "severe")
 MODES = ("open", "closed")
-FIT_SCENARIOS = ("paper_three_uav", "ring_4")
+FIT_SCENARIOS = ("paper_three_uav", "ring_4_wide")
 FIT_SEEDS = tuple(range(12))
-SCORE_SCENARIOS = ("crossing_two", "overtake", "noncoop_intruder", "paper_three_uav", "ring_4")
+SCORE_SCENARIOS = ("crossing_two", "overtake", "noncoop_intruder", "paper_three_uav", "ring_4_wide")
 SCORE_SEEDS = tuple(range(100, 106))
 QUICK_SCENARIOS = ("crossing_two", "overtake")
 QUICK_SEEDS = (100, 101, 102)
@@ -176,7 +176,7 @@ def fly_open(scenario: Scenario, seed: int, particles: int | None = None,
             tracked = tracker.tracked()
             if tracked:
                 tracker.catch_up(tracked)
-                # only the scored horizons are predicted (ring_4's own horizon is 60 s)
+                # only the scored horizons are predicted (ring_4_wide's own horizon is 60 s)
                 preds = predict_horizon_batch([tracker.filters[i] for i in tracked], max(HORIZONS_S),
                                               pr.sample_s, [fleet.profiles[i] for i in tracked],
                                               n_keep=1, cache=tracker.propagators)

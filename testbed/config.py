@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal, get_args
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
-SpreadMode = Literal["paper", "encounter"]
+SpreadMode = Literal["paper", "encounter", "time"]
 ResolverName = Literal["paper", "fcfs", "none"]
 StayModel = Literal["exact", "chord_tangent"]
 Truncation = Literal["strict", "sequence_end"]
@@ -94,14 +94,20 @@ class SeparationConfig:
         minimum_m: true 3-D distance that must never be violated (m); a file that omits it gets
             safety_cells * cell_m (the loader computes it), this default is that product for the
             default cell and safety.
-        spread: "paper" (one spread per vehicle and iteration) or "encounter" (the spread at the
-            time of the encounter).
+        spread: "paper" (one 3-D spread per vehicle and iteration, the draft), "encounter" (the
+            3-D spread at the time of the encounter) or "time" (the default: the spread across
+            the path at the encounter in space, the along-track spread as time windows,
+            plan/windows.py; docs/detector.md).
+        carry_s: each predicted trajectory is carried this far past the horizon along its plan
+            (s), its along-track spread growing at its last rate (plan/carry.py), so that a zone
+            just beyond the horizon is ordered now; 0 turns it off (the draft).
     """
 
     cell_m: float = 10.0
     safety_cells: float = 2.0
     minimum_m: float = 20.0
-    spread: SpreadMode = "encounter"
+    spread: SpreadMode = "time"
+    carry_s: float = 15.0
 
 
 @dataclass(frozen=True)

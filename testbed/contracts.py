@@ -28,6 +28,10 @@ class Trajectory:
         predicted_until_s: the end of the prediction proper (s); samples after it continue it
             along the known path (detect.extend_trajectory). Default +inf: every sample is
             predicted.
+        along_m: (T,) the along-track spread (m): a quantile of |true - mean| distance along the
+            path, or None. With it (spread mode "time"), spread_m is the spread across the path
+            (cross-track and vertical) and the detector turns along_m into time windows: each
+            zone visit's range is widened by it (plan/windows.py).
     """
 
     vehicle: str
@@ -39,3 +43,4 @@ class Trajectory:
     v_max: float
     cooperative: bool = True
     predicted_until_s: float = float("inf")
+    along_m: np.ndarray | None = None

@@ -18,7 +18,7 @@ calibration = importlib.util.module_from_spec(_SPEC)
 sys.modules[_SPEC.name] = calibration  # dataclasses look their module up there
 _SPEC.loader.exec_module(calibration)
 
-SCENARIO = "ring_4"
+SCENARIO = "ring_4_wide"  # the 1500 m ring the factors were fitted on (ring_4 is now 800 m)
 SEEDS = (0, 1)
 PARTICLES = 1000  # the loop's count: with 200 the filter's wind samples are less diverse and
                   # the radius comes out a little narrower than the one calibrated
@@ -74,7 +74,7 @@ def flights():
 
 
 def test_predicted_95_radius_covers_the_truth(flights):
-    """Coverage of spread_q at 10, 20 and 30 s: ring_4, moderate turbulence, 2 seeds, 1000 particles.
+    """Coverage of spread_q at 10, 20 and 30 s: ring_4_wide, moderate turbulence, 2 seeds, 1000 particles.
 
     Too narrow: the coverage of an honest 95 % radius must not fall more than 3 standard errors
     below 0.95 (a false failure about once in 700 per horizon). The standard error
@@ -82,7 +82,7 @@ def test_predicted_95_radius_covers_the_truth(flights):
     at 10 s and 31 at 30 s here: 8 UAV flights of about 110 s scored) and the cluster-robust
     one over the 8 flights; the bounds come out at 0.88 (10 s), 0.86 (20 s) and 0.83 (30 s).
     Measured with these seeds under schedule tracking and the factors (1.6, 0.28): 0.961 /
-    0.957 / 0.967 (`python benchmarks/calibration.py --scenarios ring_4 --seeds 0 1 --levels
+    0.957 / 0.967 (`python benchmarks/calibration.py --scenarios ring_4_wide --seeds 0 1 --levels
     moderate --modes open`). Under speed hold with the first factors (1.2, 0.5): 0.944 / 0.944 /
     0.953; the draft's gust-free `ProcessNoise.paper()` (its spread collapses to about 1 m in
     the calm mean wind) covered below 0.01 and failed; the uncalibrated Milspec gust (factors 1:
@@ -129,7 +129,7 @@ def test_errors_grow_under_speed_hold_stay_along_track_and_schedule_tracking_bou
         flights, speed_hold_flights):
     """Speed hold (the draft): the truth leaves the prediction along its path, not across it
     (guidance corrects the cross-track error in both), and the error grows with the horizon.
-    Schedule tracking (ring_4's default): the law pulls the truth back to its plan, so the error
+    Schedule tracking (ring_4_wide's default): the law pulls the truth back to its plan, so the error
     30 s ahead is well under the speed-hold one (measured 12 m against 37 m mean)."""
     assert load_scenario(SCENARIO).planner.tracking == "schedule"
     hold = calibration.summarise(speed_hold_flights)

@@ -211,6 +211,7 @@ FULL = textwrap.dedent("""\
     safety_cells = 2
     minimum_m = 20.0
     spread = "paper"
+    carry_s = 15.0
     [planner]
     resolver = "fcfs"
     margin_s = 1.0
@@ -253,7 +254,7 @@ def test_every_key_of_the_format_loads_and_every_number_has_a_documented_limit(t
     assert (sc.planner.resolver, sc.separation.spread, sc.predictor.particles) == ("fcfs", "paper", 100)
     assert sc.uavs[0].waypoints == ((0.0, 0.0, 120.0), (500.0, 0.0, 150.0))
     numeric = _numeric_keys(tomllib.loads(FULL))
-    assert len(numeric) == 25
+    assert len(numeric) == 26
     assert sorted(set(numeric) - set(RANGES)) == []
     doc = (Path(__file__).parents[1] / "docs" / "interfaces.md").read_text(encoding="utf-8")
     undocumented = [k for k in RANGES if f"`{k}`" not in doc and f"`{k.replace('uav.', 'uav[i].')}`" not in doc]

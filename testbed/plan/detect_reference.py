@@ -32,6 +32,7 @@ from testbed.plan.types import (
     Trajectory,
     ZoneVisit,
 )
+from testbed.plan.windows import widen_ranges
 from testbed.plan.zones import PairZones, pair_zones
 
 Group = tuple[list[int], dict[int, list[int]]]
@@ -144,11 +145,13 @@ def merge_groups(pz_veh: list[tuple[int, int]],
         groups = _join(groups, root)
 
 
-def _visit(seqs: list[CellSequence], ids: list[str], v: int, k0: int, k1: int) -> ZoneVisit:
-    """Vehicle number v's visit of its cells k0..k1 (inclusive): times (s) and distances (m)."""
+def _visit(seqs: list[CellSequence], trajs: list[Trajectory], v: int, k0: int, k1: int) -> ZoneVisit:
+    """Vehicle number v's visit of its cells k0..k1 (inclusive): times (s) and distances (m),
+    widened by its along-track spread when it has one (windows.widen_ranges)."""
     sq = seqs[v]
-    return ZoneVisit(ids[v], int(k0), int(k1), float(sq.t_in[k0]), float(sq.t_out[k1]),
-                     float(sq.s_in[k0]), float(sq.s_out[k1]))
+    s_in, s_out, t_in, t_out = (float(x[0]) for x in widen_ranges(
+        trajs, np.array([v]), sq.s_in[k0:k0 + 1], sq.s_out[k1:k1 + 1], sq.t_in[k0:k0 + 1], sq.t_out[k1:k1 + 1]))
+    return ZoneVisit(trajs[v].vehicle, int(k0), int(k1), t_in, t_out, s_in, s_out)
 
 
 def _pair_ranges(members: list[int], pz_veh: list[tuple[int, int]],
@@ -180,13 +183,14 @@ def overlap(t_in_a: float, t_out_a: float, t_in_b: float, t_out_b: float,
 
 def _zone(members: list[int], hull: dict[int, list[int]], pz_veh: list[tuple[int, int]],
           pz_rng: list[tuple[tuple[int, int], tuple[int, int]]], psig: np.ndarray,
-          seqs: list[CellSequence], ids: list[str]) -> ConflictZone:
+          seqs: list[CellSequence], trajs: list[Trajectory]) -> ConflictZone:
     """One merged zone as a ConflictZone, numbered -1 and without collision (set later)."""
-    visits = [_visit(seqs, ids, v, *hull[v]) for v in sorted(hull)]
+    ids = [tr.vehicle for tr in trajs]
+    visits = [_visit(seqs, trajs, v, *hull[v]) for v in sorted(hull)]
     prange = _pair_ranges(members, pz_veh, pz_rng)
     pkeys = sorted(prange)  # vehicle numbers follow the sorted ids, so this sorts by ids
-    pvis = tuple((_visit(seqs, ids, va, prange[(va, vb)][0], prange[(va, vb)][1]),
-                  _visit(seqs, ids, vb, prange[(va, vb)][2], prange[(va, vb)][3]))
+    pvis = tuple((_visit(seqs, trajs, va, prange[(va, vb)][0], prange[(va, vb)][1]),
+                  _visit(seqs, trajs, vb, prange[(va, vb)][2], prange[(va, vb)][3]))
                  for va, vb in pkeys)
     cells = np.concatenate([seqs[v].cells[hull[v][0]:hull[v][1] + 1] for v in sorted(hull)])
     t_in = np.array([vi.t_in for vi in visits])
@@ -223,7 +227,6 @@ def reference_detect(
     """detect.detect computed plainly (module docstring); same arguments, same result."""
     _check_arguments(trajectories, cell_m, safety_cells, mode, time_margin_s)
     trajs = sorted(trajectories, key=lambda tr: tr.vehicle)
-    ids = [tr.vehicle for tr in trajs]
     trav = traverse(trajs, cell_m)
     seqs = [sq for sq, _ in trav]
     sequences = {sq.vehicle: sq for sq in seqs}
@@ -240,7 +243,7 @@ def reference_detect(
         return Detection(sequences, (), (), roles)
     pz_veh = list(zip(pz.va.tolist(), pz.vb.tolist()))
     pz_rng = list(zip(zip(pz.ka0.tolist(), pz.ka1.tolist()), zip(pz.kb0.tolist(), pz.kb1.tolist())))
-    zones = [_zone(members, hull, pz_veh, pz_rng, pz.sig, seqs, ids)
+    zones = [_zone(members, hull, pz_veh, pz_rng, pz.sig, seqs, trajs)
              for members, hull in merge_groups(pz_veh, pz_rng)]
     zones, collisions = _number(zones, time_margin_s)
     _assign_roles(roles, trajs, zones, collisions)

@@ -4,7 +4,9 @@ sigma_req of a pair of cells = sigma_i + sigma_j + sigma_safe (detect.py's docst
 being a spread of vehicle i (m) divided by cell_m. The modes (`testbed.config.SpreadMode`):
 "paper", the largest spread of the vehicle over the whole horizon (one value per vehicle and
 iteration, as the draft); "encounter", the largest spread while its mean is inside the cell
-concerned (grid.traverse gives it per cell). docs/detector.md section 2.
+concerned (grid.traverse gives it per cell); "time", the same per cell, but of a spread that is
+only the spread across the path (Trajectory.spread_m without the along-track part, which
+becomes time windows, plan/windows.py). docs/detector.md section 2.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ def _sigma_encounter(traj: Trajectory, cell_spread_m: np.ndarray, cell_m: float)
 _SIGMA: dict[SpreadMode, Callable[[Trajectory, np.ndarray, float], np.ndarray]] = {
     "paper": _sigma_paper,
     "encounter": _sigma_encounter,
+    "time": _sigma_encounter,
 }
 """The sigma of each mode; its keys are SPREAD_MODES (tests/test_detect.py checks it)."""
 

@@ -128,22 +128,29 @@ class Prediction:
 
     def to_trajectory(self, vehicle: str | None = None, v_min: float = 15.0,
                       v_max: float = 40.0, cooperative: bool = True,
-                      mode: str = "encounter") -> Trajectory:
+                      mode: str = "time") -> Trajectory:
         """The detector's input.
 
-        mode "encounter": spread_m is the per-time quantile spread; "paper": the draft's single
+        mode "time" (the default): spread_m is the spread across the path, the hypotenuse of the
+        cross-track and vertical quantiles (conservative for the quantile of their radius), and
+        along_m the along-track quantile, which the detector turns into time windows;
+        "encounter": spread_m is the per-time 3-D quantile spread; "paper": the draft's single
         value per iteration, sigma_max over the horizon, repeated.
         """
-        if mode == "encounter":
+        along = None
+        if mode == "time":
+            spread = np.hypot(self.cross_q_m, self.vert_q_m).astype(float)
+            along = self.along_q_m.astype(float)
+        elif mode == "encounter":
             spread = self.spread_q.astype(float)
         elif mode == "paper":
             spread = np.full(self.t.shape, self.sigma_max)
         else:
-            raise ValueError(f"mode must be 'encounter' or 'paper', got {mode!r}")
+            raise ValueError(f"mode must be 'time', 'encounter' or 'paper', got {mode!r}")
         return Trajectory(vehicle=vehicle if vehicle is not None else self.vehicle,
                           t=self.t.copy(), pos=self.mean.copy(),
                           s=np.maximum.accumulate(self.s_mean), spread_m=spread,
-                          v_min=float(v_min), v_max=float(v_max), cooperative=cooperative)
+                          v_min=float(v_min), v_max=float(v_max), cooperative=cooperative, along_m=along)
 
 
 class SetStatistics(NamedTuple):

@@ -28,6 +28,8 @@ from testbed.config import ResolverName, choices
 from testbed.errors import InputError
 from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.run.results import LoopStats, PlanEvent, RunSettings
+from testbed.contracts import Trajectory
+from testbed.plan.carry import carry_along_plan
 from testbed.plan.detect import detect
 from testbed.plan.planner import plan
 from testbed.plan.qp import QPSolver
@@ -297,8 +299,9 @@ def _predict(state: _Run, tracked: list[str]) -> dict:
 def _detect(state: _Run, t: float, by_id: dict) -> Detection:
     """Conflict zones and collisions of the predictions; logs each newly predicted collision."""
     scenario, log, sep = state.scenario, state.log, state.scenario.separation
-    trajectories = [p.to_trajectory(uid, scenario.uav(uid).min_speed_mps, scenario.uav(uid).max_speed_mps,
-                                    scenario.uav(uid).cooperative, sep.spread)
+    trajectories = [_carried(state, uid, p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
+                                                         scenario.uav(uid).max_speed_mps,
+                                                         scenario.uav(uid).cooperative, sep.spread))
                     for uid, p in by_id.items()]
     c0 = time.perf_counter()
     detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
@@ -313,6 +316,20 @@ def _detect(state: _Run, t: float, by_id: dict) -> Detection:
         log.zone_snapshots.append((t, detection))
     state.colliding_before = pairs_now
     return detection
+
+
+def _carried(state: _Run, uid: str, traj: Trajectory) -> Trajectory:
+    """The trajectory carried `[separation] carry_s` past the horizon along UAV uid's profile
+    (plan/carry.py), with the mean wind along its current leg."""
+    carry_s = state.scenario.separation.carry_s
+    if not carry_s > 0:
+        return traj
+    fleet = state.fleet
+    geom = fleet.geoms[uid]
+    leg = min(fleet.leg_of(uid), geom.n_legs - 1)
+    wind = float(np.asarray(state.scenario.environment.wind_mps[:2], dtype=float) @ geom.unit_h[leg])
+    return carry_along_plan(traj, geom.point_at, geom.length_m, fleet.profiles[uid].speed_at, wind, carry_s,
+                            state.scenario.predictor.sample_s)
 
 
 def _log_losses(log: LoopLog, tracks: dict[str, dict[str, np.ndarray]], minimum_m: float) -> None:

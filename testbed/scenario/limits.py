@@ -146,6 +146,8 @@ RANGES: dict[str, Range] = {
                                      "neighbourhood of the whole scenario"),
     "separation.minimum_m": Range(1.0, 10_000.0, "m", "the loss-of-separation threshold; defaults to "
                                   "safety_cells x cell_m, so changing cell_m changes it"),
+    "separation.carry_s": Range(0.0, 600.0, _S, "how far past the horizon a prediction is carried "
+                                "along its plan; more than 10 minutes is a guess, not a prediction"),
     "planner.margin_s": Range(0.0, 60.0, _S, "a time margin longer than a minute between zone exits "
                               "and entries empties the airspace"),
     "planner.max_nodes": Range(1, 1_000_000, "", "the search budget in tree nodes"),

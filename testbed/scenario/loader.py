@@ -203,7 +203,7 @@ def _is_multiple(x: float, step: float) -> bool:
 def _separation(r: TableReader) -> SeparationConfig:
     """Cells and thresholds; minimum_m defaults to safety_cells x cell_m (so a file that sets
     cell_m without minimum_m moves the threshold with it)."""
-    r.check_known({"cell_m", "safety_cells", "minimum_m", "spread"})
+    r.check_known({"cell_m", "safety_cells", "minimum_m", "spread", "carry_s"})
     cell = r.number("cell_m", default_of(SeparationConfig, "cell_m"))
     safety = r.number("safety_cells", default_of(SeparationConfig, "safety_cells"))
     if "minimum_m" in r.table:
@@ -215,7 +215,8 @@ def _separation(r: TableReader) -> SeparationConfig:
             raise r.error("minimum_m", f"expected a threshold in {rng.text()}, got the default safety_cells x "
                                        f"cell_m = {safety:g} x {cell:g} = {minimum:g} m: set minimum_m")
     spread = r.string("spread", default_of(SeparationConfig, "spread"), choices=SPREAD_MODES)
-    return SeparationConfig(cell, safety, minimum, spread)  # type: ignore[arg-type]
+    carry = r.number("carry_s", default_of(SeparationConfig, "carry_s"))
+    return SeparationConfig(cell, safety, minimum, spread, carry)  # type: ignore[arg-type]
 
 
 def _planner(r: TableReader) -> PlannerConfig:

@@ -1,0 +1,132 @@
+"""Along-track spread as time windows (plan/windows.py, spread mode "time") and predictions carried
+past the horizon (plan/carry.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from testbed.contracts import Trajectory
+from testbed.plan.carry import along_rate, carry_along_plan
+from testbed.plan.detect import detect
+from testbed.plan.windows import time_at, widen_ranges
+
+CELL_M = 10.0
+SAFETY = 2.0
+
+
+def _line(vid: str, start: tuple[float, float], heading: tuple[float, float], speed: float, t0: float,
+          lateral_m: float, along_m: np.ndarray | None, n: int = 61) -> Trajectory:
+    """A straight trajectory at constant speed: (n,) samples 1 s apart from t0 = 0, starting at
+    `start` + speed * t0 along `heading` (so t0 > 0 means it is ahead of schedule)."""
+    t = np.arange(n, dtype=float)
+    u = np.array([*heading, 0.0]) / np.hypot(*heading)
+    s = speed * (t + t0)
+    pos = np.array([*start, 100.0])[None, :] + s[:, None] * u[None, :]
+    return Trajectory(vid, t, pos, s, np.full(n, lateral_m), 15.0, 30.0, True, along_m=along_m)
+
+
+def test_widen_moves_each_end_by_the_along_spread_and_retimes_it():
+    tr = _line("A", (0.0, 0.0), (1.0, 0.0), 20.0, 0.0, 3.0, np.full(61, 10.0))
+    s_in, s_out, t_in, t_out = widen_ranges([tr], np.array([0]), np.array([400.0]), np.array([500.0]),
+                                            np.array([20.0]), np.array([25.0]))
+    assert (s_in[0], s_out[0]) == pytest.approx((390.0, 510.0))
+    assert (t_in[0], t_out[0]) == pytest.approx((19.5, 25.5))
+
+
+def test_widen_never_moves_an_entry_behind_the_vehicle_and_extrapolates_past_the_end():
+    tr = _line("A", (0.0, 0.0), (1.0, 0.0), 20.0, 0.0, 3.0, np.linspace(10.0, 40.0, 61))
+    s_in, s_out, t_in, t_out = widen_ranges([tr], np.array([0]), np.array([5.0]), np.array([1200.0]),
+                                            np.array([0.25]), np.array([60.0]))
+    assert s_in[0] == 0.0 and t_in[0] == 0.0
+    assert s_out[0] == pytest.approx(1240.0)
+    assert t_out[0] == pytest.approx(62.0)
+    assert time_at(tr, np.array([610.0]))[0] == pytest.approx(30.5)
+
+
+def test_a_trajectory_without_along_spread_is_left_as_it_is():
+    tr = _line("A", (0.0, 0.0), (1.0, 0.0), 20.0, 0.0, 3.0, None)
+    out = widen_ranges([tr], np.array([0]), np.array([400.0]), np.array([500.0]), np.array([20.0]),
+                       np.array([25.0]))
+    assert [float(x[0]) for x in out] == [400.0, 500.0, 20.0, 25.0]
+
+
+def _crossing(offset_s: float, along: float | None) -> tuple[Trajectory, Trajectory]:
+    """A east-bound and B north-bound, both at 20 m/s through (0, 0); A there at 30 s, B at 30 +
+    offset_s. Lateral spread 4 m each; along-track spread growing from 2 m to 2 + along m."""
+    q = None if along is None else 2.0 + np.linspace(0.0, along, 61)
+    a = _line("A", (-600.0, 0.0), (1.0, 0.0), 20.0, 0.0, 4.0, q)
+    b = _line("B", (0.0, -600.0), (0.0, 1.0), 20.0, -offset_s, 4.0, q)
+    return a, b
+
+
+def _smallest_clear_offset(along: float | None) -> float:
+    """The smallest time offset (s, 0.1 s steps) at which the detector reports no collision."""
+    for off in np.arange(0.0, 30.0, 0.1):
+        if not detect(list(_crossing(float(off), along)), CELL_M, SAFETY, "time").has_collision:
+            return float(off)
+    raise AssertionError("no clear offset below 30 s")
+
+
+def _min_distance(a: Trajectory, b: Trajectory, e_a: np.ndarray, e_b: np.ndarray) -> float:
+    """Closest approach (m) of the two when each is displaced along its path by (T,) e (m)."""
+    ua = (a.pos[-1] - a.pos[0]) / np.linalg.norm(a.pos[-1] - a.pos[0])
+    ub = (b.pos[-1] - b.pos[0]) / np.linalg.norm(b.pos[-1] - b.pos[0])
+    fine = np.linspace(0.0, 60.0, 6001)
+    pa = np.stack([np.interp(fine, a.t, a.pos[:, i]) for i in range(3)], 1) + np.interp(fine, a.t, e_a)[:, None] * ua
+    pb = np.stack([np.interp(fine, b.t, b.pos[:, i]) for i in range(3)], 1) + np.interp(fine, b.t, e_b)[:, None] * ub
+    return float(np.min(np.linalg.norm(pa - pb, axis=1)))
+
+
+ALONG_GROWTH_M = 40.0
+
+
+def test_clear_time_windows_keep_every_along_error_within_its_quantile_apart():
+    along = ALONG_GROWTH_M
+    off = _smallest_clear_offset(along)
+    a, b = _crossing(off, along)
+    bound = SAFETY * CELL_M  # sigma_safe: the neighbourhood also holds both lateral spreads
+    rng = np.random.default_rng(7)
+    q = np.asarray(a.along_m)
+    worst = _min_distance(a, b, -q, +q)  # A late, B early: the errors that close the gap
+    assert worst >= bound + 8.0 - 1e-6  # + the two lateral spreads, 4 m each
+    for _ in range(200):
+        e_a = q * rng.uniform(-1.0, 1.0, q.size)
+        e_b = q * rng.uniform(-1.0, 1.0, q.size)
+        assert _min_distance(a, b, e_a, e_b) >= bound + 8.0 - 1e-6
+
+
+def test_without_the_windows_the_same_errors_break_the_separation():
+    off = _smallest_clear_offset(None)  # along-track spread ignored: windows not widened
+    a, b = _crossing(off, None)
+    q = 2.0 + np.linspace(0.0, ALONG_GROWTH_M, 61)
+    assert off < _smallest_clear_offset(ALONG_GROWTH_M)
+    assert _min_distance(a, b, -q, +q) < SAFETY * CELL_M + 8.0
+
+
+def _profile_speed(v: float):
+    return lambda s: np.full(np.shape(s), v)
+
+
+def test_carry_follows_the_profile_on_the_path_and_grows_the_along_spread():
+    q = np.linspace(2.0, 12.0, 31)  # 1/3 m/s
+    tr = _line("A", (0.0, 0.0), (1.0, 0.0), 20.0, 0.0, 3.0, q, n=31)
+    path = lambda s: np.stack([np.asarray(s), np.zeros_like(s), np.full_like(s, 100.0)], axis=-1)  # noqa: E731
+    out = carry_along_plan(tr, path, 2000.0, _profile_speed(25.0), -5.0, 15.0, 1.0)
+    assert out.t.size == 46 and out.t[-1] == 45.0
+    assert out.s[-1] == pytest.approx(600.0 + 15 * 20.0, abs=0.05)
+    assert out.pos[-1] == pytest.approx([900.0, 0.0, 100.0], abs=0.05)
+    assert out.along_m[-1] == pytest.approx(12.0 + 15.0 / 3.0)
+    assert np.all(out.spread_m[31:] == 3.0)
+    assert out.predicted_until_s == 45.0
+    assert along_rate(tr.t, q) == pytest.approx(1.0 / 3.0)
+
+
+def test_carry_stops_at_the_path_end_with_a_sample_there():
+    tr = _line("A", (0.0, 0.0), (1.0, 0.0), 20.0, 0.0, 3.0, np.full(31, 5.0), n=31)
+    path = lambda s: np.stack([np.asarray(s), np.zeros_like(s), np.full_like(s, 100.0)], axis=-1)  # noqa: E731
+    out = carry_along_plan(tr, path, 700.0, _profile_speed(20.0), 0.0, 15.0, 1.0)
+    assert out.s[-1] == pytest.approx(700.0, abs=1e-6)
+    assert out.t[-1] == pytest.approx(35.0, abs=1e-3)
+    assert np.all(out.along_m[31:] == 5.0)  # a flat spread does not grow
+    assert carry_along_plan(out, path, 700.0, _profile_speed(20.0), 0.0, 15.0, 1.0) is out
