@@ -1,19 +1,24 @@
 """Separation regression: closed loop in moderate turbulence, in the JSBSim truth.
 
-For every library scenario with a solvable conflict: among seeds 0..SCAN-1 the unavoided flight
-(the same truth as `testbed run --no-avoidance`) must lose separation on some seeds, so these
-tests can fail; on those seeds, with avoidance, no pair ever comes closer than the scenario's
-minimum. `head_on` cannot be solved by speed changes: it must be reported infeasible, never ok.
-`overtake` (in-trail on one path): the draft's conflict zone of two vehicles on one path is the
-whole shared path, and "one vehicle at a time in a zone" cannot express in-trail spacing
-(docs/detector.md); under speed hold the planner said "infeasible", under schedule tracking it
-finds a plan; it must never claim "ok" while separation is lost.
+For every library scenario that speed can solve (SOLVABLE), seeds 0-4 at its own particle count:
+the run's status must be "ok" (a run whose planner had no answer for an imminent collision is
+"infeasible" and fails), and no pair may ever come closer than the scenario's minimum. Seed 0 of
+each runs in CI; seeds 1-4 are marked `all_seeds` (`python -m pytest -q --all-seeds`). These tests
+can fail: the unavoided flight (the same truth as `testbed run --no-avoidance`) loses separation
+on some of seeds 0-9 of every one of them. `head_on` cannot be solved by speed changes: it must be
+reported infeasible, never ok.
+
+The same runs check the planner's claim in the particle model (the property of issue 12): in every
+planning period whose profiles come from an "ok" answer of the period before, the prediction
+under those profiles (the particles the loop itself propagates) keeps every pair of particles of
+two UAVs at least `minimum_m` apart over the whole horizon, in at least 95 % of the pairs.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from testbed.run.loop import run
@@ -23,9 +28,13 @@ from testbed.scenario import load_scenario
 from testbed.sim.fleet import Fleet
 
 SCAN = 10  # seeds scanned for an unavoided loss of separation
-CHECKED = 3  # of those, how many are flown closed loop with avoidance
-PARTICLES = 1000  # the scenarios' own count: with 200 the 95 % radius is biased narrow (docs/predictor.md)
-SOLVABLE = ("paper_three_uav", "crossing_two", "noncoop_intruder", "ring_4")
+SEEDS = range(5)
+SOLVABLE = ("paper_three_uav", "crossing_two", "noncoop_intruder", "ring_4", "ring_8", "overtake", "lanes_8")
+STATED_P = 0.95
+"""The probability at which the planner's answer claims separation (docs/detector.md 2b)."""
+PERIOD_TOL = 0.15
+"""One period's fraction of particle pairs closer than the minimum may reach this before the test
+fails (with 100 pairs a true 5 % exceeds it with probability below 1e-3: binomial tail)."""
 
 
 def moderate(name: str):
@@ -44,26 +53,65 @@ def unavoided_min_separation(sc, seed: int) -> float:
     return min(p.min_m for p in all_pairs(tracks))
 
 
-@pytest.mark.parametrize("name", SOLVABLE)
-def test_avoidance_keeps_the_separation_the_unavoided_flight_loses(name, tmp_path):
+def _close_fraction(pa, pb, minimum_m: float) -> float:
+    """Of the particle pairs (i-th of a with i-th of b), the fraction that come closer than
+    minimum_m at some common sample time (the two filters are independent)."""
+    t = np.intersect1d(pa.t, pb.t)
+    if t.size == 0:
+        return 0.0
+    xa = pa.particles[np.searchsorted(pa.t, t)]
+    xb = pb.particles[np.searchsorted(pb.t, t)]
+    n = min(xa.shape[1], xb.shape[1])
+    d = np.linalg.norm(xa[:, :n].astype(float) - xb[:, :n].astype(float), axis=2)
+    return float(np.mean(d.min(axis=0) < minimum_m))
+
+
+def _fly_checked(name: str, seed: int, tmp_path) -> tuple[dict, list[float]]:
+    """One closed-loop run; (its metrics, the close fraction of every UAV pair in every period
+    flown under an "ok" answer of the period before)."""
     sc = moderate(name)
-    threshold = sc.separation.minimum_m
-    lost = [s for s in range(SCAN) if unavoided_min_separation(sc, s) < threshold]
+    periods: list[tuple[float, dict]] = []
+    m = run(sc, seed, out_dir=tmp_path, rrd=False, write=False,
+            observe=lambda t, preds: periods.append((t, preds)))
+    answers = sorted((e["t_s"], e["status"]) for e in m["plan_events"])
+    fractions = []
+    for t, preds in periods:
+        before = [st for ts, st in answers if ts < t - 1e-9]
+        if not before or before[-1] != "ok":
+            continue
+        ids = sorted(preds)
+        fractions += [_close_fraction(preds[a], preds[b], sc.separation.minimum_m)
+                      for i, a in enumerate(ids) for b in ids[i + 1:]]
+    return m, fractions
+
+
+@pytest.mark.parametrize("name", SOLVABLE)
+def test_the_unavoided_flight_loses_separation(name):
+    sc = moderate(name)
+    lost = [s for s in range(SCAN) if unavoided_min_separation(sc, s) < sc.separation.minimum_m]
     assert len(lost) >= 2, f"{name}: the unavoided flight lost separation on only {lost} of {SCAN} seeds"
-    for seed in lost[:CHECKED]:
-        m = run(sc, seed, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
-        assert m["error"] is None, m["error"]
-        assert m["los_events"] == 0 and m["min_separation_m"] >= threshold, (
-            f"{name} seed {seed}: min separation {m['min_separation_m']} m < {threshold} m with avoidance")
-        assert m["status"] in ("ok", "infeasible")
-        assert m["planner"]["calls"] >= 1
-        assert all(u["arrival_s"] is not None for u in m["uavs"]), f"{name} seed {seed}: a UAV did not arrive"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [pytest.param(s, marks=() if s == 0 else pytest.mark.all_seeds) for s in SEEDS])
+@pytest.mark.parametrize("name", SOLVABLE)
+def test_avoidance_keeps_separation_and_answers_ok(name, seed, tmp_path):
+    m, fractions = _fly_checked(name, seed, tmp_path)
+    threshold = moderate(name).separation.minimum_m
+    assert m["error"] is None, m["error"]
+    assert m["status"] == "ok", f"{name} seed {seed}: status {m['status']}; events {m['plan_events'][:5]}"
+    assert m["los_events"] == 0 and m["min_separation_m"] >= threshold, (
+        f"{name} seed {seed}: min separation {m['min_separation_m']} m < {threshold} m")
+    assert all(u["arrival_s"] is not None for u in m["uavs"]), f"{name} seed {seed}: a UAV did not arrive"
+    if fractions:
+        assert max(fractions) <= PERIOD_TOL, f"{name} seed {seed}: a period's close fraction {max(fractions):.2f}"
+        assert float(np.mean(fractions)) <= 1.0 - STATED_P
 
 
 def test_no_avoidance_flies_the_same_truth_and_loses_separation(tmp_path):
     sc = moderate("crossing_two")
     seed = next(s for s in range(SCAN) if unavoided_min_separation(sc, s) < sc.separation.minimum_m)
-    m = run(sc, seed, avoidance=False, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+    m = run(sc, seed, avoidance=False, out_dir=tmp_path, rrd=False, write=False)
     assert m["avoidance"] is False and m["resolver"] == "none"
     assert m["status"] == "los" and m["los_events"] >= 1
     assert m["planner"]["calls"] == 0
@@ -74,7 +122,7 @@ def test_no_avoidance_flies_the_same_truth_and_loses_separation(tmp_path):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_head_on_is_reported_infeasible_never_ok(seed, tmp_path):
     sc = moderate("head_on")
-    m = run(sc, seed, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+    m = run(sc, seed, out_dir=tmp_path, rrd=False, write=False)
     assert m["status"] == "infeasible"
     assert m["infeasible_periods"] >= 1
     assert all(e["status"] != "ok" for e in m["plan_events"])
@@ -86,7 +134,7 @@ def test_in_trail_conflict_never_claims_ok_while_separation_is_lost(tmp_path):
     # shrink and it finds a plan (seeds 0-4 in docs/monte_carlo.md: status ok, 155 m or more).
     # What must hold either way: "ok" only with separation kept, and no "ok" before a loss.
     sc = moderate("overtake")
-    m = run(sc, 2, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+    m = run(sc, 2, out_dir=tmp_path, rrd=False, write=False)
     assert m["status"] in ("ok", "infeasible")
     if m["status"] == "ok":
         assert m["los_events"] == 0 and m["min_separation_m"] >= sc.separation.minimum_m
@@ -100,8 +148,8 @@ def test_in_trail_conflict_never_claims_ok_while_separation_is_lost(tmp_path):
 
 def test_same_seed_same_run(tmp_path):
     sc = moderate("crossing_two")
-    a = run(sc, 4, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
-    b = run(sc, 4, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
+    a = run(sc, 4, out_dir=tmp_path, rrd=False, write=False)
+    b = run(sc, 4, out_dir=tmp_path, rrd=False, write=False)
     for m in (a, b):
         for k in ("wall_time_s", "planner", "predictor", "phase_wall_s"):
             m.pop(k)
