@@ -14,6 +14,37 @@ vehicles of a zone that conflict directly (ConflictZone.pairs, `Link`), each ove
 of that pair (`ZoneProblem.constraints`). The detector's guarantee is pairwise, so nothing is lost
 (detect.py's docstring has the proof); two vehicles of a merged zone that never conflict are free
 to pass it together.
+
+Pairs on a shared path (in-trail, merges). A pair whose two vehicles fly a shared segment in the
+same direction (pieces.py) is ordered piece by piece: its link holds, per piece, a's passage of
+a run of consecutive cells of its range and b's passage of the hull of b's cells that neighbour
+that run (`Link.pieces`), and the constraint "the first leaves before the second enters" holds in
+every piece instead of over the whole ranges. On one path that is a spacing the follower keeps
+behind the leader (about sigma_req + PIECE_CELLS + 1 cells, plus the margin), where the whole
+ranges would ask the leader to leave the whole shared path before the follower enters it:
+infeasible once both are on it. Every piece's bounds are breakpoints (knots) of both vehicles.
+
+Why the pieces keep the detector's guarantee. Take a time t, not a cell-boundary instant, at which
+a is in cell i and b in cell j of their sequences, ca and cb neighbours (gap < sigma_req of the
+pair of cells). By detect.py's proof, (i, j) is a conflict of the pair in one zone Z and i, j lie
+in the pair's ranges there. The pieces partition a's range, so i lies in one piece P (a piece is
+dropped only when no cell of b's range neighbours it, and i has the neighbour j); the conflict's
+sigma_req is at most Z.sigma_req_cells, so j is a cell of b's range within that gap of a cell of
+P: j lies in b's part of P. Then t lies in a's occupancy of P and in b's occupancy of its part, so
+P's constraint (one occupancy ends, plus the margin, before the other begins) is broken. So when
+every piece's constraint holds, the two are never in neighbouring cells, and the box-gap lemma
+gives the distance (docs/detector.md). A piece that one vehicle has already left cannot hold such
+a t any more and is dropped (tests/test_in_trail.py checks the property by brute force).
+
+In-trail pieces cut by the horizon. A same-direction piece whose range ends at the vehicle's last
+predicted cell reads the sequence's end as its exit (no open_exit, whatever `truncated` says): the
+follower then stays out of its part until the leader's last predicted time, which is what the
+guarantee over the horizon needs, and the next period can keep that spacing whenever the follower
+can fly the leader's speed. The "strict" rule stays for every other pair: a head-on seen through a
+short horizon must not look resolved by the horizon's edge. A pair on a shared segment in
+opposite directions keeps its one constraint over the whole ranges (`Link.head_on`): one must
+leave all of the shared segment before the other enters it, and the search names the geometry
+when that fails (search.HEAD_ON).
 """
 
 from __future__ import annotations
@@ -26,8 +57,9 @@ import numpy as np
 from testbed.config import PlannerConfig, Truncation, choices
 from testbed.errors import InternalError
 from testbed.plan.deadline import Deadline
+from testbed.plan.pieces import PairGeometry, pair_geometry
 from testbed.plan.tolerances import KNOT_EPS_M
-from testbed.plan.types import ConflictZone, Detection, VehicleState, ZoneVisit
+from testbed.plan.types import CellSequence, ConflictZone, Detection, VehicleState, ZoneVisit
 
 MAX_SEGMENTS_PER_VEHICLE = 64
 """When a vehicle has many breakpoints (one entry and one exit per directly conflicting pair of
@@ -97,12 +129,27 @@ class Passage:
 @dataclass(frozen=True)
 class Link:
     """A pair of a zone's vehicles whose cells conflict directly (ConflictZone.pairs, a < b), with
-    each one's passage of its part of the zone for that pair (ConflictZone.pair_visits)."""
+    each one's passage of its part of the zone for that pair (ConflictZone.pair_visits).
+
+    Attributes:
+        pieces: a pair on a shared path in the same direction (in-trail, merges; pieces.py):
+            (passage of a, passage of b) per piece of the pair's ranges, a's pieces consecutive
+            (module docstring); the order holds piece by piece. Empty: one constraint over
+            (pa, pb), as the draft.
+        head_on: the pair shares a segment of path in opposite directions (pieces.py).
+    """
 
     a: str
     b: str
     pa: Passage
     pb: Passage
+    pieces: tuple[tuple[Passage, Passage], ...] = ()
+    head_on: bool = False
+
+    @property
+    def parts(self) -> tuple[tuple[Passage, Passage], ...]:
+        """(passage of a, passage of b) per ordering constraint: the pieces, else the whole ranges."""
+        return self.pieces or ((self.pa, self.pb),)
 
 
 @dataclass(frozen=True)
@@ -139,9 +186,10 @@ class ZoneProblem:
         """The ordering constraints of eq. 14 that an arrival order imposes in this zone.
 
         For every i < j with (order[i], order[j]) a link: (first, second, passage of the first,
-        passage of the second) over the link's ranges; the first must leave before the second
-        enters. Pairs that do not conflict directly are not constrained: the detector's guarantee
-        is pairwise (docs/detector.md), so the order among them does not matter.
+        passage of the second) over the link's ranges, one per piece of a link with pieces
+        (Link.parts); the first must leave before the second enters. Pairs that do not conflict
+        directly are not constrained: the detector's guarantee is pairwise (docs/detector.md), so
+        the order among them does not matter.
         """
         lm = self.links
         out = []
@@ -151,8 +199,9 @@ class ZoneProblem:
                 lk = lm.get((x, y)) or lm.get((y, x))
                 if lk is None:
                     continue
-                px, py = (lk.pa, lk.pb) if lk.a == x else (lk.pb, lk.pa)
-                out.append((x, y, px, py))
+                for pa, pb in lk.parts:
+                    px, py = (pa, pb) if lk.a == x else (pb, pa)
+                    out.append((x, y, px, py))
         return out
 
 
@@ -211,12 +260,15 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
     deadline = deadline or Deadline.never()
     visits, pair_visits = _visits_by_vehicle(detection)
     is_coop = _cooperative(visits, detection, states)
+    geoms = _link_geometries(detection, deadline)
+    piece_ranges = _piece_ranges(detection, geoms)
     models: dict[str, SegmentModel] = {}
     for vid in (v for v in sorted(visits) if is_coop[v]):
         deadline.check()
         seq = detection.sequences.get(vid)
         seq_end = float(seq.s_out[-1]) if seq is not None and len(seq.s_out) else None
-        breaks = _breakpoints(states[vid], visits[vid] + pair_visits.get(vid, []), seq_end)
+        ranges = [(v.s_in, v.s_out) for v in visits[vid] + pair_visits.get(vid, [])] + piece_ranges.get(vid, [])
+        breaks = _breakpoints(states[vid], ranges, seq_end)
         m = _segment_model(vid, states[vid], breaks, config)
         if m is not None:
             models[vid] = m
@@ -224,7 +276,7 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
     zones = []
     for z in detection.zones:
         deadline.check()
-        zp = _zone_problem(z, passages)
+        zp = _zone_problem(z, passages, geoms)
         if zp is not None:
             zones.append(zp)
     margin = float(config.margin_s)
@@ -260,13 +312,14 @@ def _cooperative(visits: dict, detection: Detection, states: dict[str, VehicleSt
     return is_coop
 
 
-def _breakpoints(st: VehicleState, visits: list[ZoneVisit], seq_end: float | None) -> list[float]:
-    """The vehicle's position, every zone and pair-range entry and exit ahead of it, and the end
-    of its predicted sequence (seq_end, None without one), each capped at the path's end (m)."""
+def _breakpoints(st: VehicleState, ranges: list[tuple[float, float]], seq_end: float | None) -> list[float]:
+    """The vehicle's position, every (entry, exit) of `ranges` (zone visits, pair ranges and
+    pieces, m) ahead of it, and the end of its predicted sequence (seq_end, None without one),
+    each capped at the path's end (m)."""
     s0 = float(st.s_m)
     breaks = [s0]
-    for v in visits:
-        for x in (v.s_in, v.s_out):
+    for rng in ranges:
+        for x in rng:
             if x > s0:
                 breaks.append(min(float(x), st.path_m))
     if seq_end is not None:
@@ -342,17 +395,65 @@ class _Passages:
 
     def of(self, v: ZoneVisit) -> Passage | None:
         """The passage of a visit, None when it is behind the vehicle."""
-        if self.is_coop[v.vehicle]:
-            m = self.models.get(v.vehicle)
-            if m is None or v.s_out <= m.s[0]:
+        return self._passage(v.vehicle, v.s_in, v.s_out, v.t_in, v.t_out, lambda: self.open_exit(v))
+
+    def piece(self, vehicle: str, k0: int, k1: int) -> Passage | None:
+        """The passage of the cells k0..k1 of the vehicle's sequence (a piece of a same-direction
+        pair, `_range_bounds`), None when it is behind the vehicle. A piece cut by the horizon
+        reads the sequence's end as its exit (module docstring: in-trail pieces)."""
+        s_in, s_out, t_in, t_out = _range_bounds(self.detection.sequences[vehicle], k0, k1)
+        return self._passage(vehicle, s_in, s_out, t_in, t_out, lambda: False)
+
+    def _passage(self, vehicle: str, s_in: float, s_out: float, t_in: float, t_out: float,
+                 open_exit) -> Passage | None:
+        """The passage of the range [s_in, s_out] (m) / [t_in, t_out] (s, absolute): its nearest
+        knots for a planned vehicle (the range's bounds are breakpoints, so knots), the times
+        relative to t_now for the others; None when it is behind the vehicle. open_exit: a
+        callable giving the Passage's flag."""
+        if self.is_coop[vehicle]:
+            m = self.models.get(vehicle)
+            if m is None or s_out <= m.s[0]:
                 return None
-            k_in = int(np.argmin(np.abs(m.s - max(v.s_in, m.s[0]))))
-            k_out = int(np.argmin(np.abs(m.s - min(v.s_out, m.s[-1]))))
-            return Passage(v.vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=self.open_exit(v))
-        if v.t_out <= self.t_now:
+            k_in = int(np.argmin(np.abs(m.s - max(s_in, m.s[0]))))
+            k_out = int(np.argmin(np.abs(m.s - min(s_out, m.s[-1]))))
+            return Passage(vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=open_exit())
+        if t_out <= self.t_now:
             return None
-        return Passage(v.vehicle, False, t_in=float(v.t_in - self.t_now), t_out=float(v.t_out - self.t_now),
-                       open_exit=self.open_exit(v))
+        return Passage(vehicle, False, t_in=float(t_in - self.t_now), t_out=float(t_out - self.t_now),
+                       open_exit=open_exit())
+
+
+def _range_bounds(seq: CellSequence, k0: int, k1: int) -> tuple[float, float, float, float]:
+    """(s_in, s_out, t_in, t_out) of the cells k0..k1 (inclusive) of a sequence: the entry of
+    cell k0 and the exit of cell k1 (m, absolute s). Every piece's bounds come from here."""
+    return float(seq.s_in[k0]), float(seq.s_out[k1]), float(seq.t_in[k0]), float(seq.t_out[k1])
+
+
+def _link_geometries(detection: Detection, deadline: Deadline) -> dict[tuple[int, str, str], PairGeometry]:
+    """pieces.pair_geometry of every directly conflicting pair (zone id, a, b) of every zone
+    whose two vehicles have cell sequences (a zone built by hand may have none); deadline: read
+    per zone."""
+    out = {}
+    for z in detection.zones:
+        deadline.check()
+        for va, vb in _pair_ranges(z):
+            sa, sb = detection.sequences.get(va.vehicle), detection.sequences.get(vb.vehicle)
+            if sa is None or sb is None:
+                continue
+            out[(z.zone_id, va.vehicle, vb.vehicle)] = pair_geometry(
+                sa.cells, (va.k_first, va.k_last), sb.cells, (vb.k_first, vb.k_last), z.sigma_req_cells)
+    return out
+
+
+def _piece_ranges(detection: Detection, geoms: dict[tuple[int, str, str], PairGeometry]
+                  ) -> dict[str, list[tuple[float, float]]]:
+    """(s_in, s_out) of every piece per vehicle (m): breakpoints, so that each piece's bounds are knots."""
+    out: dict[str, list[tuple[float, float]]] = {}
+    for (_, a, b), g in geoms.items():
+        for ra, rb in g.pieces:
+            for vid, (k0, k1) in ((a, ra), (b, rb)):
+                out.setdefault(vid, []).append(_range_bounds(detection.sequences[vid], k0, k1)[:2])
+    return out
 
 
 def _pair_ranges(z: ConflictZone) -> tuple[tuple[ZoneVisit, ZoneVisit], ...]:
@@ -364,8 +465,11 @@ def _pair_ranges(z: ConflictZone) -> tuple[tuple[ZoneVisit, ZoneVisit], ...]:
     return tuple((vs[i], vs[j]) for i in range(len(vs)) for j in range(i + 1, len(vs)))
 
 
-def _zone_problem(z: ConflictZone, passages: _Passages) -> ZoneProblem | None:
-    """The zone as the problem sees it; None when fewer than two vehicles or no link are ahead."""
+def _zone_problem(z: ConflictZone, passages: _Passages,
+                  geoms: dict[tuple[int, str, str], PairGeometry]) -> ZoneProblem | None:
+    """The zone as the problem sees it; None when fewer than two vehicles or no link are ahead.
+    A same-direction pair (geoms) gets its pieces ahead of both vehicles (none left: no conflict
+    lies ahead, the pair is not a link); an opposite-direction one is marked head-on."""
     ps = [p for p in (passages.of(v) for v in z.visits) if p is not None]
     ahead = {p.vehicle for p in ps}
     links: dict[tuple[str, str], Link] = {}
@@ -378,7 +482,15 @@ def _zone_problem(z: ConflictZone, passages: _Passages) -> ZoneProblem | None:
         key = (va.vehicle, vb.vehicle)
         if key in links or not va.vehicle < vb.vehicle:
             raise InternalError(f"zone {z.zone_id}: pair {key} listed twice or not as (a, b) with a < b")
-        links[key] = Link(va.vehicle, vb.vehicle, pa, pb)
+        geom = geoms.get((z.zone_id, va.vehicle, vb.vehicle))
+        if geom is not None and geom.direction == "same":
+            pieces = tuple((qa, qb) for qa, qb in ((passages.piece(va.vehicle, *ra), passages.piece(vb.vehicle, *rb))
+                                                   for ra, rb in geom.pieces) if qa is not None and qb is not None)
+            if pieces:
+                links[key] = Link(va.vehicle, vb.vehicle, pa, pb, pieces=pieces)
+            continue
+        links[key] = Link(va.vehicle, vb.vehicle, pa, pb,
+                          head_on=geom is not None and geom.direction == "opposite")
     if len(ps) < 2 or not links:
         return None
     return ZoneProblem(zone_id=z.zone_id, passages=tuple(ps), priority=float(z.arrival_mean_s - z.arrival_std_s),

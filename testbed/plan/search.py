@@ -39,6 +39,10 @@ from testbed.plan.schedule import (Base, Failure, Schedule, VehicleSchedule, est
                                    first_orders, reach, schedule)
 from testbed.plan.tolerances import TIME_EPS_S
 
+HEAD_ON = "head-on on a shared segment: no speed profile can separate them"
+"""The reason given first when a failing zone holds a head-on pair (problem.Link.head_on): the two
+fly a shared segment in opposite directions, so one must leave all of it before the other enters."""
+
 
 @dataclass(frozen=True)
 class TreeResult:
@@ -71,8 +75,9 @@ class _ZoneRelax:
 
     T, S: per cooperative vehicle, (K+1,) arrival times at its knots under the fastest profile of
     the base speed and under braking at once to v_min (the earliest and the latest possible
-    arrival at every knot). vlinks: per vehicle, (link index, other vehicle, own passage, other's
-    passage) for every link of the zone that it is part of.
+    arrival at every knot). vlinks: per vehicle, (constraint index, other vehicle, own passage,
+    other's passage) for every link of the zone that it is part of, one per piece of a link with
+    pieces (problem.Link.parts); the index numbers the zone's (link, piece) constraints.
     """
 
     coop: dict[str, bool]
@@ -99,9 +104,12 @@ def zone_bounds(problem: Problem, base: Base = "max", deadline: Deadline | None 
     for z in problem.zones:
         coop = {p.vehicle: p.cooperative for p in z.passages}
         vl: dict[str, list] = {v: [] for v in coop}
-        for i, lk in enumerate(z.links.values()):
-            vl[lk.a].append((i, lk.b, lk.pa, lk.pb))
-            vl[lk.b].append((i, lk.a, lk.pb, lk.pa))
+        i = 0
+        for lk in z.links.values():
+            for pa, pb in lk.parts:
+                vl[lk.a].append((i, lk.b, pa, pb))
+                vl[lk.b].append((i, lk.a, pb, pa))
+                i += 1
         out[z.zone_id] = _ZoneRelax(coop, {v: fast[v] for v in coop if coop[v]}, {v: slow[v] for v in coop if coop[v]}, vl)
     return out
 
@@ -298,7 +306,8 @@ def _search(problem: Problem, max_nodes: int, base: Base, prune: bool, best_effo
     dead = [z for z, lst in zip(digits, lists) if lst.get(0) is None]
     if dead:
         z = dead[0]
-        f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages), "no order of this zone fits the speed limits (relaxation)")
+        f = Failure(z.zone_id, tuple(p.vehicle for p in z.passages),
+                    _head_on_prefix(z) + "no order of this zone fits the speed limits (relaxation)")
         res = _infeasible(problem, first, base, 0, f, False, best_effort, deadline)
         return replace(res, unorderable=tuple(sorted(zz.zone_id for zz in dead)))
     index = [0] * len(digits)
@@ -334,6 +343,16 @@ def _infeasible(problem: Problem, first: dict[int, tuple[str, ...]], base: Base,
     fb = (schedule(problem, first, base, best_effort=True, deadline=deadline) if best_effort or last_fail is None
           else Schedule({}, None))
     f = last_fail or fb.failure or Failure(-1, (), "no allowed order")
+    zones = {z.zone_id: z for z in problem.zones}
+    if f.zone_id in zones and len(f.vehicles) == 2:
+        f = replace(f, reason=_head_on_prefix(zones[f.zone_id], f.vehicles) + f.reason)
     why = "search budget exhausted" if exhausted else "every arrival order fails"
     msg = f"infeasible ({why}, {nodes} node(s)): zone {f.zone_id}, vehicles {', '.join(f.vehicles)}: {f.reason}"
     return TreeResult(feasible=False, orders=first, p=fb.p, nodes=nodes, failure=f, exhausted=exhausted, message=msg)
+
+
+def _head_on_prefix(z: ZoneProblem, vehicles: tuple[str, ...] | None = None) -> str:
+    """"<HEAD_ON> (a, b); " for the zone's head-on pairs (only the pair `vehicles`, when given),
+    else ""."""
+    pairs = [k for k, lk in z.links.items() if lk.head_on and (vehicles is None or set(k) == set(vehicles))]
+    return "".join(f"{HEAD_ON} ({a}, {b}); " for a, b in pairs)

@@ -40,10 +40,10 @@ def verify(
 
     Checks, for every planned vehicle, its speed and acceleration limits over its planned span and
     its start at the current speed; with check_orders, for every zone and linked pair (m, l) with m
-    before l in its order (ZoneProblem.constraints), exit time of m over the pair's range +
-    problem.margin_s <= entry time of l (exact times; predicted fixed times for non-cooperative
-    vehicles). deadline: the planner call's deadline, read per vehicle and per zone (None: no
-    limit).
+    before l in its order (ZoneProblem.constraints, one per piece of a link with pieces), exit
+    time of m over the pair's range (or piece) + problem.margin_s <= entry time of l over its own
+    (exact times; predicted fixed times for non-cooperative vehicles). deadline: the planner
+    call's deadline, read per vehicle and per zone (None: no limit).
 
     Raises:
         BudgetReached: the deadline passed before every check was done.
@@ -108,8 +108,9 @@ def orders_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile],
     """The arrival order per zone that the given profiles fly, or None when they fly none.
 
     For every link (directly conflicting pair) of every zone, the vehicle whose exact exit time
-    plus margin is not after the other's entry passes first; a link that neither way round keeps
-    the margin, or a cycle of such precedences, means the profiles fly no order. Each zone's order
+    plus margin is not after the other's entry passes first (in every piece of a link with
+    pieces, problem.Link.parts); a link that neither way round keeps the margin, or a cycle of
+    such precedences, means the profiles fly no order. Each zone's order
     is a topological order of the precedences (ties by entry time, then id). deadline: read per
     vehicle and per zone (BudgetReached once passed; None: no limit).
     """
@@ -130,9 +131,9 @@ def orders_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile],
         deadline.check()
         before: dict[str, set[str]] = {p.vehicle: set() for p in z.passages}
         for lk in z.links.values():
-            if t_out(lk.pa) + problem.margin_s <= t_in(lk.pb) + TIME_EPS_S:
+            if all(t_out(pa) + problem.margin_s <= t_in(pb) + TIME_EPS_S for pa, pb in lk.parts):
                 before[lk.b].add(lk.a)
-            elif t_out(lk.pb) + problem.margin_s <= t_in(lk.pa) + TIME_EPS_S:
+            elif all(t_out(pb) + problem.margin_s <= t_in(pa) + TIME_EPS_S for pa, pb in lk.parts):
                 before[lk.a].add(lk.b)
             else:
                 return None
