@@ -204,3 +204,22 @@ def test_profiles_meeting_every_piece_never_meet_in_neighbouring_cells(encounter
             assert not meet, f"order {order}: every piece holds, yet the two meet in neighbouring cells"
         broken += meet
     assert kept >= 20 and broken >= 20  # both sides of the property were exercised
+
+
+# --- closed loop ------------------------------------------------------------------------------------
+
+
+def test_overtake_closed_loop_follows_behind_without_loss(tmp_path):
+    # scenarios/overtake.toml, seed 0 at its own particle count: FAST settles behind SLOW
+    from testbed.run.loop import run
+    from testbed.scenario import load_scenario
+
+    sc = load_scenario("overtake")
+    m = run(sc, 0, out_dir=tmp_path, rrd=False, write=False)
+    assert m["error"] is None, m["error"]
+    assert m["status"] == "ok"
+    assert m["los_events"] == 0 and m["min_separation_m"] >= sc.separation.minimum_m
+    assert m["infeasible_periods"] <= 0.1 * m["planner"]["calls"]
+    arrival = {u["id"]: u["arrival_s"] for u in m["uavs"]}
+    assert arrival["SLOW"] is not None and arrival["FAST"] is not None
+    assert arrival["FAST"] > arrival["SLOW"]  # it never passed

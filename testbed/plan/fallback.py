@@ -128,7 +128,8 @@ def _ahead_first(detection: Detection, arrivals: dict[int, dict[str, float]],
 
 def _yield_to_obstacles(problem: Problem, orders: dict[int, tuple[str, ...]]) -> dict[int, tuple[str, ...]]:
     """The fallback's orders, with every cooperative vehicle that cannot clear a linked
-    non-cooperative one even at its fastest (exit + margin after the obstacle's entry) moved to
+    non-cooperative one even at its fastest (exit + margin after the obstacle's entry, in any
+    piece of an in-trail pair: ZoneProblem.constraints) moved to
     just behind it: racing an obstacle it cannot beat is the worst best effort, yielding to it
     (slowing down as much as the limits allow) leaves the most room."""
     fast = {vid: fastest_times(m, "max") for vid, m in problem.vehicles.items()}

@@ -221,7 +221,8 @@ def schedule(
     """Evaluate one combination of arrival orders: the fastest profiles that respect them.
 
     For every zone and every linked pair (m, l), m before l in its order, l must reach its entry
-    knot at least plan_margin_s after m reaches its exit knot (eq. 14). Yielding only ever slows a
+    knot at least plan_margin_s after m reaches its exit knot (eq. 14), in every piece of a pair
+    with pieces (problem.ZoneProblem.constraints). Yielding only ever slows a
     vehicle down, so sweeping the constraints until none changes is a monotone fixed point; a
     cyclic combination ends with a vehicle that cannot slow down enough. With best_effort every
     constraint is still applied after a failure (each yield as deep as the limits allow).
