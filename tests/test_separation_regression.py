@@ -6,8 +6,9 @@ tests can fail; on those seeds, with avoidance, no pair ever comes closer than t
 minimum. `head_on` cannot be solved by speed changes: it must be reported infeasible, never ok.
 `overtake` (in-trail on one path): the draft's conflict zone of two vehicles on one path is the
 whole shared path, and "one vehicle at a time in a zone" cannot express in-trail spacing
-(docs/detector.md); under speed hold the planner said "infeasible", under schedule tracking it
-finds a plan; it must never claim "ok" while separation is lost.
+(docs/detector.md); the planner orders such a pair piece by piece (testbed/plan/pieces.py), so
+the run must be "ok" with no loss (tests/test_in_trail.py flies seed 0), and it must never claim
+"ok" while separation is lost.
 """
 
 from __future__ import annotations
@@ -81,21 +82,14 @@ def test_head_on_is_reported_infeasible_never_ok(seed, tmp_path):
 
 
 def test_in_trail_conflict_never_claims_ok_while_separation_is_lost(tmp_path):
-    # The draft's zone of two vehicles on one path is the whole shared path. Under speed hold
-    # the planner answered "infeasible" here; under schedule tracking (the default) the spreads
-    # shrink and it finds a plan (seeds 0-4 in docs/monte_carlo.md: status ok, 155 m or more).
-    # What must hold either way: "ok" only with separation kept, and no "ok" before a loss.
+    # The draft's zone of two vehicles on one path is the whole shared path; the pieces of an
+    # in-trail pair (testbed/plan/pieces.py) make it solvable: status ok, no loss (stricter than
+    # before, when "infeasible" was accepted as long as no "ok" came before a loss).
     sc = moderate("overtake")
     m = run(sc, 2, particles=PARTICLES, out_dir=tmp_path, rrd=False, write=False)
-    assert m["status"] in ("ok", "infeasible")
-    if m["status"] == "ok":
-        assert m["los_events"] == 0 and m["min_separation_m"] >= sc.separation.minimum_m
-    events = m["plan_events"]
-    assert events
-    first_ok = next((e["t_s"] for e in events if e["status"] == "ok"), None)
-    if m["los_events"]:
-        loss_at = next(p["at_s"] for p in m["pairs"] if p["a"] == "FAST" and p["b"] == "SLOW")
-        assert first_ok is None or first_ok > loss_at
+    assert m["status"] == "ok"
+    assert m["los_events"] == 0 and m["min_separation_m"] >= sc.separation.minimum_m
+    assert any(e["status"] == "ok" for e in m["plan_events"])
 
 
 def test_same_seed_same_run(tmp_path):

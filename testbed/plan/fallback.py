@@ -23,6 +23,7 @@ unchanged (nothing new is claimed, and nothing unchecked is flown).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -81,6 +82,7 @@ def fallback(problem: Problem, detection: Detection, states: dict[str, VehicleSt
         BudgetReached: the deadline (None: no limit) passed first.
     """
     deadline = deadline or Deadline.never()
+    problem = _whole_ranges(problem)
     direct = {c.a for c in detection.collisions} | {c.b for c in detection.collisions}
     floors = floors_from_profiles(problem, current or {}, fast=direct)
     deadline.check()
@@ -89,6 +91,14 @@ def fallback(problem: Problem, detection: Detection, states: dict[str, VehicleSt
     orders = _yield_to_obstacles(problem, _ahead_first(detection, arrivals, first_orders(problem, arrivals)))
     sc = schedule(problem, orders, base=floors, best_effort=True, deadline=deadline)
     return profiles_from_model(problem, sc.p, states, current, deadline), orders
+
+
+def _whole_ranges(problem: Problem) -> Problem:
+    """The problem with every in-trail pair's pieces folded back into its whole ranges: a yielding
+    follower then stays as slow as it can through the whole shared stretch (hold_to) instead of
+    speeding up again after the piece it could not clear, closing in on the leader."""
+    zones = tuple(replace(z, links={k: replace(lk, pieces=()) for k, lk in z.links.items()}) for z in problem.zones)
+    return replace(problem, zones=zones)
 
 
 def _ahead_first(detection: Detection, arrivals: dict[int, dict[str, float]],
@@ -128,8 +138,7 @@ def _ahead_first(detection: Detection, arrivals: dict[int, dict[str, float]],
 
 def _yield_to_obstacles(problem: Problem, orders: dict[int, tuple[str, ...]]) -> dict[int, tuple[str, ...]]:
     """The fallback's orders, with every cooperative vehicle that cannot clear a linked
-    non-cooperative one even at its fastest (exit + margin after the obstacle's entry, in any
-    piece of an in-trail pair: ZoneProblem.constraints) moved to
+    non-cooperative one even at its fastest (exit + margin after the obstacle's entry) moved to
     just behind it: racing an obstacle it cannot beat is the worst best effort, yielding to it
     (slowing down as much as the limits allow) leaves the most room."""
     fast = {vid: fastest_times(m, "max") for vid, m in problem.vehicles.items()}

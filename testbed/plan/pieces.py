@@ -23,10 +23,10 @@ dropped. Why the sizes:
 - MAX_PIECES = 16: b's part of every piece adds two knots to b's path, so 16 pieces give b about
   32 intervals, which problem.MAX_SEGMENTS_PER_VEHICLE = 64 cuts into the minimum two segments
   each: the pieces do not grow the problem beyond its segment budget.
-- SHARED_MIN_CELLS = 10: two straight paths crossing at an angle theta have touching cells
-  (gap 0) over about 3 / sin(theta) + 1 cells, so 10 cells (100 m of common path with 10 m
-  cells) keep every crossing steeper than about 20 degrees a crossing (one constraint, as the
-  draft), and a shared segment of 100 m or more in-trail. Pieces are sound for any geometry
+- SHARED_MIN_CELLS = 15: two straight paths crossing at an angle theta have touching cells
+  (gap 0) over about 3 / sin(theta) + 1 cells (more with the predicted means' wander), so 15
+  cells (150 m of common path with 10 m cells) keep every crossing steeper than about 12 degrees
+  a crossing (one constraint, as the draft), and a shared segment of 150 m or more in-trail. Pieces are sound for any geometry
   (problem.py's docstring); the threshold only chooses where they replace the single constraint.
 """
 
@@ -42,7 +42,7 @@ from testbed.plan.grid import are_neighbours
 
 PIECE_CELLS = 4
 MAX_PIECES = 16
-SHARED_MIN_CELLS = 10
+SHARED_MIN_CELLS = 15
 
 Direction = Literal["crossing", "same", "opposite"]
 CellRange = tuple[int, int]

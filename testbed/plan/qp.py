@@ -28,9 +28,8 @@ Constraints:
   tangent and p >= P in the trust region, so these rows imply the exact limit, and the tree's
   schedule satisfies them;
 - ordering (eq. 14): for every zone and linked pair (m, l), m before l in its order (problem.ZoneProblem.constraints,
-  one row per piece of an in-trail or merging pair), sum_{k < exit knot of m} t_mk + margin <=
-  sum_{k < entry knot of l} t_lk, with fixed predicted times in place of a non-cooperative
-  vehicle's sum. The rows' shape (a, b, exit knot, entry knot per row) is part of the cache key.
+  one row per piece of an in-trail pair), sum_{k < exit knot of m} t_mk + margin <= sum_{k <
+  entry knot of l} t_lk, fixed predicted times in place of a non-cooperative vehicle's sum.
 
 The sparse problem is built once per problem shape (knot counts, order rows) and kept in a cache;
 a later problem of the same shape only updates the vectors and the matrix values and is
