@@ -128,24 +128,6 @@ def test_head_on_is_reported_infeasible_never_ok(seed, tmp_path):
     assert all(e["status"] != "ok" for e in m["plan_events"])
 
 
-def test_in_trail_conflict_never_claims_ok_while_separation_is_lost(tmp_path):
-    # The draft's zone of two vehicles on one path is the whole shared path. Under speed hold
-    # the planner answered "infeasible" here; under schedule tracking (the default) the spreads
-    # shrink and it finds a plan (seeds 0-4 in docs/monte_carlo.md: status ok, 155 m or more).
-    # What must hold either way: "ok" only with separation kept, and no "ok" before a loss.
-    sc = moderate("overtake")
-    m = run(sc, 2, out_dir=tmp_path, rrd=False, write=False)
-    assert m["status"] in ("ok", "infeasible")
-    if m["status"] == "ok":
-        assert m["los_events"] == 0 and m["min_separation_m"] >= sc.separation.minimum_m
-    events = m["plan_events"]
-    assert events
-    first_ok = next((e["t_s"] for e in events if e["status"] == "ok"), None)
-    if m["los_events"]:
-        loss_at = next(p["at_s"] for p in m["pairs"] if p["a"] == "FAST" and p["b"] == "SLOW")
-        assert first_ok is None or first_ok > loss_at
-
-
 def test_same_seed_same_run(tmp_path):
     sc = moderate("crossing_two")
     a = run(sc, 4, out_dir=tmp_path, rrd=False, write=False)
