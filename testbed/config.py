@@ -124,6 +124,8 @@ class PlannerConfig:
         partial: with zones that cannot be ordered, the others are still resolved.
         segments_per_interval: model segments between two breakpoints of a vehicle's path.
         cost_unit_m: the length of path whose stay time has unit weight in J (m).
+        pieces: order pairs with long ranges (in-trail, merges, crossings) piece by piece
+            (plan/pieces.py); False: one constraint over each pair's whole ranges (the draft).
         truncated: a zone visit cut by the prediction horizon: "strict" (its exit is unknown, the
             vehicle may only pass that zone last) or "sequence_end" (the end of the predicted
             sequence counts as the exit), plan/problem.py.
@@ -144,6 +146,7 @@ class PlannerConfig:
     segments_per_interval: int = 8
     cost_unit_m: float = 10.0
     truncated: Truncation = "strict"
+    pieces: bool = True
     tracking: Tracking = "schedule"
     tracking_gain_per_s: float = 0.3
     tracking_max_correction_mps: float = 5.0

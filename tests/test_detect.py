@@ -200,13 +200,16 @@ def test_overtaking_on_one_path():
     assert c.t_start <= 10.0 <= c.t_end
 
 
-def test_in_trail_following_is_reported_as_a_collision():
-    # a documented limit of the zone model: the zone is the whole shared path, both are in it
+def test_in_trail_following_is_a_collision_only_when_it_closes_in():
+    # the zone is the whole shared path and both are in it at once; the collision test is cell by
+    # cell (windows.cells_collide), so following 200 m behind at the same speed is no collision
     lead = straight("L", (205, 5, 105), 90, v=30)
     trail = straight("T", (5, 5, 105), 90, v=30)  # 200 m behind, same speed: never closer
     det = detect([lead, trail], CELL, SAFE)
-    assert det.has_collision
+    assert len(det.zones) == 1 and not det.has_collision
     assert min_distance(lead, trail)[0] == pytest.approx(200.0)
+    closing = straight("T", (5, 5, 105), 90, v=40)  # 10 m/s faster: within 20 m after 18 s
+    assert detect([lead, closing], CELL, SAFE).has_collision
 
 
 @pytest.mark.parametrize("dz, conflict", [(45.0, False), (25.0, False), (15.0, True)])

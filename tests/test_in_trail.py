@@ -5,6 +5,8 @@ that meet every piece's constraint never put the two vehicles in neighbouring ce
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import numpy as np
@@ -132,14 +134,21 @@ def test_head_on_on_a_shared_segment_keeps_one_constraint_and_says_why():
 
 
 @pytest.mark.parametrize("angle_deg", [30.0, 45.0, 90.0, 135.0])
-def test_crossing_pairs_keep_one_constraint(angle_deg):
+def test_crossing_pairs_are_cut_into_pieces_and_pass_closer_than_whole_ranges(angle_deg):
     a = np.radians(angle_deg)
     specs = [dict(id="A", start=(-500, 0), goal=(500, 0), v=20.0),
              dict(id="B", start=(-500 * np.cos(a), -500 * np.sin(a)), goal=(500 * np.cos(a), 500 * np.sin(a)), v=20.0)]
     det, st = straight_encounter(specs)
     assert det.has_collision
     lk = the_link(build_problem(det, st, 0.0, CFG))
-    assert lk.pieces == () and not lk.head_on
+    assert len(lk.pieces) >= 2 and not lk.head_on
+    whole = dataclasses.replace(CFG, pieces=False)
+    assert the_link(build_problem(det, st, 0.0, whole)).pieces == ()
+    cut, full = plan(det, st, 0.0, CFG), plan(det, st, 0.0, whole)
+    assert cut.status == full.status == "ok", (cut.message, full.message)
+    prob = build_problem(det, st, 0.0, CFG)
+    assert verify(prob, cut.profiles, cut.orders, st) == []
+    assert cut.cost < full.cost  # the same crossing resolved with less delay
 
 
 def test_in_trail_follower_settles_behind_the_leader():
@@ -209,17 +218,26 @@ def test_profiles_meeting_every_piece_never_meet_in_neighbouring_cells(encounter
 # --- closed loop ------------------------------------------------------------------------------------
 
 
-def test_overtake_closed_loop_follows_behind_without_loss(tmp_path):
-    # scenarios/overtake.toml, seed 0 at its own particle count: FAST settles behind SLOW
+@pytest.fixture(scope="module")
+def overtake_s0(tmp_path_factory):
+    # scenarios/overtake.toml, seed 0 at its own particle count
     from testbed.run.loop import run
     from testbed.scenario import load_scenario
 
     sc = load_scenario("overtake")
-    m = run(sc, 0, out_dir=tmp_path, rrd=False, write=False)
+    return sc, run(sc, 0, out_dir=tmp_path_factory.mktemp("overtake"), rrd=False, write=False)
+
+
+def test_overtake_closed_loop_follows_behind_without_loss(overtake_s0):
+    sc, m = overtake_s0
     assert m["error"] is None, m["error"]
     assert m["status"] == "ok"
     assert m["los_events"] == 0 and m["min_separation_m"] >= sc.separation.minimum_m
-    assert m["infeasible_periods"] <= 0.1 * m["planner"]["calls"]
     arrival = {u["id"]: u["arrival_s"] for u in m["uavs"]}
     assert arrival["SLOW"] is not None and arrival["FAST"] is not None
     assert arrival["FAST"] > arrival["SLOW"]  # it never passed
+
+
+def test_overtake_answers_infeasible_in_at_most_5_percent_of_periods(overtake_s0):
+    _, m = overtake_s0
+    assert m["infeasible_periods"] <= 0.05 * m["planner"]["calls"]

@@ -10,6 +10,7 @@ import pytest
 
 from testbed.config import PlannerConfig, ResolverName, choices
 from testbed.errors import InputError, InternalError
+from testbed.plan.grid import are_neighbours
 from testbed.plan.detect import detect
 from testbed.plan.kinematics import (
     accel_step,
@@ -93,17 +94,31 @@ def straight_encounter(specs, t_now=0.0, horizon_s=40.0, cell_m=10.0, safety_cel
 
 
 def exact_order_violations(detection, states, res, margin_s, t_now=0.0):
-    """Independent check of a PlanResult with the exact kinematics: list of violated pairs/limits."""
+    """Independent check of a PlanResult with the exact kinematics: list of violated pairs/limits.
+
+    What the detector's guarantee needs, cell by cell (whatever constraints the planner used,
+    whole ranges or pieces): for every directly conflicting pair of every ordered zone (all pairs
+    and whole visits for a zone without pairs), every cell of the earlier vehicle's range is left,
+    plus the margin, before the later one enters any cell of its range that neighbours it (box gap
+    below the zone's sigma_req). Cells already behind a vehicle are skipped.
+    """
     bad = []
     zones = {z.zone_id: z for z in detection.zones}
+
     def times(vid, s_pts):
         st = states[vid]
-        return profile_times(res.profiles[vid], st.s_m, np.maximum(s_pts, st.s_m), st.wind_along_mps)
+        return profile_times(res.profiles[vid], st.s_m, np.maximum(s_pts, st.s_m), st.wind_along_mps) + t_now
+
+    def cell_times(v, exit_):
+        seq, st = detection.sequences[v.vehicle], states[v.vehicle]
+        k = np.arange(v.k_first, v.k_last + 1)
+        s_pts = seq.s_out[k] if exit_ else seq.s_in[k]
+        if not st.cooperative:
+            return k, (seq.t_out[k] if exit_ else seq.t_in[k]), np.ones(k.size, bool)
+        return k, times(v.vehicle, s_pts), seq.s_out[k] > st.s_m
+
     for zid, order in res.orders.items():
         z = zones[zid]
-        # the detector's guarantee is pairwise: every directly conflicting pair, over its own
-        # ranges, the earlier of the order leaving before the later enters (all pairs and whole
-        # visits for a zone without pairs)
         if z.pairs:
             pv = z.pair_visits or tuple((z.visit(a), z.visit(b)) for a, b in z.pairs)
         else:
@@ -112,16 +127,22 @@ def exact_order_violations(detection, states, res, margin_s, t_now=0.0):
         for p, q in pv:
             if p.vehicle not in pos or q.vehicle not in pos:
                 continue
-            a, b = (p.vehicle, q.vehicle) if pos[p.vehicle] < pos[q.vehicle] else (q.vehicle, p.vehicle)
-            va, vb = (p, q) if a == p.vehicle else (q, p)
-            if states[a].cooperative and va.s_out <= states[a].s_m:
-                continue  # a has left its part of this pair's zone
-            if states[b].cooperative and vb.s_out <= states[b].s_m:
+            va, vb = (p, q) if pos[p.vehicle] < pos[q.vehicle] else (q, p)
+            if va.vehicle not in detection.sequences or vb.vehicle not in detection.sequences:
+                ta = times(va.vehicle, [va.s_out])[0] if states[va.vehicle].cooperative else va.t_out
+                tb = times(vb.vehicle, [vb.s_in])[0] if states[vb.vehicle].cooperative else vb.t_in
+                if ta + margin_s > tb + 1e-9:  # a zone built by hand: its whole visits
+                    bad.append((zid, va.vehicle, vb.vehicle, ta, tb))
                 continue
-            ta = times(a, [va.s_out])[0] + t_now if states[a].cooperative else va.t_out
-            tb = times(b, [vb.s_in])[0] + t_now if states[b].cooperative else vb.t_in
-            if ta + margin_s > tb + 1e-9:
-                bad.append((zid, a, b, ta, tb))
+            ka, ta, live_a = cell_times(va, True)
+            kb, tb, live_b = cell_times(vb, False)
+            sa, sb = detection.sequences[va.vehicle], detection.sequences[vb.vehicle]
+            near = are_neighbours(sa.cells[ka][:, None, :] - sb.cells[kb][None, :, :], z.sigma_req_cells)
+            near &= live_a[:, None] & live_b[None, :]
+            late = near & (ta[:, None] + margin_s > tb[None, :] + 1e-9)
+            if late.any():
+                i, j = np.argwhere(late)[0]
+                bad.append((zid, va.vehicle, vb.vehicle, float(ta[i]), float(tb[j])))
     for vid, st in states.items():
         if not st.cooperative:
             continue
@@ -575,10 +596,11 @@ def test_only_directly_conflicting_pairs_are_ordered():
     res = plan(det, st, 0.0, CFG)
     assert res.status == "ok", res.message
     assert exact_order_violations(det, st, res, 1.0) == []
-    # the draft's reading (every vehicle of a merged zone passes it alone) has no answer here
+    # the draft's reading (every vehicle of a merged zone passes it alone, whole ranges) has no
+    # answer here
     merged = Detection(det.sequences, tuple(replace(zz, pairs=(), pair_visits=()) for zz in det.zones),
                        det.collisions, det.roles)
-    assert plan(merged, st, 0.0, CFG).status == "infeasible"
+    assert plan(merged, st, 0.0, cfg(pieces=False)).status == "infeasible"
     # flying the plan: no collision is predicted any more, and the predicted means keep every
     # pair apart by the spreads plus sigma_safe (the pairwise guarantee, in metres)
     trajs = predict_with_profiles(specs, res.profiles, st, 0.0, horizon_s=70.0, spread_m=35.0)

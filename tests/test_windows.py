@@ -9,7 +9,8 @@ import pytest
 from testbed.contracts import Trajectory
 from testbed.plan.carry import along_rate, carry_along_plan
 from testbed.plan.detect import detect
-from testbed.plan.windows import time_at, widen_ranges
+from testbed.plan.grid import cell_sequence
+from testbed.plan.windows import time_at, widened_bounds, with_along
 
 CELL_M = 10.0
 SAFETY = 2.0
@@ -26,28 +27,35 @@ def _line(vid: str, start: tuple[float, float], heading: tuple[float, float], sp
     return Trajectory(vid, t, pos, s, np.full(n, lateral_m), 15.0, 30.0, True, along_m=along_m)
 
 
+def _seq(tr: Trajectory):
+    return with_along(cell_sequence(tr, CELL_M), tr)
+
+
+def _cell_at(seq, s_m: float) -> int:
+    return int(np.searchsorted(seq.s_in, s_m, side="right") - 1)
+
+
 def test_widen_moves_each_end_by_the_along_spread_and_retimes_it():
-    tr = _line("A", (0.0, 0.0), (1.0, 0.0), 20.0, 0.0, 3.0, np.full(61, 10.0))
-    s_in, s_out, t_in, t_out = widen_ranges([tr], np.array([0]), np.array([400.0]), np.array([500.0]),
-                                            np.array([20.0]), np.array([25.0]))
+    seq = _seq(_line("A", (0.0, 5.0), (1.0, 0.0), 20.0, 0.0, 3.0, np.full(61, 10.0)))
+    k0, k1 = _cell_at(seq, 405.0), _cell_at(seq, 495.0)
+    s_in, s_out, t_in, t_out = widened_bounds(seq, np.array([k0]), np.array([k1]))
     assert (s_in[0], s_out[0]) == pytest.approx((390.0, 510.0))
     assert (t_in[0], t_out[0]) == pytest.approx((19.5, 25.5))
 
 
 def test_widen_never_moves_an_entry_behind_the_vehicle_and_extrapolates_past_the_end():
-    tr = _line("A", (0.0, 0.0), (1.0, 0.0), 20.0, 0.0, 3.0, np.linspace(10.0, 40.0, 61))
-    s_in, s_out, t_in, t_out = widen_ranges([tr], np.array([0]), np.array([5.0]), np.array([1200.0]),
-                                            np.array([0.25]), np.array([60.0]))
+    seq = _seq(_line("A", (0.0, 5.0), (1.0, 0.0), 20.0, 0.0, 3.0, np.linspace(10.0, 40.0, 61)))
+    s_in, s_out, t_in, t_out = widened_bounds(seq, np.array([0]), np.array([len(seq.cells) - 1]))
     assert s_in[0] == 0.0 and t_in[0] == 0.0
     assert s_out[0] == pytest.approx(1240.0)
     assert t_out[0] == pytest.approx(62.0)
-    assert time_at(tr, np.array([610.0]))[0] == pytest.approx(30.5)
+    assert time_at(seq, np.array([610.0]))[0] == pytest.approx(30.5)
 
 
 def test_a_trajectory_without_along_spread_is_left_as_it_is():
-    tr = _line("A", (0.0, 0.0), (1.0, 0.0), 20.0, 0.0, 3.0, None)
-    out = widen_ranges([tr], np.array([0]), np.array([400.0]), np.array([500.0]), np.array([20.0]),
-                       np.array([25.0]))
+    seq = _seq(_line("A", (0.0, 5.0), (1.0, 0.0), 20.0, 0.0, 3.0, None))
+    assert seq.along_in is None
+    out = widened_bounds(seq, np.array([40]), np.array([49]))
     assert [float(x[0]) for x in out] == [400.0, 500.0, 20.0, 25.0]
 
 

@@ -82,7 +82,7 @@ from testbed.plan.types import (
     Trajectory,
     ZoneVisit,
 )
-from testbed.plan.windows import widen_ranges
+from testbed.plan.windows import cells_collide, widen_visits, with_along
 from testbed.plan.zones import PairZones, merge_pair_zones, pair_zones
 
 PATH_END_TOL_M = 1e-6
@@ -210,15 +210,11 @@ def _zone_visits(pz: PairZones, zone: np.ndarray, n_veh: int) -> tuple[_Visits, 
     return visits, _Visits(pzone, pk // n_veh % n_veh, a0, a1), _Visits(pzone, pk % n_veh, b0, b1)
 
 
-def _zone_visit_objects(vis: _Visits, fleet: _FleetCells, trajs: list[Trajectory]
-                        ) -> tuple[list[ZoneVisit], np.ndarray, np.ndarray]:
+def _zone_visit_objects(vis: _Visits, seqs: list[CellSequence]) -> tuple[list[ZoneVisit], np.ndarray, np.ndarray]:
     """The visits as ZoneVisit objects, with their (M,) entry and exit times (s); ranges widened
-    by the along-track spread of the trajectories that have one (windows.widen_ranges)."""
-    i0 = fleet.first[vis.veh] + vis.k0
-    i1 = fleet.first[vis.veh] + vis.k1
-    s_in, s_out, t_in, t_out = widen_ranges(trajs, vis.veh, fleet.s_in[i0], fleet.s_out[i1], fleet.t_in[i0],
-                                            fleet.t_out[i1])
-    objs = [ZoneVisit(trajs[v].vehicle, k0, k1, a, b, c, d) for v, k0, k1, a, b, c, d in zip(
+    by the along-track spread of the sequences that have one (windows.widen_visits)."""
+    s_in, s_out, t_in, t_out = widen_visits(seqs, vis.veh, vis.k0, vis.k1)
+    objs = [ZoneVisit(seqs[v].vehicle, k0, k1, a, b, c, d) for v, k0, k1, a, b, c, d in zip(
         vis.veh.tolist(), vis.k0.tolist(), vis.k1.tolist(), t_in.tolist(), t_out.tolist(),
         s_in.tolist(), s_out.tolist())]
     return objs, t_in, t_out
@@ -266,22 +262,25 @@ def _collides(a_in: np.ndarray, a_out: np.ndarray, b_in: np.ndarray, b_out: np.n
     return (lo < hi) | (((a_in == a_out) | (b_in == b_out)) & (lo <= hi))
 
 
-def _zones_and_collisions(pz: PairZones, zone: np.ndarray, fleet: _FleetCells, trajs: list[Trajectory],
+def _zones_and_collisions(pz: PairZones, zone: np.ndarray, fleet: _FleetCells, seqs: list[CellSequence],
                           time_margin_s: float) -> tuple[list[ConflictZone], list[Collision]]:
     """The merged zones as ConflictZones sorted by earliest entry time, then vehicle ids (zone_id
     = position), and the collisions of their pairs (docstring of the module).
 
     Args:
         pz: the pair zones; zone: (Z,) the merged zone number of each (0..G-1).
-        fleet: the fleet's cells; trajs: the trajectories by vehicle number; time_margin_s: s.
+        fleet: the fleet's cells; seqs: the cell sequences by vehicle number; time_margin_s: s.
     """
     n_zones = int(zone.max()) + 1
-    vis, pa, pb = _zone_visits(pz, zone, len(trajs))
-    visits, v_in, _ = _zone_visit_objects(vis, fleet, trajs)
-    a_vis, a_in, a_out = _zone_visit_objects(pa, fleet, trajs)
-    b_vis, b_in, b_out = _zone_visit_objects(pb, fleet, trajs)
-    hit = _collides(a_in, a_out, b_in, b_out, time_margin_s).tolist()
+    vis, pa, pb = _zone_visits(pz, zone, len(seqs))
+    visits, v_in, _ = _zone_visit_objects(vis, seqs)
+    a_vis, a_in, a_out = _zone_visit_objects(pa, seqs)
+    b_vis, b_in, b_out = _zone_visit_objects(pb, seqs)
     sig = np.full(n_zones, -np.inf); np.maximum.at(sig, zone, pz.sig)
+    hit = _collides(a_in, a_out, b_in, b_out, time_margin_s).tolist()
+    for p in np.flatnonzero(hit).tolist():  # the whole ranges overlap: is a pair of cells occupied together?
+        hit[p] = cells_collide(seqs[int(pa.veh[p])], (int(pa.k0[p]), int(pa.k1[p])), seqs[int(pb.veh[p])],
+                               (int(pb.k0[p]), int(pb.k1[p])), float(sig[pa.zone[p]]), time_margin_s)
     cells = _zone_cells(vis, fleet, n_zones)
     vb = np.searchsorted(vis.zone, np.arange(n_zones + 1)).tolist()
     pbnd = np.searchsorted(pa.zone, np.arange(n_zones + 1)).tolist()
@@ -348,9 +347,8 @@ def detect(
     """
     _check_arguments(trajectories, cell_m, safety_cells, mode, time_margin_s)
     trajs = sorted(trajectories, key=lambda tr: tr.vehicle)
-    ids = [tr.vehicle for tr in trajs]
     trav = traverse(trajs, cell_m)
-    seqs: list[CellSequence] = [sq for sq, _ in trav]
+    seqs: list[CellSequence] = [with_along(sq, tr) for (sq, _), tr in zip(trav, trajs)]
     sequences = {sq.vehicle: sq for sq in seqs}
     roles = {tr.vehicle: ("free" if tr.cooperative else "noncooperative") for tr in trajs}
     if len(trajs) < 2:
@@ -366,7 +364,7 @@ def detect(
         return Detection(sequences, (), (), roles)
     label = merge_pair_zones(pz, len(trajs))
     zone = np.unique(label, return_inverse=True)[1]  # numbered by their smallest row
-    zones, collisions = _zones_and_collisions(pz, zone, fleet, trajs, time_margin_s)
+    zones, collisions = _zones_and_collisions(pz, zone, fleet, seqs, time_margin_s)
     _assign_roles(roles, trajs, zones, collisions)
     return Detection(sequences, tuple(zones), tuple(collisions), roles)
 

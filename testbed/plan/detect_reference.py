@@ -32,7 +32,7 @@ from testbed.plan.types import (
     Trajectory,
     ZoneVisit,
 )
-from testbed.plan.windows import widen_ranges
+from testbed.plan.windows import cells_collide, widened_bounds, with_along
 from testbed.plan.zones import PairZones, pair_zones
 
 Group = tuple[list[int], dict[int, list[int]]]
@@ -145,13 +145,11 @@ def merge_groups(pz_veh: list[tuple[int, int]],
         groups = _join(groups, root)
 
 
-def _visit(seqs: list[CellSequence], trajs: list[Trajectory], v: int, k0: int, k1: int) -> ZoneVisit:
+def _visit(seqs: list[CellSequence], v: int, k0: int, k1: int) -> ZoneVisit:
     """Vehicle number v's visit of its cells k0..k1 (inclusive): times (s) and distances (m),
-    widened by its along-track spread when it has one (windows.widen_ranges)."""
-    sq = seqs[v]
-    s_in, s_out, t_in, t_out = (float(x[0]) for x in widen_ranges(
-        trajs, np.array([v]), sq.s_in[k0:k0 + 1], sq.s_out[k1:k1 + 1], sq.t_in[k0:k0 + 1], sq.t_out[k1:k1 + 1]))
-    return ZoneVisit(trajs[v].vehicle, int(k0), int(k1), t_in, t_out, s_in, s_out)
+    widened by its along-track spread when it has one (windows.widened_bounds)."""
+    s_in, s_out, t_in, t_out = (float(x[0]) for x in widened_bounds(seqs[v], np.array([k0]), np.array([k1])))
+    return ZoneVisit(seqs[v].vehicle, int(k0), int(k1), t_in, t_out, s_in, s_out)
 
 
 def _pair_ranges(members: list[int], pz_veh: list[tuple[int, int]],
@@ -183,14 +181,14 @@ def overlap(t_in_a: float, t_out_a: float, t_in_b: float, t_out_b: float,
 
 def _zone(members: list[int], hull: dict[int, list[int]], pz_veh: list[tuple[int, int]],
           pz_rng: list[tuple[tuple[int, int], tuple[int, int]]], psig: np.ndarray,
-          seqs: list[CellSequence], trajs: list[Trajectory]) -> ConflictZone:
+          seqs: list[CellSequence]) -> ConflictZone:
     """One merged zone as a ConflictZone, numbered -1 and without collision (set later)."""
-    ids = [tr.vehicle for tr in trajs]
-    visits = [_visit(seqs, trajs, v, *hull[v]) for v in sorted(hull)]
+    ids = [sq.vehicle for sq in seqs]
+    visits = [_visit(seqs, v, *hull[v]) for v in sorted(hull)]
     prange = _pair_ranges(members, pz_veh, pz_rng)
     pkeys = sorted(prange)  # vehicle numbers follow the sorted ids, so this sorts by ids
-    pvis = tuple((_visit(seqs, trajs, va, prange[(va, vb)][0], prange[(va, vb)][1]),
-                  _visit(seqs, trajs, vb, prange[(va, vb)][2], prange[(va, vb)][3]))
+    pvis = tuple((_visit(seqs, va, prange[(va, vb)][0], prange[(va, vb)][1]),
+                  _visit(seqs, vb, prange[(va, vb)][2], prange[(va, vb)][3]))
                  for va, vb in pkeys)
     cells = np.concatenate([seqs[v].cells[hull[v][0]:hull[v][1] + 1] for v in sorted(hull)])
     t_in = np.array([vi.t_in for vi in visits])
@@ -199,17 +197,19 @@ def _zone(members: list[int], hull: dict[int, list[int]], pz_veh: list[tuple[int
                         tuple((ids[va], ids[vb]) for va, vb in pkeys), pvis)
 
 
-def _number(zones: list[ConflictZone], time_margin_s: float
+def _number(zones: list[ConflictZone], time_margin_s: float, seqs: dict[str, CellSequence]
             ) -> tuple[list[ConflictZone], list[Collision]]:
     """The zones sorted by earliest entry time, then vehicle ids, numbered by position, with the
-    collisions of their pairs."""
+    collisions of their pairs (whole ranges overlapping, and a pair of neighbouring cells occupied
+    together: windows.cells_collide)."""
     zones = sorted(zones, key=lambda z: (min(v.t_in for v in z.visits), z.vehicles))
     out, collisions = [], []
     for zid, z in enumerate(zones):
         hit_any = False
         for p, q in z.pair_visits:
             hit, t0, t1 = overlap(p.t_in, p.t_out, q.t_in, q.t_out, time_margin_s)
-            if hit:
+            if hit and cells_collide(seqs[p.vehicle], (p.k_first, p.k_last), seqs[q.vehicle], (q.k_first, q.k_last),
+                                     z.sigma_req_cells, time_margin_s):
                 hit_any = True
                 collisions.append(Collision(zid, p.vehicle, q.vehicle, t0, t1))
         out.append(ConflictZone(zid, z.visits, z.cells, z.arrival_mean_s, z.arrival_std_s,
@@ -228,7 +228,7 @@ def reference_detect(
     _check_arguments(trajectories, cell_m, safety_cells, mode, time_margin_s)
     trajs = sorted(trajectories, key=lambda tr: tr.vehicle)
     trav = traverse(trajs, cell_m)
-    seqs = [sq for sq, _ in trav]
+    seqs = [with_along(sq, tr) for (sq, _), tr in zip(trav, trajs)]
     sequences = {sq.vehicle: sq for sq in seqs}
     roles = {tr.vehicle: ("free" if tr.cooperative else "noncooperative") for tr in trajs}
     if len(trajs) < 2:
@@ -243,8 +243,8 @@ def reference_detect(
         return Detection(sequences, (), (), roles)
     pz_veh = list(zip(pz.va.tolist(), pz.vb.tolist()))
     pz_rng = list(zip(zip(pz.ka0.tolist(), pz.ka1.tolist()), zip(pz.kb0.tolist(), pz.kb1.tolist())))
-    zones = [_zone(members, hull, pz_veh, pz_rng, pz.sig, seqs, trajs)
+    zones = [_zone(members, hull, pz_veh, pz_rng, pz.sig, seqs)
              for members, hull in merge_groups(pz_veh, pz_rng)]
-    zones, collisions = _number(zones, time_margin_s)
+    zones, collisions = _number(zones, time_margin_s, sequences)
     _assign_roles(roles, trajs, zones, collisions)
     return Detection(sequences, tuple(zones), tuple(collisions), roles)

@@ -9,6 +9,14 @@ orders the two vehicles piece by piece (problem.py), which is a spacing the foll
 the leader instead of "one vehicle at a time on the whole shared path" (infeasible as soon as both
 are on it).
 
+Crossing pairs are cut into pieces too, when a's range holds at least CROSSING_MIN_CELLS cells
+(a shorter one would make one or two pieces, no tighter than the whole ranges). The whole ranges
+ask the first vehicle to leave all of its neighbourhood of the other path before the second enters
+its own: a 90-degree crossing then passes about two neighbourhood radii apart, a 22.5-degree one
+(ring_8) about 2 R / sin(22.5 deg). Piece by piece, the second vehicle only keeps out of the part of
+its path that neighbours the piece the first is in: at the crossing it keeps about one radius
+(plus a piece) away, which is what separation needs (a time gap at the crossing).
+
 Pieces (a partition of a's range [ka0, ka1]): consecutive runs of n cells, n = PIECE_CELLS, or
 more when the range is long (at most MAX_PIECES pieces); b's part of a piece is the hull of b's
 cells in [kb0, kb1] whose box gap (grid.are_neighbours, the detector's rule) to some cell of the
@@ -33,16 +41,21 @@ dropped. Why the sizes:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
 
+from testbed.plan.deadline import Deadline
 from testbed.plan.grid import are_neighbours
+from testbed.plan.types import CellSequence, ConflictZone, Detection, ZoneVisit
+from testbed.plan.windows import widened_bounds
 
 PIECE_CELLS = 4
 MAX_PIECES = 16
 SHARED_MIN_CELLS = 15
+CROSSING_PIECE_CELLS = 1
+CROSSING_MIN_CELLS = 4
 
 Direction = Literal["crossing", "same", "opposite"]
 CellRange = tuple[int, int]
@@ -55,8 +68,9 @@ class PairGeometry:
     Attributes:
         direction: "same" (a shared segment flown in the same direction: in-trail or a merge),
             "opposite" (a shared segment flown head-on), "crossing" (no shared segment).
-        pieces: for "same": ((a0, a1), (b0, b1)) per piece, inclusive indices into the two
-            vehicles' cell sequences, a's pieces consecutive and in order; else ().
+        pieces: for "same", and for "crossing" with a range of CROSSING_MIN_CELLS cells or more:
+            ((a0, a1), (b0, b1)) per piece, inclusive indices into the two vehicles' cell
+            sequences, a's pieces consecutive and in order; else ().
         shared_cells: the number of a's cells that touch a cell of b (gap 0).
     """
 
@@ -80,20 +94,74 @@ def pair_geometry(cells_a: np.ndarray, ka: CellRange, cells_b: np.ndarray, kb: C
     touch = np.all(np.abs(di) <= 1, axis=-1)  # gap 0: same or touching cells
     rows = np.flatnonzero(touch.any(axis=1))
     shared = int(rows.size)
-    if shared < SHARED_MIN_CELLS:
-        return PairGeometry("crossing", (), shared)
-    jb = np.array([np.flatnonzero(touch[r]).mean() for r in rows])
-    slope = float(np.sum((rows - rows.mean()) * (jb - jb.mean())))
-    if slope == 0.0:
-        return PairGeometry("crossing", (), shared)
-    if slope < 0.0:
-        return PairGeometry("opposite", (), shared)
+    direction: Direction = "crossing"
+    if shared >= SHARED_MIN_CELLS:
+        jb = np.array([np.flatnonzero(touch[r]).mean() for r in rows])
+        slope = float(np.sum((rows - rows.mean()) * (jb - jb.mean())))
+        direction = "opposite" if slope < 0.0 else ("same" if slope > 0.0 else "crossing")
+    if direction == "opposite" or (direction == "crossing" and a.shape[0] < CROSSING_MIN_CELLS):
+        return PairGeometry(direction, (), shared)
+    size = PIECE_CELLS if direction == "same" else CROSSING_PIECE_CELLS
+    return PairGeometry(direction, _cut(di, ka, kb, sigma_req_cells, size), shared)
+
+
+def _cut(di: np.ndarray, ka: CellRange, kb: CellRange, sigma_req_cells: float, size: int
+         ) -> tuple[tuple[CellRange, CellRange], ...]:
+    """The pieces of a's range (module docstring) from the (A, B, 3) index differences of the
+    pair's cells, `size` cells each (more when the range is long: at most MAX_PIECES)."""
     near = are_neighbours(di, sigma_req_cells)
-    n = max(PIECE_CELLS, math.ceil(a.shape[0] / MAX_PIECES))
+    n_a = di.shape[0]
+    n = max(size, math.ceil(n_a / MAX_PIECES))
     pieces = []
-    for i0 in range(0, a.shape[0], n):
-        i1 = min(i0 + n, a.shape[0]) - 1
+    for i0 in range(0, n_a, n):
+        i1 = min(i0 + n, n_a) - 1
         cols = np.flatnonzero(near[i0 : i1 + 1].any(axis=0))
         if cols.size:
             pieces.append(((ka[0] + i0, ka[0] + i1), (kb[0] + int(cols[0]), kb[0] + int(cols[-1]))))
-    return PairGeometry("same", tuple(pieces), shared)
+    return tuple(pieces)
+
+
+def pair_ranges(z: ConflictZone) -> tuple[tuple[ZoneVisit, ZoneVisit], ...]:
+    """(visit of a, visit of b) for every directly conflicting pair of the zone; a zone without
+    pairs (built by hand): every pair conflicts, over the whole visits."""
+    if z.pairs:
+        return z.pair_visits if z.pair_visits else tuple((z.visit(a), z.visit(b)) for a, b in z.pairs)
+    vs = sorted(z.visits, key=lambda v: v.vehicle)
+    return tuple((vs[i], vs[j]) for i in range(len(vs)) for j in range(i + 1, len(vs)))
+
+
+def range_bounds(seq: CellSequence, k0: int, k1: int) -> tuple[float, float, float, float]:
+    """(s_in, s_out, t_in, t_out) of the cells k0..k1 (inclusive) of a sequence (m, absolute s),
+    widened by its along-track spread as the detector widens zone visits (windows.widened_bounds).
+    Every piece's bounds come from here."""
+    s_in, s_out, t_in, t_out = widened_bounds(seq, np.array([k0]), np.array([k1]))
+    return float(s_in[0]), float(s_out[0]), float(t_in[0]), float(t_out[0])
+
+
+def link_geometries(detection: Detection, deadline: Deadline, pieces: bool = True
+                     ) -> dict[tuple[int, str, str], PairGeometry]:
+    """pieces.pair_geometry of every directly conflicting pair (zone id, a, b) of every zone
+    whose two vehicles have cell sequences (a zone built by hand may have none); deadline: read
+    per zone. pieces False (PlannerConfig.pieces): every pair keeps its whole ranges (its
+    direction is still read, so that a head-on is named)."""
+    out = {}
+    for z in detection.zones:
+        deadline.check()
+        for va, vb in pair_ranges(z):
+            sa, sb = detection.sequences.get(va.vehicle), detection.sequences.get(vb.vehicle)
+            if sa is None or sb is None:
+                continue
+            g = pair_geometry(sa.cells, (va.k_first, va.k_last), sb.cells, (vb.k_first, vb.k_last), z.sigma_req_cells)
+            out[(z.zone_id, va.vehicle, vb.vehicle)] = g if pieces else replace(g, pieces=())
+    return out
+
+
+def piece_ranges(detection: Detection, geoms: dict[tuple[int, str, str], PairGeometry]
+                  ) -> dict[str, list[tuple[float, float]]]:
+    """(s_in, s_out) of every piece per vehicle (m): breakpoints, so that each piece's bounds are knots."""
+    out: dict[str, list[tuple[float, float]]] = {}
+    for (_, a, b), g in geoms.items():
+        for ra, rb in g.pieces:
+            for vid, (k0, k1) in ((a, ra), (b, rb)):
+                out.setdefault(vid, []).append(range_bounds(detection.sequences[vid], k0, k1)[:2])
+    return out

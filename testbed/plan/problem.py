@@ -15,8 +15,9 @@ of that pair (`ZoneProblem.constraints`). The detector's guarantee is pairwise, 
 (detect.py's docstring has the proof); two vehicles of a merged zone that never conflict are free
 to pass it together.
 
-Pairs on a shared path (in-trail, merges). A pair whose two vehicles fly a shared segment in the
-same direction (pieces.py) is ordered piece by piece: its link holds, per piece, a's passage of
+Pairs on a shared path (in-trail, merges), and crossings. A pair whose two vehicles fly a shared
+segment in the same direction, or cross with ranges long enough (pieces.py), is ordered piece by
+piece: its link holds, per piece, a's passage of
 a run of consecutive cells of its range and b's passage of the hull of b's cells that neighbour
 that run (`Link.pieces`), and the constraint "the first leaves before the second enters" holds in
 every piece instead of over the whole ranges. On one path that is a spacing the follower keeps
@@ -57,9 +58,9 @@ import numpy as np
 from testbed.config import PlannerConfig, Truncation, choices
 from testbed.errors import InternalError
 from testbed.plan.deadline import Deadline
-from testbed.plan.pieces import PairGeometry, pair_geometry
+from testbed.plan.pieces import PairGeometry, link_geometries, pair_ranges, piece_ranges, range_bounds
 from testbed.plan.tolerances import KNOT_EPS_M
-from testbed.plan.types import CellSequence, ConflictZone, Detection, VehicleState, ZoneVisit
+from testbed.plan.types import ConflictZone, Detection, VehicleState, ZoneVisit
 
 MAX_SEGMENTS_PER_VEHICLE = 64
 """When a vehicle has many breakpoints (one entry and one exit per directly conflicting pair of
@@ -260,14 +261,14 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
     deadline = deadline or Deadline.never()
     visits, pair_visits = _visits_by_vehicle(detection)
     is_coop = _cooperative(visits, detection, states)
-    geoms = _link_geometries(detection, deadline)
-    piece_ranges = _piece_ranges(detection, geoms)
+    geoms = link_geometries(detection, deadline, config.pieces)
+    ranges_of_pieces = piece_ranges(detection, geoms)
     models: dict[str, SegmentModel] = {}
     for vid in (v for v in sorted(visits) if is_coop[v]):
         deadline.check()
         seq = detection.sequences.get(vid)
         seq_end = float(seq.s_out[-1]) if seq is not None and len(seq.s_out) else None
-        ranges = [(v.s_in, v.s_out) for v in visits[vid] + pair_visits.get(vid, [])] + piece_ranges.get(vid, [])
+        ranges = [(v.s_in, v.s_out) for v in visits[vid] + pair_visits.get(vid, [])] + ranges_of_pieces.get(vid, [])
         breaks = _breakpoints(states[vid], ranges, seq_end)
         m = _segment_model(vid, states[vid], breaks, config)
         if m is not None:
@@ -397,12 +398,14 @@ class _Passages:
         """The passage of a visit, None when it is behind the vehicle."""
         return self._passage(v.vehicle, v.s_in, v.s_out, v.t_in, v.t_out, lambda: self.open_exit(v))
 
-    def piece(self, vehicle: str, k0: int, k1: int) -> Passage | None:
-        """The passage of the cells k0..k1 of the vehicle's sequence (a piece of a same-direction
-        pair, `_range_bounds`), None when it is behind the vehicle. A piece cut by the horizon
-        reads the sequence's end as its exit (module docstring: in-trail pieces)."""
-        s_in, s_out, t_in, t_out = _range_bounds(self.detection.sequences[vehicle], k0, k1)
-        return self._passage(vehicle, s_in, s_out, t_in, t_out, lambda: False)
+    def piece(self, vehicle: str, k0: int, k1: int, strict: bool) -> Passage | None:
+        """The passage of the cells k0..k1 of the vehicle's sequence (a piece of a pair,
+        `pieces.range_bounds`), None when it is behind the vehicle. A piece cut by the horizon reads the
+        sequence's end as its exit unless `strict` (a crossing pair's piece: the truncated rule
+        of a zone visit applies; module docstring: in-trail pieces)."""
+        s_in, s_out, t_in, t_out = range_bounds(self.detection.sequences[vehicle], k0, k1)
+        zv = ZoneVisit(vehicle, k0, k1, t_in, t_out, s_in, s_out)
+        return self._passage(vehicle, s_in, s_out, t_in, t_out, lambda: strict and self.open_exit(zv))
 
     def _passage(self, vehicle: str, s_in: float, s_out: float, t_in: float, t_out: float,
                  open_exit) -> Passage | None:
@@ -423,48 +426,6 @@ class _Passages:
                        open_exit=open_exit())
 
 
-def _range_bounds(seq: CellSequence, k0: int, k1: int) -> tuple[float, float, float, float]:
-    """(s_in, s_out, t_in, t_out) of the cells k0..k1 (inclusive) of a sequence: the entry of
-    cell k0 and the exit of cell k1 (m, absolute s). Every piece's bounds come from here."""
-    return float(seq.s_in[k0]), float(seq.s_out[k1]), float(seq.t_in[k0]), float(seq.t_out[k1])
-
-
-def _link_geometries(detection: Detection, deadline: Deadline) -> dict[tuple[int, str, str], PairGeometry]:
-    """pieces.pair_geometry of every directly conflicting pair (zone id, a, b) of every zone
-    whose two vehicles have cell sequences (a zone built by hand may have none); deadline: read
-    per zone."""
-    out = {}
-    for z in detection.zones:
-        deadline.check()
-        for va, vb in _pair_ranges(z):
-            sa, sb = detection.sequences.get(va.vehicle), detection.sequences.get(vb.vehicle)
-            if sa is None or sb is None:
-                continue
-            out[(z.zone_id, va.vehicle, vb.vehicle)] = pair_geometry(
-                sa.cells, (va.k_first, va.k_last), sb.cells, (vb.k_first, vb.k_last), z.sigma_req_cells)
-    return out
-
-
-def _piece_ranges(detection: Detection, geoms: dict[tuple[int, str, str], PairGeometry]
-                  ) -> dict[str, list[tuple[float, float]]]:
-    """(s_in, s_out) of every piece per vehicle (m): breakpoints, so that each piece's bounds are knots."""
-    out: dict[str, list[tuple[float, float]]] = {}
-    for (_, a, b), g in geoms.items():
-        for ra, rb in g.pieces:
-            for vid, (k0, k1) in ((a, ra), (b, rb)):
-                out.setdefault(vid, []).append(_range_bounds(detection.sequences[vid], k0, k1)[:2])
-    return out
-
-
-def _pair_ranges(z: ConflictZone) -> tuple[tuple[ZoneVisit, ZoneVisit], ...]:
-    """(visit of a, visit of b) for every directly conflicting pair of the zone; a zone without
-    pairs (built by hand): every pair conflicts, over the whole visits."""
-    if z.pairs:
-        return z.pair_visits if z.pair_visits else tuple((z.visit(a), z.visit(b)) for a, b in z.pairs)
-    vs = sorted(z.visits, key=lambda v: v.vehicle)
-    return tuple((vs[i], vs[j]) for i in range(len(vs)) for j in range(i + 1, len(vs)))
-
-
 def _zone_problem(z: ConflictZone, passages: _Passages,
                   geoms: dict[tuple[int, str, str], PairGeometry]) -> ZoneProblem | None:
     """The zone as the problem sees it; None when fewer than two vehicles or no link are ahead.
@@ -473,7 +434,7 @@ def _zone_problem(z: ConflictZone, passages: _Passages,
     ps = [p for p in (passages.of(v) for v in z.visits) if p is not None]
     ahead = {p.vehicle for p in ps}
     links: dict[tuple[str, str], Link] = {}
-    for va, vb in _pair_ranges(z):
+    for va, vb in pair_ranges(z):
         if va.vehicle not in ahead or vb.vehicle not in ahead:
             continue
         pa, pb = passages.of(va), passages.of(vb)
@@ -483,8 +444,10 @@ def _zone_problem(z: ConflictZone, passages: _Passages,
         if key in links or not va.vehicle < vb.vehicle:
             raise InternalError(f"zone {z.zone_id}: pair {key} listed twice or not as (a, b) with a < b")
         geom = geoms.get((z.zone_id, va.vehicle, vb.vehicle))
-        if geom is not None and geom.direction == "same":
-            pieces = tuple((qa, qb) for qa, qb in ((passages.piece(va.vehicle, *ra), passages.piece(vb.vehicle, *rb))
+        if geom is not None and geom.pieces:
+            strict = geom.direction != "same"
+            pieces = tuple((qa, qb) for qa, qb in ((passages.piece(va.vehicle, *ra, strict),
+                                                    passages.piece(vb.vehicle, *rb, strict))
                                                    for ra, rb in geom.pieces) if qa is not None and qb is not None)
             if pieces:
                 links[key] = Link(va.vehicle, vb.vehicle, pa, pb, pieces=pieces)

@@ -32,6 +32,9 @@ class CellSequence:
         s_in, s_out: (K,) along-path distance at entry and exit (m).
         length_m: (K,) path length inside the cell (m).
         stay_min, stay_max: (K,) stay times at v_max and at v_min (s).
+        along_in, along_out: (K,) the vehicle's along-track spread (m) at each cell's entry and
+            exit time (spread mode "time", Trajectory.along_m), or None: ranges of cells are
+            then read without widening (plan/windows.py).
     """
 
     vehicle: str
@@ -43,6 +46,8 @@ class CellSequence:
     length_m: np.ndarray
     stay_min: np.ndarray
     stay_max: np.ndarray
+    along_in: np.ndarray | None = None
+    along_out: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,9 @@ only the spread across the path (cross-track and vertical) plus sigma_safe; the 
 path is not a distance between two paths but an error in *when* a vehicle is where its mean is.
 So each vehicle's visit of a zone (or of a pair's part of it), the range [s_in, s_out] of its path
 that holds its conflicting cells, is widened to [s_in - q(t_in), s_out + q(t_out)], q being the
-vehicle's along-track quantile (Trajectory.along_m) at the times its mean enters and leaves the
-range, and its times become those at which the mean reaches the widened ends.
+vehicle's along-track quantile (Trajectory.along_m, kept per cell in CellSequence.along_in /
+along_out by `with_along`) at the times its mean enters and leaves the range, and its times
+become those at which the mean reaches the widened ends (`widened_bounds`).
 
 What it guarantees: a vehicle whose true along-path distance lies within q of its mean (the
 quantile's probability, two-sided) is inside its true range [s_in, s_out] only while its mean is
@@ -23,60 +24,96 @@ vertical spreads, as in the other modes.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
 from testbed.contracts import Trajectory
+from testbed.plan.grid import are_neighbours
+from testbed.plan.types import CellSequence
 
 
-def time_at(traj: Trajectory, s: np.ndarray) -> np.ndarray:
-    """(n,) the times (s) at which the trajectory's mean reaches along-path distances s (m).
+def with_along(seq: CellSequence, traj: Trajectory) -> CellSequence:
+    """The sequence with the trajectory's along-track spread at each cell's entry and exit
+    (CellSequence.along_in / along_out, m); `seq` itself when the trajectory has none."""
+    if traj.along_m is None:
+        return seq
+    t, q = np.asarray(traj.t, dtype=float), np.asarray(traj.along_m, dtype=float)
+    return replace(seq, along_in=np.interp(seq.t_in, t, q), along_out=np.interp(seq.t_out, t, q))
 
-    Inside the predicted range it interpolates the mean's (s, t); before its first sample it is
-    the first time (the vehicle is already there); beyond its last sample it continues at the last
-    positive ground speed (or stays at the last time when there is none: the path's end).
+
+def time_at(seq: CellSequence, s: np.ndarray) -> np.ndarray:
+    """(n,) the times (s) at which the sequence's mean reaches along-path distances s (m).
+
+    Inside the sequence it interpolates its cells' (s, t) boundaries (the mean moves linearly
+    inside each cell's piece); before its first cell it is the first time (the vehicle is already
+    there); beyond its last cell it continues at the last positive ground speed (or stays at the
+    last time when there is none: the path's end).
     """
-    t = np.asarray(traj.t, dtype=float)
-    st = np.asarray(traj.s, dtype=float)
+    sb = np.append(seq.s_in, seq.s_out[-1:]).astype(float)
+    tb = np.append(seq.t_in, seq.t_out[-1:]).astype(float)
     x = np.asarray(s, dtype=float)
-    out = np.interp(x, st, t)
-    if t.size >= 2:
-        ds = np.diff(st)
-        moving = np.flatnonzero(ds > 0)
-        if moving.size:
-            j = int(moving[-1])
-            g = float(ds[j] / (t[j + 1] - t[j]))
-            beyond = x > st[-1]
-            out[beyond] = t[-1] + (x[beyond] - st[-1]) / g
+    out = np.interp(x, sb, tb)
+    ds, dt = np.diff(sb), np.diff(tb)
+    moving = np.flatnonzero((ds > 0) & (dt > 0))
+    if moving.size:
+        j = int(moving[-1])
+        beyond = x > sb[-1]
+        out[beyond] = tb[-1] + (x[beyond] - sb[-1]) * (dt[j] / ds[j])
     return out
 
 
-def widen_ranges(trajs: Sequence[Trajectory], veh: np.ndarray, s_in: np.ndarray, s_out: np.ndarray,
-                 t_in: np.ndarray, t_out: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The ranges of M zone visits widened by each vehicle's along-track spread (module docstring).
-
-    Args:
-        trajs: the detector's trajectories, indexed by vehicle number; one without along_m is
-            left as it is.
-        veh: (M,) vehicle number of each visit.
-        s_in, s_out: (M,) the visit's along-path range (m); t_in, t_out: (M,) its times (s).
-
-    Returns:
-        (s_in, s_out, t_in, t_out) widened, new (M,) float arrays; s_in is not moved behind the
-        trajectory's first distance (the vehicle cannot be further back than where it is
-        predicted to start; its entry time is then the first sample's).
+def widened_bounds(seq: CellSequence, k0: np.ndarray, k1: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(s_in, s_out, t_in, t_out) of the ranges of cells k0..k1 (inclusive; (n,) int arrays) of a
+    sequence, widened by its along-track spread (module docstring): s_in - along_in[k0] (never
+    behind the sequence's first distance) and s_out + along_out[k1], the times those at which the
+    mean reaches them. Without along spread: the cells' own entry and exit. Every range the
+    detector and the planner read (zone visits, pairs' ranges, pieces) comes from here.
     """
-    s_in, s_out = np.array(s_in, dtype=float), np.array(s_out, dtype=float)
-    t_in, t_out = np.array(t_in, dtype=float), np.array(t_out, dtype=float)
+    k0, k1 = np.asarray(k0, dtype=np.int64), np.asarray(k1, dtype=np.int64)
+    s_in, s_out = seq.s_in[k0].astype(float), seq.s_out[k1].astype(float)
+    if seq.along_in is None or seq.along_out is None:
+        return s_in, s_out, seq.t_in[k0].astype(float), seq.t_out[k1].astype(float)
+    lo = np.maximum(s_in - seq.along_in[k0], float(seq.s_in[0]))
+    hi = s_out + seq.along_out[k1]
+    return lo, hi, time_at(seq, lo), time_at(seq, hi)
+
+
+def widen_visits(seqs: Sequence[CellSequence], veh: np.ndarray, k0: np.ndarray, k1: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`widened_bounds` of M ranges of several vehicles: veh (M,) the vehicle number of each (an
+    index into seqs), k0, k1 (M,) their cells. Returns (M,) s_in, s_out (m), t_in, t_out (s)."""
+    out = [np.empty(veh.size) for _ in range(4)]
     for v in np.unique(veh).tolist():
-        tr = trajs[v]
-        if tr.along_m is None:
-            continue
         rows = np.flatnonzero(veh == v)
-        t, q = np.asarray(tr.t, dtype=float), np.asarray(tr.along_m, dtype=float)
-        lo = np.maximum(s_in[rows] - np.interp(t_in[rows], t, q), float(tr.s[0]))
-        hi = s_out[rows] + np.interp(t_out[rows], t, q)
-        s_in[rows], s_out[rows] = lo, hi
-        t_in[rows], t_out[rows] = time_at(tr, lo), time_at(tr, hi)
-    return s_in, s_out, t_in, t_out
+        for o, x in zip(out, widened_bounds(seqs[v], k0[rows], k1[rows])):
+            o[rows] = x
+    return out[0], out[1], out[2], out[3]
+
+
+def cells_collide(seq_a: CellSequence, ka: tuple[int, int], seq_b: CellSequence, kb: tuple[int, int],
+                  sigma_req_cells: float, margin_s: float) -> bool:
+    """Whether two vehicles occupy neighbouring cells of their ranges at overlapping times.
+
+    ka, kb: each one's inclusive cell range of the pair; two cells are neighbours when their box
+    gap is below sigma_req_cells (grid.are_neighbours); each cell's occupancy is its own range
+    widened by the along-track spread (`widened_bounds`), and two occupancies collide as zone
+    visits do (overlap, or closer than margin_s > 0; touching ones do not). This is the detector's
+    collision test cell by cell: the whole ranges' occupancies may overlap while no two
+    neighbouring cells are ever occupied together (a crossing or in-trail pair flown piece by
+    piece, plan/pieces.py), and only the latter breaks the guarantee.
+    """
+    ia = np.arange(ka[0], ka[1] + 1)
+    ib = np.arange(kb[0], kb[1] + 1)
+    near = are_neighbours(seq_a.cells[ia][:, None, :] - seq_b.cells[ib][None, :, :], sigma_req_cells)
+    _, _, a_in, a_out = widened_bounds(seq_a, ia, ia)
+    _, _, b_in, b_out = widened_bounds(seq_b, ib, ib)
+    lo = np.maximum(a_in[:, None], b_in[None, :])
+    hi = np.minimum(a_out[:, None], b_out[None, :])
+    if margin_s > 0:
+        hit = lo - hi < margin_s
+    else:
+        zero = (a_in == a_out)[:, None] | (b_in == b_out)[None, :]
+        hit = (lo < hi) | (zero & (lo <= hi))
+    return bool(np.any(near & hit))
