@@ -69,7 +69,7 @@ QUICK_SCENARIOS = ("paper_three_uav", "crossing_two", "noncoop_intruder", "overt
 QUICK_RESOLVERS = ("paper", "fcfs")
 CODE_DIGEST_DIRS = ("testbed", "aircraft")
 """The folders whose content names the default output folder (see the module docstring)."""
-RESOLVER_RANK = {"paper": 0, "fcfs": 1, "none": 2}
+RESOLVER_RANK = {"paper": 0, "draft": 1, "fcfs": 2, "none": 3}
 
 
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:

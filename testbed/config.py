@@ -13,7 +13,7 @@ from typing import Any, Literal, get_args
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
 SpreadMode = Literal["paper", "encounter", "time"]
-ResolverName = Literal["paper", "fcfs", "none"]
+ResolverName = Literal["paper", "draft", "fcfs", "none"]
 StayModel = Literal["exact", "chord_tangent"]
 Truncation = Literal["strict", "sequence_end"]
 """How the planner reads a zone visit cut by the prediction horizon (plan/problem.py)."""
@@ -115,7 +115,8 @@ class PlannerConfig:
     """Planner settings, built once from the scenario and passed down whole.
 
     Attributes:
-        resolver: "paper" (search tree + QP), "fcfs" or "none" (plan/resolvers.py).
+        resolver: "paper" (search tree + QP), "draft" (the same with the draft's choices), "fcfs" or
+            "none" (plan/resolvers.py).
         margin_s: time margin of eq. 14 (s) between one vehicle's exit of a zone and the next
             one's entry.
         max_nodes, max_time_s: the search budget (tree nodes, wall seconds).
@@ -124,6 +125,10 @@ class PlannerConfig:
         partial: with zones that cannot be ordered, the others are still resolved.
         segments_per_interval: model segments between two breakpoints of a vehicle's path.
         cost_unit_m: the length of path whose stay time has unit weight in J (m).
+        slack_rate: the tree and the QP keep an extra margin of this much per second to the
+            encounter (s/s) above margin_s, which verification does not ask for (plan/problem.py).
+        commit: the tree first tries the orders the plan being flown flies (paper.py); False: the
+            draft's first orders, by estimated arrival at maximum speed.
         pieces: order pairs with long ranges (in-trail, merges, crossings) piece by piece
             (plan/pieces.py); False: one constraint over each pair's whole ranges (the draft).
         truncated: a zone visit cut by the prediction horizon: "strict" (its exit is unknown, the
@@ -147,6 +152,8 @@ class PlannerConfig:
     cost_unit_m: float = 10.0
     truncated: Truncation = "strict"
     pieces: bool = True
+    commit: bool = True
+    slack_rate: float = 0.02
     tracking: Tracking = "schedule"
     tracking_gain_per_s: float = 0.3
     tracking_max_correction_mps: float = 5.0

@@ -13,6 +13,7 @@ from testbed.plan.kinematics import check_limits
 from testbed.plan.planner import plan
 from testbed.plan.problem import build_problem
 from testbed.plan.schedule import schedule_cost
+from testbed.plan.schedule import flown_arrivals
 from testbed.plan.search import search
 
 
@@ -68,7 +69,8 @@ def test_returned_profiles_are_safe_or_infeasible(enc):
     prob = build_problem(det, states, 0.0, CFG)
     assert {z.zone_id for z in prob.zones} == set(res.orders)
     # the QP never ends above the tree's profile
-    tree = search(prob, max_nodes=CFG.max_nodes, max_time_s=2.0)
+    # (the resolver's tree tries the orders flown under the current plan first: commit)
+    tree = search(prob, max_nodes=CFG.max_nodes, max_time_s=2.0, arrivals=flown_arrivals(prob, det) if CFG.commit else None)
     assert tree.feasible and tree.orders == res.orders
     assert res.cost <= schedule_cost(prob, tree.p) * (1 + 1e-9) + 1e-12
 

@@ -167,7 +167,7 @@ def batch(ctx: typer.Context,
           address: Optional[str] = typer.Option(None, "--address",
                                                 help="Ray cluster address (e.g. ray://head:10001 or auto)."),
           resolver: Optional[List[str]] = typer.Option(None, "--resolver",
-                                                       help="paper, fcfs or none; repeat for several "
+                                                       help="paper, draft, fcfs or none; repeat for several "
                                                             "(default: each scenario's own)."),
           no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write Rerun recordings."),
           timeout: Optional[float] = typer.Option(None, "--timeout", parser=positive_seconds, metavar="SECONDS",

@@ -93,7 +93,7 @@ def run(ctx: typer.Context,
         no_avoidance: bool = typer.Option(False, "--no-avoidance",
                                           help="Same truth (same seed, same turbulence), planner off."),
         particles: Optional[int] = particles_option(),
-        resolver: Optional[str] = typer.Option(None, "--resolver", help="paper (default), fcfs or none."),
+        resolver: Optional[str] = typer.Option(None, "--resolver", help="paper (default), draft (the paper as written), fcfs or none."),
         no_rrd: bool = typer.Option(False, "--no-rrd", help="Do not write a Rerun recording."),
         plots: bool = typer.Option(False, "--plots", help="Also write PNG figures (top view, separation, airspeed)."),
         debug: bool = debug_option()) -> None:

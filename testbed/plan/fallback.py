@@ -32,7 +32,8 @@ from testbed.errors import InternalError
 from testbed.plan.deadline import BudgetPhase, BudgetReached, Deadline
 from testbed.plan.kinematics import model_to_profile
 from testbed.plan.problem import Problem
-from testbed.plan.schedule import estimated_arrivals, fastest_times, first_orders, floors_from_profiles, schedule
+from testbed.plan.schedule import (estimated_arrivals, fastest_times, first_orders, floors_from_profiles, flown_arrivals,
+                                   schedule)
 from testbed.plan.tolerances import TIME_EPS_S
 from testbed.plan.types import Detection, PlanResult, VehicleState
 from testbed.plan.verify import verify
@@ -70,13 +71,17 @@ def clear_result(states: dict[str, VehicleState], current: dict[str, SpeedProfil
 
 def fallback(problem: Problem, detection: Detection, states: dict[str, VehicleState],
              current: dict[str, SpeedProfile] | None = None,
-             deadline: Deadline | None = None) -> tuple[dict[str, SpeedProfile], dict[int, tuple[str, ...]]]:
+             deadline: Deadline | None = None, commit: bool = False
+             ) -> tuple[dict[str, SpeedProfile], dict[int, tuple[str, ...]]]:
     """The documented fallback of an infeasible answer (module docstring): (profiles, orders).
 
     The direct vehicles (those of a collision) start from their maximum speed, as in the tree,
     every other planned vehicle from the profile it flies (`current`, else v_ref); zones are
     ordered by the arrival under those speeds, and each vehicle that must yield slows down as
     much as its limits allow where it cannot yield enough (best effort, within all limits).
+    With commit (PlannerConfig.commit) and a plan being flown, every vehicle starts from the
+    profile it flies and the zones keep the order that plan flies (schedule.flown_arrivals): an
+    infeasible period does not throw the committed order away for a race at maximum speed.
 
     Raises:
         BudgetReached: the deadline (None: no limit) passed first.
@@ -84,9 +89,10 @@ def fallback(problem: Problem, detection: Detection, states: dict[str, VehicleSt
     deadline = deadline or Deadline.never()
     problem = _whole_ranges(problem)
     direct = {c.a for c in detection.collisions} | {c.b for c in detection.collisions}
-    floors = floors_from_profiles(problem, current or {}, fast=direct)
+    committed = commit and bool(current)
+    floors = floors_from_profiles(problem, current or {}, fast=set() if committed else direct)
     deadline.check()
-    arrivals = estimated_arrivals(problem, floors)
+    arrivals = flown_arrivals(problem, detection) if committed else estimated_arrivals(problem, floors)
     deadline.check()
     orders = _yield_to_obstacles(problem, _ahead_first(detection, arrivals, first_orders(problem, arrivals)))
     sc = schedule(problem, orders, base=floors, best_effort=True, deadline=deadline)
@@ -164,19 +170,19 @@ def _yield_to_obstacles(problem: Problem, orders: dict[int, tuple[str, ...]]) ->
 def infeasible_result(problem: Problem, detection: Detection, states: dict[str, VehicleState],
                       current: dict[str, SpeedProfile] | None, message: str, nodes: int,
                       resolver: ResolverName, deadline: Deadline | None = None,
-                      budget_phase: BudgetPhase | None = None) -> PlanResult:
+                      budget_phase: BudgetPhase | None = None, commit: bool = False) -> PlanResult:
     """The "infeasible" answer with the fallback's profiles and orders (checked within limits).
 
     deadline: the planner call's deadline (None: no limit); when it passes first, the answer is
     `budget_result`. budget_phase: the phase that already reached the budget, if any (kept in
-    the answer).
+    the answer). commit: `fallback`'s.
 
     Raises:
         InternalError: a fallback profile breaks its limits (it is built within them: a bug).
     """
     deadline = (deadline or Deadline.never()).for_phase("fallback")
     try:
-        profiles, orders = fallback(problem, detection, states, current, deadline)
+        profiles, orders = fallback(problem, detection, states, current, deadline, commit)
         bad = verify(problem, profiles, orders, states, check_orders=False, deadline=deadline)
     except BudgetReached as reached:
         return budget_result(states, current, f"{message}; {reached} before the fallback was checked", nodes,

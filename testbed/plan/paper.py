@@ -14,6 +14,13 @@ have no order of their own (proved by the relaxation) but the others can be reso
 is "infeasible" with profiles that resolve (verified) all the others (`_resolve_partial`,
 PlannerConfig.partial), instead of the fallback.
 
+Commitment (PlannerConfig.commit): when the plan being flown no longer verifies (the new
+prediction moved its windows), the tree first tries the orders that plan flies (each zone's
+vehicles by their entry times predicted under it, `flown_arrivals`), not the draft's estimated
+arrivals at maximum speed; only when those fail does it reorder. Without it, near-equal orders
+alternated from period to period in ring_4 (R2 R3 R1 R0, then R2 R0 R1 R3, ...), nobody slowed
+in time for any of them, and by t = 9 s no order fitted.
+
 The call's time budget (PlannerConfig.max_time_s, a plan/deadline.py Deadline): building the
 problem, checking the plan being flown, the tree (up to deadline.SEARCH_SHARE of the budget), the
 QP (up to deadline.QP_SHARE), the verification and the fallback each read it; when it passes, the
@@ -33,7 +40,7 @@ from testbed.plan.deadline import QP_SHARE, SEARCH_SHARE, BudgetPhase, BudgetRea
 from testbed.plan.fallback import budget_result, clear_result, infeasible_result, nominal_profiles, profiles_from_model
 from testbed.plan.problem import Problem, build_problem
 from testbed.plan.qp import QPSolver, solve_qp
-from testbed.plan.schedule import schedule_cost
+from testbed.plan.schedule import flown_arrivals, schedule_cost
 from testbed.plan.search import TreeResult, search
 from testbed.plan.tolerances import COST_EPS_S2, RELATIVE_EPS
 from testbed.plan.types import Detection, PlanResult, VehicleState
@@ -128,7 +135,8 @@ def solve_problem(problem: Problem, detection: Detection, states: dict[str, Vehi
                           nodes=0, resolver="paper", budget_phase=phase)
 
     tree = search(problem, max_nodes=config.max_nodes, max_time_s=config.max_time_s, base="max", best_effort=False,
-                  deadline=deadline.for_phase("search", SEARCH_SHARE))
+                  deadline=deadline.for_phase("search", SEARCH_SHARE),
+                  arrivals=flown_arrivals(problem, detection) if config.commit else None)
     tree_phase: BudgetPhase | None = "search" if tree.budget_reached else None
     if not tree.feasible:
         if kept is not None:
@@ -139,13 +147,13 @@ def solve_problem(problem: Problem, detection: Detection, states: dict[str, Vehi
                 return part
         note = "" if tree.budget_reached else _budget_note(tree_phase, deadline)
         return infeasible_result(problem, detection, states, current, tree.message + note, tree.nodes, "paper",
-                                 deadline, tree_phase)
+                                 deadline, tree_phase, commit=config.commit)
     found = qp_and_verify(problem, tree, states, current, qp_solver, config.stay_model, deadline)
     if not found.ok:
         if kept is not None:
             return kept_result("", found.budget_phase)
         return infeasible_result(problem, detection, states, current, found.message, tree.nodes, "paper", deadline,
-                                 found.budget_phase)
+                                 found.budget_phase, commit=config.commit)
     if kept is not None and kept.beats(found.cost):
         return kept_result(f" (J = {kept.cost:.4g} s^2; a new plan would have J = {found.cost:.4g} s^2)",
                            found.budget_phase)

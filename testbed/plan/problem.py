@@ -171,6 +171,7 @@ class ZoneProblem:
     priority: float
     collision: bool
     links: dict[tuple[str, str], Link] = field(default_factory=dict)
+    _memo: dict[tuple[str, ...], list] = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def passage(self, vehicle: str) -> Passage:
         for p in self.passages:
@@ -188,10 +189,14 @@ class ZoneProblem:
 
         For every i < j with (order[i], order[j]) a link: (first, second, passage of the first,
         passage of the second) over the link's ranges, one per piece of a link with pieces
-        (Link.parts); the first must leave before the second enters. Pairs that do not conflict
-        directly are not constrained: the detector's guarantee is pairwise (docs/detector.md), so
-        the order among them does not matter.
+        (Link.parts) that no other piece of the link implies (`_strongest`); the first must leave
+        before the second enters. Pairs that do not conflict directly are not constrained: the
+        detector's guarantee is pairwise (docs/detector.md), so the order among them does not
+        matter. Memoised per order (the tree and the QP ask for the same orders many times).
         """
+        hit = self._memo.get(order)
+        if hit is not None:
+            return hit
         lm = self.links
         out = []
         for i in range(len(order)):
@@ -200,10 +205,38 @@ class ZoneProblem:
                 lk = lm.get((x, y)) or lm.get((y, x))
                 if lk is None:
                     continue
-                for pa, pb in lk.parts:
-                    px, py = (pa, pb) if lk.a == x else (pb, pa)
-                    out.append((x, y, px, py))
+                parts = [(pa, pb) if lk.a == x else (pb, pa) for pa, pb in lk.parts]
+                out.extend((x, y, px, py) for px, py in _strongest(parts))
+        self._memo[order] = out
         return out
+
+
+def _strongest(parts: list[tuple[Passage, Passage]]) -> list[tuple[Passage, Passage]]:
+    """The (first's passage, second's passage) pieces of one ordered pair that no other implies.
+
+    A piece asks the first vehicle to leave its range (exit knot, or fixed exit time; an open exit
+    is the latest) before the second enters its own (entry knot or time). Times grow with the knot
+    index along a path, so a piece whose exit is no later and whose entry is no earlier than
+    another's holds whenever that one does, and is dropped (of equal ones, the first is kept).
+    Kept in the parts' order.
+    """
+    if len(parts) < 2:
+        return parts
+
+    def exit_key(p: Passage) -> float:
+        return math.inf if p.open_exit else float(p.k_out if p.cooperative else p.t_out)
+
+    def entry_key(p: Passage) -> float:
+        return float(p.k_in if p.cooperative else p.t_in)
+
+    ranked = sorted(range(len(parts)), key=lambda i: (-exit_key(parts[i][0]), entry_key(parts[i][1]), i))
+    keep, lowest = set(), math.inf
+    for i in ranked:
+        e = entry_key(parts[i][1])
+        if e < lowest:
+            keep.add(i)
+            lowest = e
+    return [parts[i] for i in sorted(keep)]
 
 
 @dataclass(frozen=True)
@@ -213,6 +246,10 @@ class Problem:
     Attributes:
         t_now: absolute time (s) of knot 0 of every vehicle.
         margin_s: requested time margin of eq. 14 (s); plan_margin_s adds TIME_PAD_S.
+        slack_rate: the tree and the QP plan every constraint with an extra margin of this much
+            per second from now to the first vehicle's exit (PlannerConfig.slack_rate, s/s), so
+            that a plan still verifies (with margin_s alone) after the next periods' predictions
+            have moved its windows a little; the extra shrinks as the encounter nears.
         vehicles: model per planned cooperative vehicle id (sorted ids).
         zones: zones with at least two vehicles still ahead of (or inside) them.
     """
@@ -222,6 +259,7 @@ class Problem:
     plan_margin_s: float
     vehicles: dict[str, SegmentModel]
     zones: tuple[ZoneProblem, ...]
+    slack_rate: float = 0.0
 
 
 def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: float,
@@ -281,7 +319,8 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
         if zp is not None:
             zones.append(zp)
     margin = float(config.margin_s)
-    return Problem(t_now=float(t_now), margin_s=margin, plan_margin_s=margin + TIME_PAD_S, vehicles=models,
+    return Problem(t_now=float(t_now), margin_s=margin, plan_margin_s=margin + TIME_PAD_S,
+                   slack_rate=float(config.slack_rate), vehicles=models,
                    zones=tuple(zones))
 
 

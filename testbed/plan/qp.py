@@ -35,8 +35,11 @@ The sparse problem is built once per problem shape (knot counts, order rows) and
 a later problem of the same shape only updates the vectors and the matrix values and is
 warm-started from the previous solution of that shape (primal and dual); a new shape starts from
 the tree's schedule, which is feasible.
-OSQP runs with eps_abs = eps_rel = 1e-6 and polishing; any status other than "solved" is
-reported as not solved and its x is never used, except OSQP's "interrupted" (SIGINT: OSQP traps
+OSQP runs with eps_abs = eps_rel = 1e-6 and polishing. Its "solved" answer, and the last iterate
+of "solved inaccurate" and "maximum iterations reached" (USABLE_STATUSES: not the optimum to 1e-6,
+but a profile that the exact verification then accepts or rejects like any other candidate), are
+returned as solved; any other status is reported as not solved and its x is never used (after an
+infeasible status it is garbage), except OSQP's "interrupted" (SIGINT: OSQP traps
 Ctrl-C while it solves), which raises KeyboardInterrupt so that Ctrl-C stops the run instead of
 the planner falling back to the tree's answer.
 
@@ -66,13 +69,20 @@ EPS = 1e-6
 P_SCALE = 1.0 / 25.0
 """The QP's slowness variables are p / P_SCALE (order 1, like the stay times in seconds)."""
 MAX_ITER = 20000
+USABLE_STATUSES = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+                   osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
+"""OSQP statuses whose x is a candidate profile (module docstring). With pieces (plan/pieces.py) a
+crossing brings a row per cell, and at 1e-6 OSQP often stops at its iteration limit close to the
+optimum; the tree's schedule, flown instead, brakes as late as the limits allow and fails the next
+period's replan after the least deviation (ring_4, seed 1)."""
 _CACHE_SIZE = 16
 OSQP_NO_TIME_LIMIT_S = 1e10  # OSQP's own default time_limit (s): no limit
 
 
 @dataclass(frozen=True)
 class QPResult:
-    """Step B's answer: solved is True only on OSQP's 'solved' status.
+    """Step B's answer: solved is True on OSQP's 'solved' status and on the USABLE_STATUSES
+    (status says which; the caller verifies every candidate exactly).
 
     Attributes:
         p: slowness per knot per vehicle (the tree's when not solved). cost: J of p (s^2).
@@ -133,7 +143,8 @@ def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]) -> list[tu
 
 def _ordering_rows(rows: _Rows, problem: Problem, orders: dict[int, tuple[str, ...]],
                    stay_sum: StaySum) -> list[tuple[str, str, int, int]]:
-    """Eq. 14 rows of both stay models: T_a(exit) + margin <= T_b(entry), the times T in the
+    """Eq. 14 rows of both stay models: T_a(exit) (1 + slack_rate) + margin <= T_b(entry) (the
+    planning slack, problem.Problem), the times T in the
     model's variables (stay_sum); fixed times of a non-cooperative vehicle move to the right-hand
     side. Returns the rows' shape (a, b, exit knot of a, entry knot of b)."""
     shape = []
@@ -141,7 +152,7 @@ def _ordering_rows(rows: _Rows, problem: Problem, orders: dict[int, tuple[str, .
         bound = -problem.plan_margin_s
         cols: list[int] = []
         vals: list[float] = []
-        for pas, J, sgn in ((pa, pa.k_out, 1.0), (pb, pb.k_in, -1.0)):
+        for pas, J, sgn in ((pa, pa.k_out, 1.0 + problem.slack_rate), (pb, pb.k_in, -1.0)):
             if not pas.cooperative:
                 bound += -pas.t_out if sgn > 0 else pas.t_in
                 continue
@@ -422,7 +433,7 @@ class QPSolver:
         entry, warm = self._solver_for(qp, min(deadline.left_s(), OSQP_NO_TIME_LIMIT_S))
         res = _run(entry.solver, deadline)
         status = str(res.info.status)
-        solved = int(res.info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
+        solved = int(res.info.status_val) in [int(u) for u in USABLE_STATUSES]
         ms = (time.perf_counter() - t0) * 1e3
         if not solved:
             return QPResult(solved=False, status=status, p=dict(p_tree), cost=schedule_cost(problem, p_tree),

@@ -6,6 +6,11 @@ the call) and returns a PlanResult (statuses in planner.py); the registry's name
 of testbed.config.ResolverName:
 
 - "paper" (default): paper.resolve_paper, search tree + QP.
+- "draft": the paper resolver with the draft's choices as written: one constraint over each pair's
+  whole zone ranges (PlannerConfig.pieces = False), the chord/tangent stay model of the QP and the
+  tree's first orders by estimated arrival at maximum speed (commit = False).
+  The closed loop also flies it as the draft does (speed hold, the draft's spread, no prediction
+  past the horizon: testbed/run/draft.py); called directly, only the planner's choices apply.
 - "fcfs": first come, first served. Each zone's order is the predicted order of arrival (the
   detection's entry times, i.e. under the plan being flown); every vehicle keeps its nominal
   speed v_ref and the one arriving later slows down (as late and as little as possible, the
@@ -20,6 +25,7 @@ of testbed.config.ResolverName:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Optional
 
 from testbed.config import PlannerConfig, ResolverName, choices
@@ -101,8 +107,17 @@ def resolve_fcfs(detection: Detection, states: dict[str, VehicleState], t_now: f
                       message=f"first come, first served, J = {cost:.4g} s^2", nodes=1, resolver="fcfs")
 
 
+def resolve_draft(detection: Detection, states: dict[str, VehicleState], t_now: float, config: PlannerConfig,
+                  current: dict[str, SpeedProfile] | None, qp_solver: QPSolver | None,
+                  deadline: Deadline | None = None) -> PlanResult:
+    """The paper resolver with whole zone ranges and the chord/tangent QP (module docstring)."""
+    draft = replace(config, pieces=False, stay_model="chord_tangent", commit=False)
+    return replace(resolve_paper(detection, states, t_now, draft, current, qp_solver, deadline), resolver="draft")
+
+
 RESOLVERS: dict[ResolverName, Resolver] = {
     "paper": resolve_paper,
+    "draft": resolve_draft,
     "fcfs": resolve_fcfs,
     "none": resolve_none,
 }

@@ -27,6 +27,7 @@ from testbed.plan.deadline import Deadline
 from testbed.plan.kinematics import accel_step, decel_reach, model_arrival_times, model_segment_times
 from testbed.plan.problem import Problem, SegmentModel
 from testbed.plan.tolerances import TIME_EPS_S
+from testbed.plan.types import Detection
 from testbed.profile import SpeedProfile
 
 Base = Union[Literal["max", "nominal"], dict]
@@ -259,7 +260,7 @@ def schedule(
                         return result(first_fail)
                     # best effort: yield at least to the end of what was predicted
                 out_a = float(sch[a].T[pa.k_out]) if pa.cooperative else pa.t_out
-                req = out_a + margin
+                req = out_a * (1.0 + problem.slack_rate) + margin
                 if not pb.cooperative:
                     if pb.t_in < req - TIME_EPS_S:
                         first_fail = first_fail or Failure(zid, (a, b), f"{a} cannot leave before non-cooperative {b} arrives")
@@ -303,3 +304,11 @@ def schedule_cost(problem: Problem, p: dict[str, np.ndarray]) -> float:
         t = model_segment_times(m.s, p[vid])
         J += float(np.sum(m.weight * (t - m.t_ref) ** 2))
     return J
+
+
+def flown_arrivals(problem: Problem, detection: Detection) -> dict[int, dict[str, float]]:
+    """Each zone's vehicles' entry times (s from now) as the detection predicts them under the
+    plan being flown: the order the tree tries first (PlannerConfig.commit)."""
+    zones = {z.zone_id: z for z in detection.zones}
+    return {zp.zone_id: {p.vehicle: zones[zp.zone_id].visit(p.vehicle).t_in - problem.t_now for p in zp.passages}
+            for zp in problem.zones}

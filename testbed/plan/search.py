@@ -248,7 +248,8 @@ class _ZoneOrders:
 
 
 def search(problem: Problem, *, max_nodes: int, max_time_s: float, base: Base = "max", prune: bool = True,
-           best_effort: bool = True, deadline: Deadline | None = None) -> TreeResult:
+           best_effort: bool = True, deadline: Deadline | None = None,
+           arrivals: dict[int, dict[str, float]] | None = None) -> TreeResult:
     """Explore combinations of arrival orders (see module docstring) until one is feasible.
 
     Each zone's orders are enumerated by a depth-first search over order prefixes, pruned by a
@@ -266,11 +267,15 @@ def search(problem: Problem, *, max_nodes: int, max_time_s: float, base: Base = 
             combination; False leaves it empty (the planner builds its own fallback).
         deadline: the planner call's deadline for the search (plan/deadline.py); when it passes
             the answer is infeasible with budget_reached (and no best-effort schedule).
+        arrivals: the arrival time (s from now) per zone id and vehicle that orders the first
+            combination; None: the draft's, each vehicle's estimated arrival under `base`
+            (schedule.estimated_arrivals). The paper resolver passes the arrivals predicted under
+            the plan being flown, so the order it flies is tried first (commitment, paper.py).
     """
     deadline = deadline or Deadline.after(max_time_s).for_phase("search")
     progress = _Progress()
     try:
-        return _search(problem, max_nodes, base, prune, best_effort, deadline, progress)
+        return _search(problem, max_nodes, base, prune, best_effort, deadline, progress, arrivals)
     except BudgetReached as reached:
         msg = f"infeasible ({reached}, {progress.nodes} node(s))"
         return TreeResult(feasible=False, orders=progress.first, p={}, nodes=progress.nodes, failure=None,
@@ -286,14 +291,14 @@ class _Progress:
 
 
 def _search(problem: Problem, max_nodes: int, base: Base, prune: bool, best_effort: bool, deadline: Deadline,
-            progress: _Progress) -> TreeResult:
+            progress: _Progress, arrivals: dict[int, dict[str, float]] | None = None) -> TreeResult:
     """`search` under its deadline, counting its progress.
 
     Raises:
         BudgetReached: the deadline passed.
     """
     deadline.check()
-    first = first_orders(problem, estimated_arrivals(problem, base))
+    first = first_orders(problem, arrivals if arrivals is not None else estimated_arrivals(problem, base))
     progress.first = first
     if not problem.zones:
         sc = schedule(problem, {}, base)

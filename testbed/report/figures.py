@@ -14,7 +14,7 @@ from testbed.report.summary import finite_or_none
 
 FIGURES = ("min_separation.png", "margins.png", "delay.png", "planner_time.png")
 
-_KNOWN_RESOLVERS = ("paper", "fcfs", "none")
+_KNOWN_RESOLVERS = ("paper", "draft", "fcfs", "none")
 
 
 @dataclass(frozen=True)

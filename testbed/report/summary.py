@@ -156,7 +156,7 @@ def group_stats(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     """Statistics per (scenario, resolver) of flattened rows (see the module docstring).
 
     Returns:
-        Dicts sorted by scenario, then resolver (paper, fcfs, none, others by name), with keys scenario, resolver, runs, finished,
+        Dicts sorted by scenario, then resolver (paper, draft, fcfs, none, others by name), with keys scenario, resolver, runs, finished,
         los_runs, p_los, p_los_low, p_los_high, min_sep_min_m, min_sep_median_m, mean_delay_s,
         planner_p50_ms, planner_p95_ms, infeasible, failed (None where there is no data).
     """
@@ -164,7 +164,7 @@ def group_stats(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     for r in rows:
         groups.setdefault((str(r["scenario"]), str(r["resolver"])), []).append(r)
     out = []
-    rank = {"paper": 0, "fcfs": 1, "none": 2}
+    rank = {"paper": 0, "draft": 1, "fcfs": 2, "none": 3}
     order = sorted(groups, key=lambda k: (k[0], rank.get(k[1], 9), k[1]))
     for (scenario, resolver), rs in ((k, groups[k]) for k in order):
         done = [r for r in rs if r["status"] != "failed"]

@@ -26,6 +26,7 @@ import numpy as np
 
 from testbed.config import ResolverName, choices
 from testbed.errors import InputError
+from testbed.run.draft import as_draft
 from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.run.results import LoopStats, PlanEvent, RunSettings
 from testbed.contracts import Trajectory
@@ -165,7 +166,8 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
     Args:
         scenario: the validated scenario.
         seed: the run's seed; turbulence, sensors and particles all derive from it.
-        resolver: "paper" (default: the scenario's), "fcfs" or "none".
+        resolver: "paper" (default: the scenario's), "draft" (the paper's draft as written: speed
+            hold, its spread, whole zones; run/draft.py), "fcfs" or "none".
         avoidance: False flies the same truth with the planner off (prediction and detection
             still run and are recorded, so the predicted conflicts can be seen).
         particles: particles per UAV (default: the scenario's).
@@ -187,6 +189,7 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
         InputError: an unknown resolver, a particle count < 1, or bad input found while flying.
     """
     resolver, n_particles = _checked(scenario, resolver, particles)
+    given, scenario = scenario, (as_draft(scenario) if resolver == "draft" and avoidance else scenario)
     out = Path(out_dir)
     stem = stem or f"{scenario.name}-s{seed}"
     rrd_path = out / f"{stem}.rrd" if rrd else None
@@ -208,7 +211,7 @@ def simulate(scenario: Scenario, seed: int, *, resolver: str | None = None, avoi
     _log_losses(log, tracks, scenario.separation.minimum_m)
     recorded, recording_error = _finish_recording(state, tracks)
     wall = time.perf_counter() - wall0
-    settings = RunSettings.of(scenario, seed, resolver if avoidance else "none", n_particles, rrd)
+    settings = RunSettings.of(given, seed, resolver if avoidance else "none", n_particles, rrd)
     metrics = _metrics(scenario, seed, avoidance, state.fleet if state is not None else None, log, tracks, wall,
                        error or recording_error, str(rrd_path) if recorded else None, settings)
     if write:
