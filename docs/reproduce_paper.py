@@ -1,13 +1,15 @@
 """Reproduce the draft's Section V account on `paper_three_uav` and write the figures of
 docs/paper_reproduction.md.
 
-    python docs/reproduce_paper.py [--seed 0] [--out docs/figures] [--tracking speed]
+    python docs/reproduce_paper.py [--seed 0] [--out docs/figures] [--resolver draft|paper]
+        [--tracking speed|schedule]
 
-Flies the scenario closed loop (the paper's resolver) and with the planner off, same seed and
-same turbulence, prints the facts the draft reports (when the collision is detected, who yields,
-the separation required and achieved) and writes three PNG figures. The UAVs hold their profiles'
-speed as in the draft (`--tracking speed`, the default here); `--tracking schedule` flies the
-testbed's default schedule tracking instead.
+Flies the scenario closed loop and with the planner off, same seed and same turbulence, prints
+the facts the draft reports (when the collision is detected, who yields, the separation required
+and achieved) and writes three PNG figures. `--resolver draft` (the default) flies the draft as
+written (testbed/run/draft.py: speed hold, its spread, whole zones, the chord/tangent QP);
+`--resolver paper` flies the testbed's method, with `--tracking` choosing the UAVs' speed law
+(default: the draft's speed hold; `schedule` is the testbed's default).
 """
 
 from __future__ import annotations
@@ -38,13 +40,16 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures")
     ap.add_argument("--runs", type=Path, default=Path("runs"))
+    ap.add_argument("--resolver", choices=("draft", "paper"), default="draft",
+                    help="the draft as written (default) or the testbed's method")
     ap.add_argument("--tracking", choices=("speed", "schedule"), default="speed",
-                    help="the UAVs' speed law (default: the draft's speed hold)")
+                    help="with --resolver paper: the UAVs' speed law (default: the draft's speed hold)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     sc = load_scenario("paper_three_uav")
     sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, tracking=args.tracking))
-    avoid = simulate(sc, args.seed, out_dir=args.runs, rrd=True)
+    avoid = simulate(sc, args.seed, resolver=args.resolver, out_dir=args.runs, rrd=True,
+                     stem=f"{sc.name}-s{args.seed}-{args.resolver}")
     none = simulate(sc, args.seed, avoidance=False, out_dir=args.runs, rrd=False, write=False,
                     stem=f"{sc.name}-s{args.seed}-none")
     plots.top_view(sc, avoid, args.out / "paper_top_avoidance.png",
@@ -58,6 +63,7 @@ def main() -> None:
     req_at_3 = next((r for t, r in req if abs(t - 3.0) < 1e-6), None)
     facts = {
         "seed": args.seed,
+        "resolver": args.resolver,
         "first_collision_predicted_s": avoid.metrics["first_collision_predicted_s"],
         "events": [f"{t:.0f} s: {text}" for t, text, _ in avoid.log.events][:12],
         "sigma_req_paper_mode_UAV1_UAV2_at_3s_m": None if req_at_3 is None else round(req_at_3, 1),
