@@ -23,6 +23,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from testbed.predict.prediction import ARRIVED_TOL_M
 from testbed.run.loop import run
 from testbed.run.metrics import all_pairs
 from testbed.run.tracking import GpsNavigation
@@ -63,14 +64,17 @@ def unavoided_min_separation(sc, seed: int) -> float:
 
 def _close_fraction(pa, pb, minimum_m: float) -> float:
     """Of the particle pairs (i-th of a with i-th of b), the fraction that come closer than
-    minimum_m at some common sample time (the two filters are independent)."""
+    minimum_m at some common sample time while both are flying (the two filters are independent;
+    a particle at its path's end has arrived and left the airspace, as its UAV does)."""
     t = np.intersect1d(pa.t, pb.t)
     if t.size == 0:
         return 0.0
-    xa = pa.particles[np.searchsorted(pa.t, t)]
-    xb = pb.particles[np.searchsorted(pb.t, t)]
-    n = min(xa.shape[1], xb.shape[1])
-    d = np.linalg.norm(xa[:, :n].astype(float) - xb[:, :n].astype(float), axis=2)
+    ia, ib = np.searchsorted(pa.t, t), np.searchsorted(pb.t, t)
+    n = min(pa.particles.shape[1], pb.particles.shape[1])
+    xa, xb = pa.particles[ia, :n].astype(float), pb.particles[ib, :n].astype(float)
+    flying = ((pa.s_particles[ia][:, ::pa.stride][:, :n] < pa.path_m - ARRIVED_TOL_M)
+              & (pb.s_particles[ib][:, ::pb.stride][:, :n] < pb.path_m - ARRIVED_TOL_M))
+    d = np.where(flying, np.linalg.norm(xa - xb, axis=2), np.inf)
     return float(np.mean(d.min(axis=0) < minimum_m))
 
 

@@ -11,10 +11,9 @@ by P_SCALE). The stay time of segment k is
   coincide and the stay time has no linearisation error (the planning model of kinematics.py).
   Being an exact linear function of the p's, t is substituted into the cost and the ordering
   rows instead of being carried as a variable with an equality row (the same QP, with fewer
-  rows; OSQP converges about 2.5 times faster). This is where the implementation departs from the
-  draft, on purpose: with the draft's bounds the QP may claim a later arrival than the flown
-  speeds give (up to ~25% of a segment's time over [15, 40] m/s), exactly the failure the draft
-  warns about.
+  rows; OSQP converges about 2.5 times faster). This departs from the draft on purpose: with its
+  bounds the QP may claim a later arrival than the flown speeds give (up to ~25 % of a segment's
+  time over [15, 40] m/s), the failure the draft warns about.
 
 Constraints:
 
@@ -27,26 +26,21 @@ Constraints:
   |p_a - p_b| <= a_max d (P^3 + 3 P^2 (p_j - P)) for j = a and j = b. x^3 lies above its
   tangent and p >= P in the trust region, so these rows imply the exact limit, and the tree's
   schedule satisfies them;
-- ordering (eq. 14): for every zone and linked pair (m, l), m before l in its order (problem.ZoneProblem.constraints,
-  one row per piece of an in-trail pair), sum_{k < exit knot of m} t_mk + margin <= sum_{k <
-  entry knot of l} t_lk, fixed predicted times in place of a non-cooperative vehicle's sum.
+- ordering (eq. 14): for every zone and linked pair (m, l), m before l in its order, one row per
+  piece (problem.ZoneProblem.constraints): (1 + slack_rate) sum_{k < exit knot of m} t_mk +
+  margin <= sum_{k < entry knot of l} t_lk, fixed predicted times for a non-cooperative vehicle.
 
 The sparse problem is built once per problem shape (knot counts, order rows) and kept in a cache;
 a later problem of the same shape only updates the vectors and the matrix values and is
 warm-started from the previous solution of that shape (primal and dual); a new shape starts from
-the tree's schedule, which is feasible.
-OSQP runs with eps_abs = eps_rel = 1e-6 and polishing. Its "solved" answer, and the last iterate
-of "solved inaccurate" and "maximum iterations reached" (USABLE_STATUSES: not the optimum to 1e-6,
-but a profile that the exact verification then accepts or rejects like any other candidate), are
-returned as solved; any other status is reported as not solved and its x is never used (after an
-infeasible status it is garbage), except OSQP's "interrupted" (SIGINT: OSQP traps
-Ctrl-C while it solves), which raises KeyboardInterrupt so that Ctrl-C stops the run instead of
-the planner falling back to the tree's answer.
+the tree's schedule, which is feasible. OSQP runs with eps_abs = eps_rel = 1e-6 and polishing. "solved", and the last iterate of "solved
+inaccurate" and "maximum iterations reached" (USABLE_STATUSES: a candidate the exact check accepts
+or rejects), are returned as solved; any other x is never used (garbage after "infeasible"), and
+"interrupted" (OSQP traps SIGINT) raises KeyboardInterrupt, so Ctrl-C stops the run.
 
-The two stay models share their ordering rows (`_ordering_rows`); only the stay time of a segment
-in terms of the variables differs. `stay_model="chord_tangent"` (PlannerConfig.stay_model) builds the draft's literal QP instead (speeds and stay times as
-variables, chord and tangent of t = d / v, eq. 13 as |dv| <= a_max t), for comparison; the
-planner verifies its answers like any other and falls back to the tree's schedule when they fail.
+The two stay models share their ordering rows (`_ordering_rows`). `stay_model="chord_tangent"`
+builds the draft's literal QP (speeds and stay times as variables, chord and tangent of t = d / v,
+eq. 13 as |dv| <= a_max t), for comparison, verified like any other answer.
 """
 
 from __future__ import annotations
@@ -70,19 +64,14 @@ P_SCALE = 1.0 / 25.0
 """The QP's slowness variables are p / P_SCALE (order 1, like the stay times in seconds)."""
 MAX_ITER = 20000
 USABLE_STATUSES = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
-                   osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
-"""OSQP statuses whose x is a candidate profile (module docstring). With pieces (plan/pieces.py) a
-crossing brings a row per cell, and at 1e-6 OSQP often stops at its iteration limit close to the
-optimum; the tree's schedule, flown instead, brakes as late as the limits allow and fails the next
-period's replan after the least deviation (ring_4, seed 1)."""
+                   osqp.SolverStatus.OSQP_MAX_ITER_REACHED)  # module docstring; docs/planner.md
 _CACHE_SIZE = 16
 OSQP_NO_TIME_LIMIT_S = 1e10  # OSQP's own default time_limit (s): no limit
 
 
 @dataclass(frozen=True)
 class QPResult:
-    """Step B's answer: solved is True on OSQP's 'solved' status and on the USABLE_STATUSES
-    (status says which; the caller verifies every candidate exactly).
+    """Step B's answer: solved on the USABLE_STATUSES (status says which; every answer is verified).
 
     Attributes:
         p: slowness per knot per vehicle (the tree's when not solved). cost: J of p (s^2).
