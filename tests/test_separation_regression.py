@@ -100,7 +100,12 @@ def _fly_checked(name: str, seed: int, tmp_path) -> tuple[dict, list[float]]:
 @pytest.mark.parametrize("name", SOLVABLE)
 def test_the_unavoided_flight_loses_separation(name):
     sc = moderate(name)
-    lost = [s for s in range(SCAN) if unavoided_min_separation(sc, s) < sc.separation.minimum_m]
+    lost = []
+    for s in range(SCAN):  # stops at the second loss: the claim is "at least two of SCAN seeds"
+        if unavoided_min_separation(sc, s) < sc.separation.minimum_m:
+            lost.append(s)
+            if len(lost) == 2:
+                break
     assert len(lost) >= 2, f"{name}: the unavoided flight lost separation on only {lost} of {SCAN} seeds"
 
 
