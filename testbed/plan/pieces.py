@@ -28,6 +28,11 @@ dropped. Why the sizes:
   cells before the piece's near end), so n - 1 cells of the spacing are the pieces' price; every
   piece adds a constraint and two breakpoints of b's path. Four cells keep the price at 30 m of a
   spacing of 100-200 m (sigma_req is 8-15 cells of 10 m in the library's scenarios).
+- CROSSING_PIECE_CELLS = 1: at a crossing the price of a piece is paid in full (the first
+  vehicle must leave the whole piece before the second enters its part), and four-cell pieces
+  asked for more than the whole ranges at 90 degrees (1.41 R + 40 m against 2 R; lanes_8 lost
+  separation with them); one cell costs 10 m. Pieces that another implies are dropped per order
+  (problem._strongest), which keeps the constraint count down.
 - MAX_PIECES = 16: b's part of every piece adds two knots to b's path, so 16 pieces give b about
   32 intervals, which problem.MAX_SEGMENTS_PER_VEHICLE = 64 cuts into the minimum two segments
   each: the pieces do not grow the problem beyond its segment budget.
