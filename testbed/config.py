@@ -15,7 +15,7 @@ Turbulence = Literal["none", "light", "moderate", "severe"]
 SpreadMode = Literal["paper", "encounter", "time"]
 ResolverName = Literal["paper", "draft", "fcfs", "none"]
 StayModel = Literal["exact", "chord_tangent"]
-Truncation = Literal["strict", "sequence_end"]
+Truncation = Literal["head_on", "strict", "sequence_end"]
 """How the planner reads a zone visit cut by the prediction horizon (plan/problem.py)."""
 Tracking = Literal["schedule", "speed"]
 """How a UAV flies its profile: "schedule" tracks the plan in time (testbed/schedule_tracking.py),
@@ -132,8 +132,10 @@ class PlannerConfig:
         pieces: order pairs with long ranges (in-trail, merges, crossings) piece by piece
             (plan/pieces.py); False: one constraint over each pair's whole ranges (the draft).
         truncated: a zone visit cut by the prediction horizon: "strict" (its exit is unknown, the
-            vehicle may only pass that zone last) or "sequence_end" (the end of the predicted
-            sequence counts as the exit), plan/problem.py.
+            vehicle may only pass that zone last), "sequence_end" (the end of the predicted
+            sequence counts as the exit) or "head_on" (strict for a pair flying a shared segment
+            head-on, or of unknown geometry; the sequence's end for crossing and same-direction
+            pairs), plan/problem.py.
         tracking: "schedule" or "speed" (Tracking).
         tracking_gain_per_s: the schedule law's gain K (1/s): lag corrected with time constant 1/K.
         tracking_max_correction_mps: the limit of the law's correction |K (s_plan - s)| (m/s).
@@ -150,7 +152,7 @@ class PlannerConfig:
     partial: bool = True
     segments_per_interval: int = 8
     cost_unit_m: float = 10.0
-    truncated: Truncation = "strict"
+    truncated: Truncation = "head_on"
     pieces: bool = True
     commit: bool = True
     slack_rate: float = 0.02

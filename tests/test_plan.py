@@ -574,6 +574,23 @@ def test_head_on_seen_through_a_short_horizon_stays_infeasible():
     assert lit.status == "ok"  # which is why "strict" is the default
 
 
+def test_a_crossing_cut_by_the_horizon_is_ordered_now():
+    # both reach the crossing at 30 s, where their predictions end: neither exit is known
+    specs = [dict(id="A", start=(-450, 0), goal=(450, 0), v=15.0, v_max=25.0),
+             dict(id="B", start=(0, -450), goal=(0, 450), v=15.0, v_max=25.0)]
+    det, st = straight_encounter(specs, horizon_s=30.0)
+    assert det.has_collision
+    assert all(p.open_exit for z in build_problem(det, st, 0.0, cfg(truncated="strict")).zones for p in z.passages)
+    # a crossing is not a head-on: the sequence's end is its exit, one passes first now, the
+    # other yields over the whole predicted span (the next periods see the rest of the zone)
+    res = plan(det, st, 0.0, CFG)
+    assert res.status == "ok", res.message
+    assert exact_order_violations(det, st, res, 1.0) == []
+    assert not any(p.open_exit for z in build_problem(det, st, 0.0, CFG).zones for p in z.passages)
+    # read strictly, both must pass last: no order
+    assert plan(det, st, 0.0, cfg(truncated="strict")).status == "infeasible"
+
+
 def intruder_across_parallel_lanes(v=25.0, spread_m=35.0):
     """scenarios/noncoop_intruder.toml: A and B on parallel paths 150 m apart, a non-cooperative
     intruder at 22 m/s crossing both. With 35 m spreads the intruder's two conflicts overlap, so

@@ -37,15 +37,20 @@ every piece's constraint holds, the two are never in neighbouring cells, and the
 gives the distance (docs/detector.md). A piece that one vehicle has already left cannot hold such
 a t any more and is dropped (tests/test_in_trail.py checks the property by brute force).
 
-In-trail pieces cut by the horizon. A same-direction piece whose range ends at the vehicle's last
-predicted cell reads the sequence's end as its exit (no open_exit, whatever `truncated` says): the
-follower then stays out of its part until the leader's last predicted time, which is what the
-guarantee over the horizon needs, and the next period can keep that spacing whenever the follower
-can fly the leader's speed. The "strict" rule stays for every other pair: a head-on seen through a
-short horizon must not look resolved by the horizon's edge. A pair on a shared segment in
-opposite directions keeps its one constraint over the whole ranges (`Link.head_on`): one must
-leave all of the shared segment before the other enters it, and the search names the geometry
-when that fails (search.HEAD_ON).
+Pairs cut by the horizon. A range that ends at the vehicle's last predicted cell, before its path
+ends, has no known exit. Read as the sequence's end (no open_exit), the other vehicle stays out of
+its part until the last predicted time, which is what the guarantee over the horizon needs. That
+is how a same-direction piece is read whatever `truncated` says (the next period can keep the
+spacing whenever the follower can fly the leader's speed), and, by default (truncated="head_on"),
+every crossing pair too: a crossing that enters view at the far end of the prediction is ordered
+at once, one vehicle yielding over all that is predicted, and the next periods, which see the rest
+of the zone, extend the yield (before, both exits were open and such a zone had no order until one
+of them came into view: lanes_8 answered "infeasible" in a quarter of its periods for that alone).
+The "strict" reading (an open exit, the vehicle may only pass last) stays for a pair on a shared
+segment in opposite directions and for pairs of unknown geometry: a head-on seen through a short
+horizon must not look resolved by the horizon's edge. Such a pair keeps its one constraint over the
+whole ranges (`Link.head_on`): one must leave all of the shared segment before the other enters
+it, and the search names the geometry when that fails (search.HEAD_ON).
 """
 
 from __future__ import annotations
@@ -58,7 +63,8 @@ import numpy as np
 from testbed.config import PlannerConfig, Truncation, choices
 from testbed.errors import InternalError
 from testbed.plan.deadline import Deadline
-from testbed.plan.pieces import PairGeometry, link_geometries, pair_ranges, piece_ranges, range_bounds
+from testbed.plan.passages import Passage, Passages
+from testbed.plan.pieces import PairGeometry, link_geometries, pair_ranges, piece_ranges
 from testbed.plan.tolerances import KNOT_EPS_M
 from testbed.plan.types import ConflictZone, Detection, VehicleState, ZoneVisit
 
@@ -106,25 +112,6 @@ class SegmentModel:
     def K(self) -> int:
         """The number of segments."""
         return int(self.s.size - 1)
-
-
-@dataclass(frozen=True)
-class Passage:
-    """One vehicle's passage of a zone: knot indices for a cooperative vehicle, fixed times otherwise.
-
-    Times are relative to the problem's t_now (s). For cooperative vehicles t_in/t_out are NaN.
-    open_exit: the vehicle's predicted cell sequence ends inside the zone before its path ends,
-    so the zone's true exit lies beyond the horizon (`build_problem`, truncated="strict"): such a
-    vehicle can only pass the zone last.
-    """
-
-    vehicle: str
-    cooperative: bool
-    k_in: int = -1
-    k_out: int = -1
-    t_in: float = math.nan
-    t_out: float = math.nan
-    open_exit: bool = False
 
 
 @dataclass(frozen=True)
@@ -279,11 +266,13 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
             a segment of length d has weight cost_unit_m / d, which makes J independent of the
             segmentation: a cell of that length counts once, as in eq. 11); truncated (how a zone
             visit cut by the prediction horizon is read, the vehicle's cell sequence ending inside
-            the zone before its path does: "strict", the default, means its exit is unknown, so
-            the vehicle may only pass that zone last, and a head-on seen through a horizon shorter
-            than the encounter stays infeasible instead of being "resolved" by the horizon's edge;
+            the zone before its path does: "strict" means its exit is unknown, so the vehicle may
+            only pass that zone last, and a head-on seen through a horizon shorter than the
+            encounter stays infeasible instead of being "resolved" by the horizon's edge;
             "sequence_end" counts the end of the sequence as the exit, the detector's numbers
-            taken literally, the next periods' predictions seeing further).
+            taken literally, the next periods' predictions seeing further; "head_on", the
+            default, is "strict" for a pair on a shared segment in opposite directions (or of
+            unknown geometry) and "sequence_end" for every other pair: module docstring).
         deadline: the planner call's deadline (plan/deadline.py), read per vehicle and per zone;
             None: no limit.
 
@@ -295,7 +284,7 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
         ValueError: config.truncated is not one of its choices.
     """
     if config.truncated not in choices(Truncation):
-        raise ValueError(f"truncated must be 'strict' or 'sequence_end', got {config.truncated!r}")
+        raise ValueError(f"truncated must be one of {choices(Truncation)}, got {config.truncated!r}")
     deadline = deadline or Deadline.never()
     visits, pair_visits = _visits_by_vehicle(detection)
     is_coop = _cooperative(visits, detection, states)
@@ -311,7 +300,7 @@ def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: 
         m = _segment_model(vid, states[vid], breaks, config)
         if m is not None:
             models[vid] = m
-    passages = _Passages(detection, states, models, is_coop, float(t_now), config.truncated)
+    passages = Passages(detection, states, models, is_coop, float(t_now), config.truncated)
     zones = []
     for z in detection.zones:
         deadline.check()
@@ -409,82 +398,32 @@ def _segment_model(vid: str, st: VehicleState, breaks: list[float], config: Plan
     )
 
 
-class _Passages:
-    """Reads zone visits as passages of the problem (knots of the planned vehicles, fixed times of
-    the others), with the truncated rule of `build_problem`."""
-
-    def __init__(self, detection: Detection, states: dict[str, VehicleState], models: dict[str, SegmentModel],
-                 is_coop: dict[str, bool], t_now: float, truncated: Truncation):
-        self.detection = detection
-        self.states = states
-        self.models = models
-        self.is_coop = is_coop
-        self.t_now = t_now
-        self.truncated = truncated
-
-    def open_exit(self, v: ZoneVisit) -> bool:
-        """Whether the visit's exit lies beyond the horizon (truncated="strict" only)."""
-        if self.truncated != "strict":
-            return False
-        seq = self.detection.sequences.get(v.vehicle)
-        if seq is None or v.k_last < len(seq.cells) - 1:
-            return False
-        st = self.states.get(v.vehicle)
-        path_end = st.path_m if st is not None else math.inf
-        return float(seq.s_out[-1]) < path_end - KNOT_EPS_M
-
-    def of(self, v: ZoneVisit) -> Passage | None:
-        """The passage of a visit, None when it is behind the vehicle."""
-        return self._passage(v.vehicle, v.s_in, v.s_out, v.t_in, v.t_out, lambda: self.open_exit(v))
-
-    def piece(self, vehicle: str, k0: int, k1: int, strict: bool) -> Passage | None:
-        """The passage of the cells k0..k1 of the vehicle's sequence (a piece of a pair,
-        `pieces.range_bounds`), None when it is behind the vehicle. A piece cut by the horizon reads the
-        sequence's end as its exit unless `strict` (a crossing pair's piece: the truncated rule
-        of a zone visit applies; module docstring: in-trail pieces)."""
-        s_in, s_out, t_in, t_out = range_bounds(self.detection.sequences[vehicle], k0, k1)
-        zv = ZoneVisit(vehicle, k0, k1, t_in, t_out, s_in, s_out)
-        return self._passage(vehicle, s_in, s_out, t_in, t_out, lambda: strict and self.open_exit(zv))
-
-    def _passage(self, vehicle: str, s_in: float, s_out: float, t_in: float, t_out: float,
-                 open_exit) -> Passage | None:
-        """The passage of the range [s_in, s_out] (m) / [t_in, t_out] (s, absolute): its nearest
-        knots for a planned vehicle (the range's bounds are breakpoints, so knots), the times
-        relative to t_now for the others; None when it is behind the vehicle. open_exit: a
-        callable giving the Passage's flag."""
-        if self.is_coop[vehicle]:
-            m = self.models.get(vehicle)
-            if m is None or s_out <= m.s[0]:
-                return None
-            k_in = int(np.argmin(np.abs(m.s - max(s_in, m.s[0]))))
-            k_out = int(np.argmin(np.abs(m.s - min(s_out, m.s[-1]))))
-            return Passage(vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=open_exit())
-        if t_out <= self.t_now:
-            return None
-        return Passage(vehicle, False, t_in=float(t_in - self.t_now), t_out=float(t_out - self.t_now),
-                       open_exit=open_exit())
-
-
-def _zone_problem(z: ConflictZone, passages: _Passages,
+def _zone_problem(z: ConflictZone, passages: Passages,
                   geoms: dict[tuple[int, str, str], PairGeometry]) -> ZoneProblem | None:
     """The zone as the problem sees it; None when fewer than two vehicles or no link are ahead.
     A same-direction pair (geoms) gets its pieces ahead of both vehicles (none left: no conflict
     lies ahead, the pair is not a link); an opposite-direction one is marked head-on."""
-    ps = [p for p in (passages.of(v) for v in z.visits) if p is not None]
+    strict_of: dict[str, bool] = {}
+    for va, vb in pair_ranges(z):
+        strict = passages.strict(geoms.get((z.zone_id, va.vehicle, vb.vehicle)))
+        for v in (va.vehicle, vb.vehicle):
+            strict_of[v] = strict_of.get(v, False) or strict
+    ps = [p for p in (passages.of(v, strict_of.get(v.vehicle, True)) for v in z.visits) if p is not None]
     ahead = {p.vehicle for p in ps}
     links: dict[tuple[str, str], Link] = {}
     for va, vb in pair_ranges(z):
         if va.vehicle not in ahead or vb.vehicle not in ahead:
             continue
-        pa, pb = passages.of(va), passages.of(vb)
+        geom = geoms.get((z.zone_id, va.vehicle, vb.vehicle))
+        strict = passages.strict(geom)
+        pa, pb = passages.of(va, strict), passages.of(vb, strict)
         if pa is None or pb is None:  # one of them has left its part of this pair's zone
             continue
         key = (va.vehicle, vb.vehicle)
         if key in links or not va.vehicle < vb.vehicle:
             raise InternalError(f"zone {z.zone_id}: pair {key} listed twice or not as (a, b) with a < b")
-        geom = geoms.get((z.zone_id, va.vehicle, vb.vehicle))
         if geom is not None and geom.pieces:
-            strict = geom.direction != "same"
+            strict = strict and geom.direction != "same"
             pieces = tuple((qa, qb) for qa, qb in ((passages.piece(va.vehicle, *ra, strict),
                                                     passages.piece(vb.vehicle, *rb, strict))
                                                    for ra, rb in geom.pieces) if qa is not None and qb is not None)

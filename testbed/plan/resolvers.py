@@ -8,8 +8,9 @@ of testbed.config.ResolverName:
 - "paper" (default): paper.resolve_paper, search tree + QP.
 - "draft": the paper resolver with the draft's choices as written: one constraint over each pair's
   whole zone ranges (PlannerConfig.pieces = False), the chord/tangent stay model of the QP and the
-  tree's first orders by estimated arrival at maximum speed (commit = False).
-  The closed loop also flies it as the draft does (speed hold, the draft's spread, no prediction
+  tree's first orders by estimated arrival at maximum speed (commit = False), and a zone cut by
+  the horizon read strictly (truncated = "strict": the vehicle whose exit is not predicted passes
+  last). The closed loop also flies it as the draft does (speed hold, the draft's spread, no prediction
   past the horizon: testbed/run/draft.py); called directly, only the planner's choices apply.
 - "fcfs": first come, first served. Each zone's order is the predicted order of arrival (the
   detection's entry times, i.e. under the plan being flown); every vehicle keeps its nominal
@@ -111,7 +112,7 @@ def resolve_draft(detection: Detection, states: dict[str, VehicleState], t_now: 
                   current: dict[str, SpeedProfile] | None, qp_solver: QPSolver | None,
                   deadline: Deadline | None = None) -> PlanResult:
     """The paper resolver with whole zone ranges and the chord/tangent QP (module docstring)."""
-    draft = replace(config, pieces=False, stay_model="chord_tangent", commit=False)
+    draft = replace(config, pieces=False, stay_model="chord_tangent", commit=False, truncated="strict")
     return replace(resolve_paper(detection, states, t_now, draft, current, qp_solver, deadline), resolver="draft")
 
 
