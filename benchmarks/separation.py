@@ -26,7 +26,8 @@ its scenario, is counted apart and left out of every figure):
 - infeasible_period_frac: planning periods answered "infeasible" / planning periods answered,
   pooled over the runs (sum of `infeasible_periods` over sum of `planner.calls`; the loop calls
   the planner only in periods with a predicted collision, so periods without one are not
-  answers); None when the planner was never called ("none");
+  answers); None when the planner was never called ("none"); best_effort_periods: how many of
+  the infeasible periods flew a plan found on narrower spreads (docs/planner.md "Best effort");
 - infeasible_runs: runs whose status is "infeasible" (an imminent collision left unresolved);
 - min_sep_min_m / min_sep_median_m: minimum and median over runs of each run's minimum pair
   separation (m, true 3-D distance);
@@ -102,13 +103,15 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     return low, high
 
 
-def _periods(runs: Iterable[dict[str, Any]]) -> tuple[int, int]:
-    """(planning periods answered "infeasible", planning periods answered) summed over runs."""
-    infeasible = calls = 0
+def _periods(runs: Iterable[dict[str, Any]]) -> tuple[int, int, int]:
+    """(planning periods answered "infeasible", planning periods answered, infeasible periods
+    that flew a best-effort plan) summed over runs."""
+    infeasible = calls = best = 0
     for m in runs:
         calls += int((m.get("planner") or {}).get("calls") or 0)
         infeasible += int(m.get("infeasible_periods") or 0)
-    return infeasible, calls
+        best += int(m.get("best_effort_periods") or 0)
+    return infeasible, calls, best
 
 
 def aggregate(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -120,7 +123,7 @@ def aggregate(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     Returns:
         One dict per (scenario, resolver), sorted by scenario then resolver (paper, fcfs, none,
         others by name), with keys scenario, resolver, runs, finished, failed, los_runs, p_los,
-        p_los_low, p_los_high, infeasible_periods, planner_periods, infeasible_period_frac,
+        p_los_low, p_los_high, infeasible_periods, planner_periods, infeasible_period_frac, best_effort_periods,
         infeasible_runs, min_sep_min_m, min_sep_median_m, mean_delay_s (None without data).
     """
     from testbed.report.summary import group_stats, summary_rows
@@ -132,13 +135,13 @@ def aggregate(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     for g in group_stats(summary_rows(runs)):
         finished = [m for m in by_group[(g["scenario"], g["resolver"])] if m.get("status") != "failed"]
         low, high = wilson_interval(g["los_runs"], g["finished"])
-        infeasible, calls = _periods(finished)
+        infeasible, calls, best = _periods(finished)
         out.append({
             "scenario": g["scenario"], "resolver": g["resolver"], "runs": g["runs"], "finished": g["finished"],
             "failed": g["failed"], "los_runs": g["los_runs"], "p_los": g["p_los"],
             "p_los_low": None if math.isnan(low) else low, "p_los_high": None if math.isnan(high) else high,
             "infeasible_periods": infeasible, "planner_periods": calls,
-            "infeasible_period_frac": infeasible / calls if calls else None,
+            "infeasible_period_frac": infeasible / calls if calls else None, "best_effort_periods": best,
             "infeasible_runs": g["infeasible"], "min_sep_min_m": g["min_sep_min_m"],
             "min_sep_median_m": g["min_sep_median_m"], "mean_delay_s": g["mean_delay_s"],
         })
@@ -192,7 +195,8 @@ def table(groups: Sequence[dict[str, Any]]) -> str:
         plos = "-" if g["p_los"] is None else (
             f"{g['p_los']:.2f} [{g['p_los_low']:.2f},{g['p_los_high']:.2f}]")
         frac = "-" if g["infeasible_period_frac"] is None else (
-            f"{g['infeasible_period_frac']:.2f} ({g['infeasible_periods']}/{g['planner_periods']})")
+            f"{g['infeasible_period_frac']:.2f} ({g['infeasible_periods']}/{g['planner_periods']}, "
+            f"{g['best_effort_periods']} best effort)")
         lines.append(f"| {g['scenario']} | {g['resolver']} | {g['runs']} | {g['los_runs']}/{g['finished']} | {plos} "
                      f"| {frac} | {g['infeasible_runs']} | {_fmt(g['min_sep_min_m'])} "
                      f"| {_fmt(g['min_sep_median_m'])} | {_fmt(g['mean_delay_s'])} | {g['failed']} |")

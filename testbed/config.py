@@ -136,6 +136,8 @@ class PlannerConfig:
             sequence counts as the exit) or "head_on" (strict for a pair flying a shared segment
             head-on, or of unknown geometry; the sequence's end for crossing and same-direction
             pairs), plan/problem.py.
+        best_effort: after an "infeasible" answer the loop plans again on narrower spreads and
+            flies what holds there (testbed/run/best_effort.py); False: the fallback (the draft).
         tracking: "schedule" or "speed" (Tracking).
         tracking_gain_per_s: the schedule law's gain K (1/s): lag corrected with time constant 1/K.
         tracking_max_correction_mps: the limit of the law's correction |K (s_plan - s)| (m/s).
@@ -156,6 +158,7 @@ class PlannerConfig:
     pieces: bool = True
     commit: bool = True
     slack_rate: float = 0.02
+    best_effort: bool = True
     tracking: Tracking = "schedule"
     tracking_gain_per_s: float = 0.3
     tracking_max_correction_mps: float = 5.0

@@ -574,6 +574,23 @@ def test_head_on_seen_through_a_short_horizon_stays_infeasible():
     assert lit.status == "ok"  # which is why "strict" is the default
 
 
+def test_a_head_on_pair_is_left_out_and_every_other_pair_ordered():
+    # A and B head-on on one line, C crossing it where they meet: one zone that no order fits
+    specs = [dict(id="A", start=(-600, 0), goal=(600, 0), v=20.0), dict(id="B", start=(600, 0), goal=(-600, 0), v=20.0),
+             dict(id="C", start=(0, -600), goal=(0, 600), v=20.0)]
+    det, st = straight_encounter(specs, horizon_s=40.0)
+    assert len(det.zones) == 1
+    res = plan(det, st, 0.0, CFG)
+    assert res.status == "infeasible"
+    assert res.left_out == (("A", "B"),) and res.orders_verified
+    assert "head-on pair(s) A-B left out" in res.message
+    assert set(res.orders[det.zones[0].zone_id]) == {"A", "B", "C"}
+    bad = [b for b in exact_order_violations(det, st, res, 1.0) if {b[1], b[2]} != {"A", "B"}]
+    assert bad == []  # C is kept apart from both
+    # without the partial answer (config.partial False) nobody is ordered
+    assert plan(det, st, 0.0, cfg(partial=False)).left_out == ()
+
+
 def test_a_crossing_cut_by_the_horizon_is_ordered_now():
     # both reach the crossing at 30 s, where their predictions end: neither exit is known
     specs = [dict(id="A", start=(-450, 0), goal=(450, 0), v=15.0, v_max=25.0),

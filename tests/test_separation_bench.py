@@ -54,18 +54,19 @@ def test_wilson_interval_agrees_with_scipy_and_is_symmetric(confidence):
             assert 0.0 <= low <= k / n <= high <= 1.0
 
 
-def metrics(scenario, resolver, seed, status, sep, los=0, calls=0, infeasible=0, delays=()):
+def metrics(scenario, resolver, seed, status, sep, los=0, calls=0, infeasible=0, delays=(), best=0):
     """A run's metrics dict with the keys the aggregation reads (docs/interfaces.md)."""
     return {"scenario": scenario, "seed": seed, "resolver": resolver, "status": status, "los_events": los,
             "min_separation_m": sep, "minimum_separation_m": 20.0, "infeasible_periods": infeasible,
+            "best_effort_periods": best,
             "planner": {"calls": calls}, "pairs": [], "uavs": [{"id": f"U{i}", "delay_s": d} for i, d in
                                                               enumerate(delays)]}
 
 
 RUNS = [
     metrics("A", "paper", 0, "ok", 50.0, calls=10, infeasible=0, delays=(1.0, 3.0)),
-    metrics("A", "paper", 1, "infeasible", 10.0, los=2, calls=20, infeasible=5, delays=(2.0, None)),
-    metrics("A", "paper", 2, "failed", None, calls=7, infeasible=7),  # left out of every figure
+    metrics("A", "paper", 1, "infeasible", 10.0, los=2, calls=20, infeasible=5, delays=(2.0, None), best=3),
+    metrics("A", "paper", 2, "failed", None, calls=7, infeasible=7, best=7),  # left out of every figure
     metrics("A", "fcfs", 0, "ok", 30.0, calls=4, infeasible=4, delays=(-1.0,)),
     metrics("A", "none", 0, "los", 5.0, los=1, delays=(0.0,)),
     metrics("B", "paper", 0, "los", 12.0, los=1, calls=8, infeasible=2, delays=(4.0,)),
@@ -79,7 +80,7 @@ def test_aggregate_hand_made_runs():
     assert (a["runs"], a["finished"], a["failed"], a["los_runs"]) == (3, 2, 1, 1)
     assert a["p_los"] == 0.5
     assert (a["p_los_low"], a["p_los_high"]) == bench.wilson_interval(1, 2)
-    assert (a["infeasible_periods"], a["planner_periods"]) == (5, 30)
+    assert (a["infeasible_periods"], a["planner_periods"], a["best_effort_periods"]) == (5, 30, 3)
     assert a["infeasible_period_frac"] == pytest.approx(5 / 30)
     assert a["infeasible_runs"] == 1
     assert (a["min_sep_min_m"], a["min_sep_median_m"]) == (10.0, 30.0)

@@ -8,7 +8,7 @@ can fail: the unavoided flight (the same truth as `testbed run --no-avoidance`) 
 on some of seeds 0-9 of every one of them. `head_on` cannot be solved by speed changes: it must be
 reported infeasible, never ok. A scenario of NOT_YET is a strict xfail (the goal is not met yet,
 said in its reason). The planner's time budget is lifted to BUDGET_S (a result must not depend on
-the machine's load).
+the machine's load), except for NOT_YET's scenarios (see there).
 
 The same runs check the planner's claim in the particle model (the property of issue 12): in every
 planning period whose profiles come from an "ok" answer of the period before, the prediction
@@ -45,10 +45,13 @@ BUDGET_S = 60.0
 the machine's speed and load cannot be a regression test (tests/test_golden.py does the same)."""
 
 
-def moderate(name: str):
+def moderate(name: str, lifted: bool = True):
+    """The library scenario in moderate turbulence, its planner budget lifted to BUDGET_S (False:
+    the scenario's own)."""
     sc = load_scenario(name)
+    planner = dataclasses.replace(sc.planner, max_time_s=BUDGET_S) if lifted else sc.planner
     return dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence="moderate"),
-                               planner=dataclasses.replace(sc.planner, max_time_s=BUDGET_S))
+                               planner=planner)
 
 
 def unavoided_min_separation(sc, seed: int) -> float:
@@ -81,7 +84,7 @@ def _close_fraction(pa, pb, minimum_m: float) -> float:
 def _fly_checked(name: str, seed: int, tmp_path) -> tuple[dict, list[float]]:
     """One closed-loop run; (its metrics, the close fraction of every UAV pair in every period
     flown under an "ok" answer of the period before)."""
-    sc = moderate(name)
+    sc = moderate(name, lifted=name not in NOT_YET)
     periods: list[tuple[float, dict]] = []
     m = run(sc, seed, out_dir=tmp_path, rrd=False, write=False,
             observe=lambda t, preds: periods.append((t, preds)))
@@ -109,9 +112,12 @@ def test_the_unavoided_flight_loses_separation(name):
     assert len(lost) >= 2, f"{name}: the unavoided flight lost separation on only {lost} of {SCAN} seeds"
 
 
-NOT_YET = {"ring_8": "issue 12 goal not met: ring_8 answers 'infeasible' from the first period (no order of its "
-                     "8-vehicle zone fits) and loses separation on seeds 0-2 (docs/monte_carlo.md)"}
-"""Solvable scenarios the planner does not solve yet: strict xfail, so a fix shows up as a failure."""
+NOT_YET = {"ring_8": "issue 12 goal not met: ring_8 answers 'infeasible' in nearly every period (no order of its "
+                     "8-vehicle zone fits at 95 %) and its best-effort plans keep separation only when the "
+                     "machine leaves them their budget (docs/monte_carlo.md)"}
+"""Solvable scenarios the planner does not solve yet: strict xfail, so a fix shows up as a failure.
+They fly with the scenario's own planner budget: with BUDGET_S a ring_8 period spends 30-90 s in
+searches that end "infeasible" (the status the xfail expects whatever the budget), 50 periods."""
 
 
 def _case(name: str, seed: int):

@@ -190,7 +190,7 @@ def infeasible_result(problem: Problem, detection: Detection, states: dict[str, 
     if bad:
         raise InternalError(f"fallback profile violates its limits: {bad[0]}")
     return PlanResult(status="infeasible", profiles=profiles, orders=orders, cost=math.nan, message=message,
-                      nodes=nodes, resolver=resolver, budget_phase=budget_phase)
+                      nodes=nodes, resolver=resolver, budget_phase=budget_phase, orders_verified=False)
 
 
 def budget_result(states: dict[str, VehicleState], current: dict[str, SpeedProfile] | None, message: str,

@@ -12,7 +12,8 @@ joined to each vehicle's current speed (verify.keep_current), is returned unchan
 replaces it only when it costs clearly less (KEEP_GAIN_REL, KEEP_GAIN_ABS_S2). When some zones
 have no order of their own (proved by the relaxation) but the others can be resolved, the answer
 is "infeasible" with profiles that resolve (verified) all the others (`_resolve_partial`,
-PlannerConfig.partial), instead of the fallback.
+PlannerConfig.partial), instead of the fallback; in an unorderable zone with head-on pairs, every
+pair but those is ordered (PlanResult.left_out names them when nothing else is left unordered).
 
 Commitment (PlannerConfig.commit): when the plan being flown no longer verifies (the new
 prediction moved its windows), the tree first tries the orders that plan flies (each zone's
@@ -141,7 +142,7 @@ def solve_problem(problem: Problem, detection: Detection, states: dict[str, Vehi
     if not tree.feasible:
         if kept is not None:
             return kept_result("", tree_phase)
-        if config.partial and tree.unorderable and len(tree.unorderable) < len(problem.zones):
+        if config.partial and tree.unorderable:
             part, tree_phase = _resolve_partial(problem, tree, states, current, qp_solver, config, deadline)
             if part is not None:
                 return part
@@ -220,10 +221,22 @@ def qp_and_verify(problem: Problem, tree: TreeResult, states: dict[str, VehicleS
                     budget_phase=phase)
 
 
+def _head_on_note(head_on: tuple[tuple[str, str], ...], cut_ids: set[int]) -> str:
+    """The message's note on the unorderable zones (cut_ids) whose pairs other than the head-on
+    ones are still ordered (ZoneProblem.without_head_on), naming those head-on pairs."""
+    if not cut_ids:
+        return ""
+    pairs = ", ".join(f"{a}-{b}" for a, b in head_on)
+    zones = ", ".join(str(i) for i in sorted(cut_ids))
+    return f"; head-on pair(s) {pairs} left out (speed cannot separate them), every other pair of zone(s) {zones} ordered"
+
+
 def _resolve_partial(problem: Problem, tree: TreeResult, states: dict[str, VehicleState],
                      current: dict[str, SpeedProfile] | None, qp_solver: QPSolver | None,
                      config: PlannerConfig, deadline: Deadline) -> tuple[PlanResult | None, BudgetPhase | None]:
-    """When some zones have no order of their own (tree.unorderable), resolve all the others.
+    """When some zones have no order of their own (tree.unorderable), resolve all the others, and in
+    an unorderable zone with head-on links every pair but the head-on ones (ZoneProblem.without_head_on:
+    a head-on pair on a shared segment that no order fits is left out, named in the message).
 
     Returns an "infeasible" PlanResult whose profiles resolve (verified) every other zone, or None
     when those cannot be resolved either (in the time budget: with the phase that reached it).
@@ -235,8 +248,15 @@ def _resolve_partial(problem: Problem, tree: TreeResult, states: dict[str, Vehic
     is returned unchanged.
     """
     dead = set(tree.unorderable)
-    rest = replace(problem, zones=tuple(z for z in problem.zones if z.zone_id not in dead))
+    cut = tuple(r for r in (z.without_head_on() for z in problem.zones if z.zone_id in dead) if r is not None)
+    rest = replace(problem, zones=tuple(z for z in problem.zones if z.zone_id not in dead) + cut)
+    if not rest.zones:
+        return None, None
     zs = ", ".join(str(z) for z in sorted(dead))
+    cut_ids = {z.zone_id for z in cut}
+    head_on = tuple(k for z in problem.zones if z.zone_id in cut_ids for k in z.head_on_pairs)
+    hnote = _head_on_note(head_on, cut_ids)
+    left_out = head_on if len(cut) == len(dead) else ()
     try:
         kept = _kept(rest, states, current, config, deadline.for_phase("keep"))
     except BudgetReached as reached:
@@ -249,12 +269,13 @@ def _resolve_partial(problem: Problem, tree: TreeResult, states: dict[str, Vehic
     if found is None or not found.ok or (kept is not None and kept.beats(found.cost)):
         if kept is None:
             return None, phase
-        kept_msg = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}); the plan being flown "
+        kept_msg = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}){hnote}; the plan being flown "
                     f"still resolves the other {len(rest.zones)} zone(s) (verified); kept unchanged{note}")
         return PlanResult(status="infeasible", profiles=nominal_profiles(states, current), orders=kept.orders,
                           cost=kept.cost, message=kept_msg, nodes=tree.nodes, resolver="paper",
-                          budget_phase=phase), phase
-    message = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}); "
+                          budget_phase=phase, left_out=left_out), phase
+    message = (f"infeasible: zone(s) {zs} cannot be ordered ({tree.message}){hnote}; "
                f"the other {len(rest.zones)} zone(s) {found.message}")
     return PlanResult(status="infeasible", profiles=found.profiles, orders=dict(sub.orders), cost=float(found.cost),
-                      message=message, nodes=tree.nodes + sub.nodes, resolver="paper", budget_phase=phase), phase
+                      message=message, nodes=tree.nodes + sub.nodes, resolver="paper", budget_phase=phase,
+                      left_out=left_out), phase

@@ -56,7 +56,7 @@ it, and the search names the geometry when that fails (search.HEAD_ON).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -165,6 +165,21 @@ class ZoneProblem:
             if p.vehicle == vehicle:
                 return p
         raise KeyError(vehicle)
+
+    def without_head_on(self) -> "ZoneProblem | None":
+        """The zone without its head-on links (and the vehicles left with no link), for the
+        partial answer when it has no order (paper._resolve_partial); None when it has no head-on
+        link or keeps no other."""
+        links = {k: lk for k, lk in self.links.items() if not lk.head_on}
+        if len(links) == len(self.links) or not links:
+            return None
+        linked = {v for k in links for v in k}
+        return replace(self, passages=tuple(p for p in self.passages if p.vehicle in linked), links=links)
+
+    @property
+    def head_on_pairs(self) -> tuple[tuple[str, str], ...]:
+        """The (a, b) keys of the zone's head-on links."""
+        return tuple(k for k, lk in self.links.items() if lk.head_on)
 
     def linked(self, a: str, b: str) -> bool:
         """Whether vehicles a and b conflict directly in this zone."""

@@ -190,6 +190,12 @@ class PlanResult:
         budget_phase: None when the call finished within its time budget (PlannerConfig.max_time_s);
             else the phase in which it reached it (plan/deadline.py BudgetPhase), and the answer
             is the best one found until then (the message says so; "ok" only when verified).
+        orders_verified: whether the profiles fly `orders` with the margin, checked (an "ok"
+            answer; an "infeasible" one that resolved the zones other than the unorderable
+            ones); False for the fallback's orders, which are only the arrival orders it aimed at.
+        left_out: on "infeasible", when the only pairs left unordered are head-on pairs on a shared
+            segment that no order fits (paper._resolve_partial): those pairs (a, b); every other
+            pair of every zone is ordered and verified. Empty otherwise.
     """
 
     status: PlanStatus
@@ -200,3 +206,5 @@ class PlanResult:
     nodes: int = 0
     resolver: ResolverName = "paper"
     budget_phase: BudgetPhase | None = None
+    orders_verified: bool = True
+    left_out: tuple[tuple[str, str], ...] = ()

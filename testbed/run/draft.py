@@ -7,7 +7,9 @@ the rest of it is how the loop flies and detects, so it is set here on the scena
   it back to its schedule, and the planner uses the whole speed range (no reserve);
 - the draft's spread: one 3-D spread per vehicle and iteration, the largest over the horizon
   (`[separation] spread = "paper"`), so sigma_req = sigma_i + sigma_j + sigma_safe as eq. 9;
-- its 30 s horizon taken literally: no prediction carried past it (`carry_s = 0`).
+- its 30 s horizon taken literally: no prediction carried past it (`carry_s = 0`);
+- an "infeasible" period flies the fallback, with no best-effort plan on narrower spreads
+  (`PlannerConfig.best_effort = False`, run/best_effort.py).
 The run's recorded settings keep the scenario as given (a batch resumes on them), with resolver
 "draft".
 """
@@ -23,5 +25,5 @@ def as_draft(scenario: Scenario) -> Scenario:
     """The scenario flown by the "draft" resolver (module docstring)."""
     return replace(scenario,
                    planner=replace(scenario.planner, resolver="draft", tracking="speed", stay_model="chord_tangent",
-                                   pieces=False, commit=False),
+                                   pieces=False, commit=False, best_effort=False),
                    separation=replace(scenario.separation, spread="paper", carry_s=0.0))

@@ -26,6 +26,7 @@ import numpy as np
 
 from testbed.config import ResolverName, choices
 from testbed.errors import InputError
+from testbed.run.best_effort import best_effort, narrowed
 from testbed.run.draft import as_draft
 from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.run.results import LoopStats, PlanEvent, RunSettings
@@ -69,6 +70,7 @@ class LoopLog:
     replans: int = 0
     infeasible: bool = False
     infeasible_periods: int = 0
+    best_effort_periods: int = 0
     first_collision_s: float | None = None
     events: list[tuple[float, str, str]] = field(default_factory=list)
     plan_statuses: list[tuple[float, str]] = field(default_factory=list)
@@ -274,8 +276,7 @@ def _planning_period(state: _Run, t: float) -> None:
     detection = _detect(state, t, by_id)
     result = None
     if state.avoidance and detection.has_collision:
-        result = _replan(scenario, state.fleet, state.tracker.filters, by_id, detection, tracked, t,
-                         state.resolver, log, state.qp_solver)
+        result = _replan(state, by_id, detection, tracked, t)
     for i, a in enumerate(tracked):
         for b in tracked[i + 1:]:
             key = tuple(sorted((a, b)))
@@ -301,15 +302,8 @@ def _predict(state: _Run, tracked: list[str]) -> dict:
 
 def _detect(state: _Run, t: float, by_id: dict) -> Detection:
     """Conflict zones and collisions of the predictions; logs each newly predicted collision."""
-    scenario, log, sep = state.scenario, state.log, state.scenario.separation
-    trajectories = [_carried(state, uid, p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
-                                                         scenario.uav(uid).max_speed_mps,
-                                                         scenario.uav(uid).cooperative, sep.spread))
-                    for uid, p in by_id.items()]
-    c0 = time.perf_counter()
-    detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
-                       time_margin_s=scenario.planner.margin_s)
-    log.phase_s["detection"] += time.perf_counter() - c0
+    log = state.log
+    detection = _detection(state, by_id)
     pairs_now = {(c.a, c.b) for c in detection.collisions}
     for a, b in sorted(pairs_now - state.colliding_before):
         log.event(t, f"collision predicted {a}-{b}", "WARN")
@@ -318,6 +312,23 @@ def _detect(state: _Run, t: float, by_id: dict) -> Detection:
     if pairs_now - state.colliding_before:
         log.zone_snapshots.append((t, detection))
     state.colliding_before = pairs_now
+    return detection
+
+
+def _detection(state: _Run, by_id: dict, scale: float = 1.0) -> Detection:
+    """The detector's answer on the predictions (carried past the horizon), their spreads scaled
+    by `scale` (best_effort.narrowed; 1: as predicted)."""
+    scenario, sep = state.scenario, state.scenario.separation
+    trajectories = [_carried(state, uid, p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
+                                                         scenario.uav(uid).max_speed_mps,
+                                                         scenario.uav(uid).cooperative, sep.spread))
+                    for uid, p in by_id.items()]
+    if scale != 1.0:
+        trajectories = [narrowed(tr, scale) for tr in trajectories]
+    c0 = time.perf_counter()
+    detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
+                       time_margin_s=scenario.planner.margin_s)
+    state.log.phase_s["detection"] += time.perf_counter() - c0
     return detection
 
 
@@ -370,7 +381,8 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
              settings: RunSettings) -> dict[str, Any]:
     """The metrics dict of the run (interfaces.md) from the loop's log and the truth (`fleet`
     None: the run failed before its truth was built)."""
-    loop = LoopStats(infeasible_periods=log.infeasible_periods, first_collision_predicted_s=log.first_collision_s,
+    loop = LoopStats(infeasible_periods=log.infeasible_periods, best_effort_periods=log.best_effort_periods,
+                     first_collision_predicted_s=log.first_collision_s,
                      plan_events=tuple(PlanEvent(round(t, 3), s) for t, s in log.plan_statuses),
                      phase_wall_s=tuple((k, round(v, 4)) for k, v in log.phase_s.items()))
     return build_metrics(
@@ -381,17 +393,24 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
         particles=settings.particles, loop=loop, settings=settings).to_dict()
 
 
-def _replan(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter], by_id: dict,
-            detection: Detection, tracked: list[str], t: float, resolver: str, log: LoopLog,
-            qp_solver: QPSolver) -> PlanResult:
-    """Call the planner and apply its profiles to the truth and to the filters."""
+def _replan(state: _Run, by_id: dict, detection: Detection, tracked: list[str], t: float) -> PlanResult:
+    """Call the planner (and after an "infeasible" answer its best effort, run/best_effort.py)
+    and apply its profiles to the truth and to the filters."""
+    scenario, fleet, filters, resolver, log = state.scenario, state.fleet, state.tracker.filters, state.resolver, state.log
     states = _vehicle_states(scenario, fleet, filters, by_id, tracked)
     current = {uid: fleet.profiles[uid] for uid in tracked if scenario.uav(uid).cooperative}
     c0 = time.perf_counter()
     config = replace(scenario.planner, resolver=resolver)
-    result = plan(detection, states, t, config, current=current, qp_solver=qp_solver)
-    log.planner_ms.append((time.perf_counter() - c0) * 1e3)
-    log.phase_s["planning"] += time.perf_counter() - c0
+    result = plan(detection, states, t, config, current=current, qp_solver=state.qp_solver)
+    detection_s = log.phase_s["detection"]
+    if result.status == "infeasible" and config.best_effort:
+        flown = best_effort(result, detection, lambda scale: _detection(state, by_id, scale), states, t, config,
+                            current, state.qp_solver)
+        log.best_effort_periods += flown is not result
+        result = flown
+    planning_s = time.perf_counter() - c0 - (log.phase_s["detection"] - detection_s)  # re-detections count there
+    log.planner_ms.append(planning_s * 1e3)
+    log.phase_s["planning"] += planning_s
     log.planner_calls += 1
     log.plan_statuses.append((t, result.status))
     if result.budget_phase is not None:

@@ -100,15 +100,19 @@ class LoopStats:
         first_collision_predicted_s: when a collision was first predicted (s), None if never.
         plan_events: every planner call, in time order.
         phase_wall_s: wall time per part of the loop (s), as (phase, seconds) in the loop's order.
+        best_effort_periods: infeasible periods that flew a plan found on narrower spreads
+            (testbed/run/best_effort.py) instead of the planner's fallback.
     """
 
     infeasible_periods: int
     first_collision_predicted_s: float | None
     plan_events: tuple[PlanEvent, ...]
     phase_wall_s: tuple[tuple[str, float], ...]
+    best_effort_periods: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"infeasible_periods": self.infeasible_periods,
+                "best_effort_periods": self.best_effort_periods,
                 "first_collision_predicted_s": self.first_collision_predicted_s,
                 "plan_events": [e.to_dict() for e in self.plan_events],
                 "phase_wall_s": dict(self.phase_wall_s)}
