@@ -116,7 +116,7 @@ NOT_YET = {"ring_8": "issue 12 goal not met: ring_8 answers 'infeasible' in near
                      "8-vehicle zone fits at 95 %) and its best-effort plans keep separation only when the "
                      "machine leaves them their budget (docs/monte_carlo.md)"}
 """Solvable scenarios the planner does not solve yet: strict xfail, so a fix shows up as a failure.
-They fly with the scenario's own planner budget: with BUDGET_S a ring_8 period spends 30-90 s in
+They fly with the scenario's own planner budget: with BUDGET_S a ring_8 period spends 30-60 s in
 searches that end "infeasible" (the status the xfail expects whatever the budget), 50 periods."""
 
 

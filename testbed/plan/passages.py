@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
 import numpy as np
 
 from testbed.config import Truncation
 from testbed.plan.pieces import PairGeometry, range_bounds
 from testbed.plan.tolerances import KNOT_EPS_M
 from testbed.plan.types import Detection, VehicleState, ZoneVisit
+
 
 @dataclass(frozen=True)
 class Passage:
@@ -32,7 +34,6 @@ class Passage:
     t_in: float = math.nan
     t_out: float = math.nan
     open_exit: bool = False
-
 
 
 class Passages:
@@ -74,8 +75,9 @@ class Passages:
 
     def piece(self, vehicle: str, k0: int, k1: int, strict: bool) -> Passage | None:
         """The passage of the cells k0..k1 of the vehicle's sequence (a piece of a pair,
-        `pieces.range_bounds`), None when it is behind the vehicle. A piece cut by the horizon reads the
-        sequence's end as its exit unless `strict` (problem.py's module docstring: pairs cut by the horizon)."""
+        `pieces.range_bounds`), None when it is behind the vehicle. A piece cut by the horizon
+        reads the sequence's end as its exit unless `strict` (problem.py's module docstring:
+        pairs cut by the horizon)."""
         s_in, s_out, t_in, t_out = range_bounds(self.detection.sequences[vehicle], k0, k1)
         zv = ZoneVisit(vehicle, k0, k1, t_in, t_out, s_in, s_out)
         return self._passage(vehicle, s_in, s_out, t_in, t_out, lambda: strict and self.open_exit(zv))

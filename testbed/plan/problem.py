@@ -166,7 +166,7 @@ class ZoneProblem:
                 return p
         raise KeyError(vehicle)
 
-    def without_head_on(self) -> "ZoneProblem | None":
+    def without_head_on(self) -> ZoneProblem | None:
         """The zone without its head-on links (and the vehicles left with no link), for the
         partial answer when it has no order (paper._resolve_partial); None when it has no head-on
         link or keeps no other."""

@@ -44,6 +44,7 @@ BEST_EFFORT_SCALES = (0.5, 0.0)
 Gaussian error (1.645 sigma at 95 % one-sided, 1.96 sigma two-sided); 0 plans on the mean
 predictions with the safety distance and the time margin only."""
 
+
 def narrowed(traj: Trajectory, scale: float) -> Trajectory:
     """The trajectory with its spreads (across the path, spread_m, and along it, along_m; both
     (T,) m) scaled by `scale` >= 0; positions and times unchanged."""

@@ -396,7 +396,8 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
 def _replan(state: _Run, by_id: dict, detection: Detection, tracked: list[str], t: float) -> PlanResult:
     """Call the planner (and after an "infeasible" answer its best effort, run/best_effort.py)
     and apply its profiles to the truth and to the filters."""
-    scenario, fleet, filters, resolver, log = state.scenario, state.fleet, state.tracker.filters, state.resolver, state.log
+    scenario, fleet, log = state.scenario, state.fleet, state.log
+    filters, resolver = state.tracker.filters, state.resolver
     states = _vehicle_states(scenario, fleet, filters, by_id, tracked)
     current = {uid: fleet.profiles[uid] for uid in tracked if scenario.uav(uid).cooperative}
     c0 = time.perf_counter()
