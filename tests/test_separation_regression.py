@@ -3,8 +3,8 @@
 For every library scenario that speed can solve (SOLVABLE), seeds 0-4 at its own particle count:
 the run's status must be "ok" (a run whose planner had no answer for an imminent collision is
 "infeasible" and fails), and no pair may ever come closer than the scenario's minimum. Seed 0 of
-each runs in CI; seeds 1-4 are marked `all_seeds` (`python -m pytest -q --all-seeds`). These tests
-can fail: the unavoided flight (the same truth as `testbed run --no-avoidance`) loses separation
+each runs in CI (but NOT_YET's, see there); seeds 1-4 are marked `all_seeds` (`python -m pytest
+-q --all-seeds`). These tests can fail: the unavoided flight (the same truth as `testbed run --no-avoidance`) loses separation
 on some of seeds 0-9 of every one of them. `head_on` cannot be solved by speed changes: it must be
 reported infeasible, never ok. A scenario of NOT_YET is a strict xfail (the goal is not met yet,
 said in its reason). The planner's time budget is lifted to BUDGET_S (a result must not depend on
@@ -117,11 +117,14 @@ NOT_YET = {"ring_8": "issue 12 goal not met: ring_8 answers 'infeasible' in near
                      "machine leaves them their budget (docs/monte_carlo.md)"}
 """Solvable scenarios the planner does not solve yet: strict xfail, so a fix shows up as a failure.
 They fly with the scenario's own planner budget: with BUDGET_S a ring_8 period spends 30-60 s in
-searches that end "infeasible" (the status the xfail expects whatever the budget), 50 periods."""
+searches that end "infeasible" (the status the xfail expects whatever the budget), 50 periods.
+Every seed of them is `all_seeds`, seed 0 too: ring_8's run takes about 2 min with the best effort
+(docs/planner.md), an eighth of the CI budget, to confirm a known failure; CI still flies ring_8
+unavoided (test_the_unavoided_flight_loses_separation) and benchmarks/separation.py measures it."""
 
 
 def _case(name: str, seed: int):
-    marks = [] if seed == 0 else [pytest.mark.all_seeds]
+    marks = [] if seed == 0 and name not in NOT_YET else [pytest.mark.all_seeds]
     if name in NOT_YET:
         marks.append(pytest.mark.xfail(strict=True, reason=NOT_YET[name]))
     return pytest.param(name, seed, marks=marks, id=f"{name}-s{seed}")
