@@ -3,12 +3,13 @@
 For every library scenario that speed can solve (SOLVABLE), seeds 0-4 at its own particle count:
 the run's status must be "ok" (a run whose planner had no answer for an imminent collision is
 "infeasible" and fails), and no pair may ever come closer than the scenario's minimum. Seed 0 of
-each runs in CI (but NOT_YET's, see there); seeds 1-4 are marked `all_seeds` (`python -m pytest
--q --all-seeds`). These tests can fail: the unavoided flight (the same truth as `testbed run --no-avoidance`) loses separation
-on some of seeds 0-9 of every one of them. `head_on` cannot be solved by speed changes: it must be
-reported infeasible, never ok. A scenario of NOT_YET is a strict xfail (the goal is not met yet,
-said in its reason). The planner's time budget is lifted to BUDGET_S (a result must not depend on
-the machine's load), except for NOT_YET's scenarios (see there).
+each runs in CI (but NOT_YET's, see there); seeds 1-4 are marked `all_seeds` (`python -m pytest -q
+--all-seeds`). These tests can fail: the unavoided flight (the same truth as `testbed run
+--no-avoidance`) loses separation on some of seeds 0-9 of every one of them. `head_on` cannot be
+solved by speed changes: it must be reported infeasible, never ok. A scenario of NOT_YET is a
+strict xfail (the goal is not met yet, said in its reason). The planner's time budget is lifted to
+BUDGET_S (a result must not depend on the machine's load), except for NOT_YET's scenarios (see
+there).
 
 The same runs check the planner's claim in the particle model (the property of issue 12): in every
 planning period whose profiles come from an "ok" answer of the period before, the prediction
