@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from testbed.plan.tolerances import ACCEL_EPS_MPS2, RELATIVE_EPS, SPEED_EPS_MPS, START_SPEED_TOL_MPS
 from testbed.profile import SpeedProfile
@@ -139,22 +140,28 @@ def model_arrival_times(s: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.concatenate(([0.0], np.cumsum(model_segment_times(s, p))))
 
 
+@njit("float64(float64, float64)", cache=True)
 def accel_step(p_slow: float, c: float) -> float:
     """Smallest slowness reachable one segment away from slowness p_slow under the acceleration limit.
 
     Solves x + c x^3 = p_slow (the model's limit |p_a - p_b| <= c min(p_a, p_b)^3 with equality,
     c = a_max * d) in closed form; used both for speeding up forwards and, read backwards, for
     the fastest speed from which a later slower speed can still be reached.
+
+    Compiled by numba (the search's envelopes call it in loops, `schedule.envelope`); its
+    `py_func` is the same code run by Python, and gives the same bits (tested): the powers are
+    written x ** 3.0, which both evaluate with the C library's pow (numba would expand x ** 3
+    into two products, one ulp away).
     """
     if c <= 0.0:
         return p_slow
     # depressed cubic x^3 + P x - Q = 0 with P, Q > 0: one real root (Cardano)
     P = 1.0 / c
     Q = p_slow / c
-    r = math.sqrt(Q * Q / 4.0 + P**3 / 27.0)
+    r = math.sqrt(Q * Q / 4.0 + P**3.0 / 27.0)
     x = math.copysign(abs(Q / 2.0 + r) ** (1.0 / 3.0), Q / 2.0 + r) + math.copysign(abs(Q / 2.0 - r) ** (1.0 / 3.0), Q / 2.0 - r)
     # one Newton step removes the cancellation error of the second cube root
-    x -= (x + c * x**3 - p_slow) / (1.0 + 3.0 * c * x * x)
+    x -= (x + c * x**3.0 - p_slow) / (1.0 + 3.0 * c * x * x)
     return min(x, p_slow)
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Literal, Union
 
 import numpy as np
+from numba import njit
 
 from testbed.plan.deadline import Deadline
 from testbed.plan.kinematics import accel_step, decel_reach, model_arrival_times, model_segment_times
@@ -48,26 +49,44 @@ def envelope(m: SegmentModel, floor: np.ndarray) -> np.ndarray:
     `floor` must already be clipped to what braking from p0 can reach (`reach`); then the
     answer starts exactly at p0 and meets the acceleration limit on every segment.
     """
-    K = m.K
+    return _envelope(float(m.p0), m.c, np.asarray(floor, dtype=float))
+
+
+@njit("float64[:](float64, float64[:], float64[:])", cache=True)
+def _envelope(p0: float, c: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """`envelope` on arrays: p0 (s/m), c (K,) a_max d per segment, floor (K+1,) (s/m).
+
+    Compiled by numba: the search evaluates thousands of envelopes per planner call (each
+    bisection step of `VehicleSchedule.yield_to` is one), and this scalar loop run by Python was
+    two thirds of ring_4's planner time. `_envelope.py_func` is the same code run by Python and
+    gives the same bits (tested).
+    """
+    K = c.size
     p = np.empty(K + 1)
-    p[0] = m.p0
-    c = m.c
+    p[0] = p0
     # accel_step(x, c) <= x, so where the floor (forwards) or the current value (backwards) is
     # already at least the neighbour's slowness the step cannot bind and is not computed
-    fl = floor.tolist()
-    cl = c.tolist()
-    pl = [float(m.p0)] + [0.0] * K
     for j in range(1, K + 1):
-        prev = pl[j - 1]
-        pl[j] = fl[j] if fl[j] >= prev else max(fl[j], accel_step(prev, cl[j - 1]))
+        prev = p[j - 1]
+        p[j] = floor[j] if floor[j] >= prev else max(floor[j], accel_step(prev, c[j - 1]))
     for j in range(K - 1, 0, -1):
-        nxt = pl[j + 1]
-        if pl[j] < nxt:
-            q = accel_step(nxt, cl[j])
-            if q > pl[j]:
-                pl[j] = q
-    p[:] = pl
+        nxt = p[j + 1]
+        if p[j] < nxt:
+            q = accel_step(nxt, c[j])
+            if q > p[j]:
+                p[j] = q
     return p
+
+
+@njit("float64(float64[:], float64, float64[:], float64[:], float64[:], int64)", cache=True)
+def _arrival(s: np.ndarray, p0: float, c: np.ndarray, floor: np.ndarray, reach: np.ndarray, J: int) -> float:
+    """Model arrival time (s from now) at knot J of the envelope above min(floor, reach): s (K+1,)
+    knots (m), the rest as `_envelope`. The sum runs in model_arrival_times' order (same bits)."""
+    p = _envelope(p0, c, np.minimum(floor, reach))
+    t = 0.0
+    for k in range(J):
+        t += (s[k + 1] - s[k]) * 0.5 * (p[k] + p[k + 1])
+    return t
 
 
 def reach(m: SegmentModel) -> np.ndarray:
@@ -103,8 +122,8 @@ class VehicleSchedule:
         self.T = model_arrival_times(self.model.s, self.p)
 
     def _arrival(self, floor: np.ndarray, J: int) -> float:
-        p = envelope(self.model, np.minimum(floor, self.reach))
-        return float(model_arrival_times(self.model.s[: J + 1], p[: J + 1])[-1])
+        m = self.model
+        return _arrival(m.s, float(m.p0), m.c, floor, self.reach, J)
 
     def yield_to(self, J: int, t_req: float, best_effort: bool = False, hold_to: int | None = None) -> bool:
         """Slow down so as to reach knot J no earlier than t_req (s); False when impossible.
