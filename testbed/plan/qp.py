@@ -23,9 +23,14 @@ Constraints:
   bounds);
 - acceleration (eq. 13): the model's exact limit |p_a - p_b| <= a_max d min(p_a, p_b)^3 is
   replaced by its tangent at P = min of the tree's slowness on the segment:
-  |p_a - p_b| <= a_max d (P^3 + 3 P^2 (p_j - P)) for j = a and j = b. x^3 lies above its
-  tangent and p >= P in the trust region, so these rows imply the exact limit, and the tree's
-  schedule satisfies them;
+  p_a - p_b <= a_max d (P^3 + 3 P^2 (p_b - P)) and p_b - p_a <= the same at p_a. x^3 lies
+  above its tangent and p >= P in the trust region, so these rows imply the exact limit, and the
+  tree's schedule satisfies them. Two rows per segment suffice: where p_a > p_b the smaller
+  slowness, p_b, gives the binding (smaller) tangent, and where p_a <= p_b the row holds anyway
+  (its right side is at least a_max d P^3 > 0). The tangent rows at the other knot are implied;
+  carrying them (four rows per segment, as at first) left the feasible set unchanged but put
+  pairs of nearly parallel rows in A, and OSQP then took 10-20 times more iterations (ring_4:
+  20 000, its limit, against 2 900-3 900 for the same optimum);
 - ordering (eq. 14): for every zone and linked pair (m, l), m before l in its order, one row per
   piece (problem.ZoneProblem.constraints): (1 + slack_rate) sum_{k < exit knot of m} t_mk +
   margin <= sum_{k < entry knot of l} t_lk, fixed predicted times for a non-cooperative vehicle.
@@ -223,11 +228,11 @@ def _exact_vehicle_rows(rows: _Rows, m: SegmentModel, o: int, ph: np.ndarray) ->
         c = float(m.c[k])
         # row divided by c P^3 so that OSQP's absolute tolerance is relative to the limit
         sc = P_SCALE / (c * P**3)
-        for sgn in (1.0, -1.0):
-            for j in (k, k + 1):
-                ca = sgn - (3.0 * c * P * P if j == k else 0.0)
-                cb = -sgn - (3.0 * c * P * P if j == k + 1 else 0.0)
-                rows.add([o + k, o + k + 1], [ca * sc, cb * sc], -np.inf, -2.0)
+        # p_a - p_b <= tangent at p_b, p_b - p_a <= tangent at p_a (module docstring)
+        for sgn, j in ((1.0, k + 1), (-1.0, k)):
+            ca = sgn - (3.0 * c * P * P if j == k else 0.0)
+            cb = -sgn - (3.0 * c * P * P if j == k + 1 else 0.0)
+            rows.add([o + k, o + k + 1], [ca * sc, cb * sc], -np.inf, -2.0)
 
 
 def _build(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray],
