@@ -9,6 +9,7 @@ seconds, positions ENU metres, along-path distances metres from the path's first
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -48,6 +49,22 @@ class CellSequence:
     stay_max: np.ndarray
     along_in: np.ndarray | None = None
     along_out: np.ndarray | None = None
+
+    @cached_property
+    def time_knots(self) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """(sb, tb, slope): the cells' boundaries as (K+1,) along-path distances (m) and times
+        (s) of the mean, and the last positive ground slowness dt / ds (s/m) between two of them,
+        None when the mean never moves; what `windows.time_at` reads, computed once per sequence
+        (the planner reads thousands of ranges of the same sequences per call)."""
+        sb = np.append(self.s_in, self.s_out[-1:]).astype(float)
+        tb = np.append(self.t_in, self.t_out[-1:]).astype(float)
+        ds, dt = np.diff(sb), np.diff(tb)
+        moving = np.flatnonzero((ds > 0) & (dt > 0))
+        slope = None
+        if moving.size:
+            j = int(moving[-1])
+            slope = float(dt[j] / ds[j])
+        return sb, tb, slope
 
 
 @dataclass(frozen=True)

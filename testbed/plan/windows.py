@@ -50,16 +50,12 @@ def time_at(seq: CellSequence, s: np.ndarray) -> np.ndarray:
     there); beyond its last cell it continues at the last positive ground speed (or stays at the
     last time when there is none: the path's end).
     """
-    sb = np.append(seq.s_in, seq.s_out[-1:]).astype(float)
-    tb = np.append(seq.t_in, seq.t_out[-1:]).astype(float)
+    sb, tb, slope = seq.time_knots
     x = np.asarray(s, dtype=float)
     out = np.interp(x, sb, tb)
-    ds, dt = np.diff(sb), np.diff(tb)
-    moving = np.flatnonzero((ds > 0) & (dt > 0))
-    if moving.size:
-        j = int(moving[-1])
+    if slope is not None:
         beyond = x > sb[-1]
-        out[beyond] = tb[-1] + (x[beyond] - sb[-1]) * (dt[j] / ds[j])
+        out[beyond] = tb[-1] + (x[beyond] - sb[-1]) * slope
     return out
 
 
