@@ -23,6 +23,7 @@ m/s^2; arrays of any (matching) shape, float32 or float64 (the result has the dt
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -71,14 +72,19 @@ class PlannedSchedule:
     def t0_s(self) -> float:
         return float(self.t_knots[0])
 
+    @cached_property
+    def _slopes(self) -> np.ndarray:
+        """(K,) dg/ds (1/s) of the segment that starts at each knot; 0 beyond the last knot."""
+        k = np.diff(self.g_knots, append=self.g_knots[-1]) / np.diff(self.s_knots, append=self.s_knots[-1] + 1.0)
+        k[-1] = 0.0
+        return k
+
     def s_at(self, t_s: np.ndarray | float) -> np.ndarray:
         """Planned along-path distance (m) at absolute times t_s (s), any shape; s0 before t0."""
         t = np.maximum(np.asarray(t_s, dtype=float), self.t_knots[0])
         i = np.clip(np.searchsorted(self.t_knots, t, side="right") - 1, 0, self.t_knots.size - 1)
         s_a, g_a, tau = self.s_knots[i], self.g_knots[i], t - self.t_knots[i]
-        last = i == self.t_knots.size - 1
-        k = np.where(last, 0.0, np.diff(self.g_knots, append=self.g_knots[-1])[i]
-                     / np.diff(self.s_knots, append=self.s_knots[-1] + 1.0)[i])
+        k = self._slopes[i]
         small = np.abs(k) < _K_EPS
         with np.errstate(over="ignore", invalid="ignore"):
             curved = g_a * np.expm1(k * tau) / np.where(small, 1.0, k)
@@ -116,11 +122,14 @@ def tracking_command(v_profile_mps: np.ndarray, s_plan_m: np.ndarray, s_m: np.nd
     Returns:
         The command, shaped like the broadcast inputs, in the dtype of s_m.
     """
+    # clip(x, lo, hi) written as minimum(maximum(x, lo), hi): the same values (numpy's clip is
+    # defined so), without np.clip's Python-level overhead (this runs at every model step)
     dtype = np.asarray(s_m).dtype if np.asarray(s_m).dtype.kind == "f" else np.float64
-    corr = np.clip(np.asarray(gains.gain_per_s, dtype) * (np.asarray(s_plan_m, dtype) - np.asarray(s_m, dtype)),
-                   -gains.max_correction_mps, gains.max_correction_mps).astype(dtype, copy=False)
-    v = np.clip(np.asarray(v_profile_mps, dtype) + corr, v_min_mps, v_max_mps).astype(dtype, copy=False)
+    corr = np.asarray(gains.gain_per_s, dtype) * (np.asarray(s_plan_m, dtype) - np.asarray(s_m, dtype))
+    corr = np.minimum(np.maximum(corr, -gains.max_correction_mps), gains.max_correction_mps).astype(dtype, copy=False)
+    v = np.minimum(np.maximum(np.asarray(v_profile_mps, dtype) + corr, v_min_mps), v_max_mps).astype(dtype, copy=False)
     if v_prev_mps is not None:
         step = np.asarray(a_max_mps2, dtype) * dtype.type(dt_s)
-        v = np.clip(v, np.asarray(v_prev_mps, dtype) - step, np.asarray(v_prev_mps, dtype) + step).astype(dtype, copy=False)
+        prev = np.asarray(v_prev_mps, dtype)
+        v = np.minimum(np.maximum(v, prev - step), prev + step).astype(dtype, copy=False)
     return v
