@@ -22,15 +22,10 @@ Constraints:
   of the chosen orders, and this trust region is what makes the acceleration rows below exact
   bounds);
 - acceleration (eq. 13): the model's exact limit |p_a - p_b| <= a_max d min(p_a, p_b)^3 is
-  replaced by its tangent at P = min of the tree's slowness on the segment:
-  p_a - p_b <= a_max d (P^3 + 3 P^2 (p_b - P)) and p_b - p_a <= the same at p_a. x^3 lies
-  above its tangent and p >= P in the trust region, so these rows imply the exact limit, and the
-  tree's schedule satisfies them. Two rows per segment suffice: where p_a > p_b the smaller
-  slowness, p_b, gives the binding (smaller) tangent, and where p_a <= p_b the row holds anyway
-  (its right side is at least a_max d P^3 > 0). The tangent rows at the other knot are implied;
-  carrying them (four rows per segment, as at first) left the feasible set unchanged but put
-  pairs of nearly parallel rows in A, and OSQP then took 10-20 times more iterations (ring_4:
-  20 000, its limit, against 2 900-3 900 for the same optimum);
+  replaced by its tangent at P = min of the tree's slowness on the segment, at the slower knot:
+  p_a - p_b <= a_max d (P^3 + 3 P^2 (p_b - P)), p_b - p_a <= the same at p_a (the tangents at
+  the other knot are implied, docs/planner.md). x^3 lies above its tangent and p >= P in the
+  trust region, so these rows imply the exact limit, and the tree's schedule satisfies them;
 - ordering (eq. 14): for every zone and linked pair (m, l), m before l in its order, one row per
   piece (problem.ZoneProblem.constraints): (1 + slack_rate) sum_{k < exit knot of m} t_mk +
   margin <= sum_{k < entry knot of l} t_lk, fixed predicted times for a non-cooperative vehicle.
