@@ -28,8 +28,10 @@ Search (as in the draft):
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -126,6 +128,56 @@ _MEMO_CAP = 8
 """Failed interface states remembered per set of placed vehicles (_ZoneOrders)."""
 
 
+class _LinkRow(NamedTuple):
+    """One of a vehicle v's links as the relaxation reads it, its floats taken out of the arrays
+    once (_ZoneOrders): the constraint index, the other vehicle, v's passage's knots, v's fastest
+    and latest arrival at k_in and fastest at k_out (s; 0 for a non-cooperative v, which keeps
+    its predicted times t_in, t_out), and whether its exit is cut by the horizon."""
+
+    li: int
+    other: str
+    k_in: int
+    fast_in: float
+    slow_in: float
+    fast_out: float
+    k_out: int
+    t_in: float
+    t_out: float
+    open_exit: bool
+
+    @classmethod
+    def of(cls, relax: _ZoneRelax, v: str, li: int, u: str, pv: Passage) -> "_LinkRow":
+        coop = relax.coop[v]
+        fast_in = float(relax.T[v][pv.k_in]) if coop else 0.0
+        slow_in = float(relax.S[v][pv.k_in]) if coop else 0.0
+        fast_out = float(relax.T[v][pv.k_out]) if coop and not pv.open_exit else 0.0
+        return cls(li, u, pv.k_in, fast_in, slow_in, fast_out, pv.k_out, pv.t_in, pv.t_out, pv.open_exit)
+
+
+def _entry(coop: bool, fast_in: float, slow_in: float, t_in: float, req: float) -> float | None:
+    """A vehicle's earliest entry (s) of a link's range when it must be at least req (s): between
+    its fastest and latest arrival at the range (a cooperative vehicle), at its predicted t_in (a
+    non-cooperative one); None when impossible (`_LinkRow`'s fields)."""
+    if not coop:
+        return t_in if t_in >= req - TIME_EPS_S else None
+    e = max(fast_in, req)
+    return e if e <= slow_in + TIME_EPS_S else None
+
+
+def _prefix_max(delays: list[tuple[int, float]]):
+    """k -> the largest delay of `delays` ((knot, delay) pairs) whose knot is at most k, 0.0 when
+    none is."""
+    if not delays:
+        return lambda k: 0.0
+    delays = sorted(delays, key=lambda kd: kd[0])
+    knots = [k for k, _ in delays]
+    best, run = [], 0.0
+    for _, d in delays:
+        run = max(run, d)
+        best.append(run)
+    return lambda k: best[i - 1] if (i := bisect.bisect_right(knots, k)) else 0.0
+
+
 class _ZoneOrders:
     """The orders of one zone that pass the relaxation, in lexicographic order of the first order
     (so the later vehicles are reordered first), generated lazily by a depth-first search.
@@ -151,47 +203,48 @@ class _ZoneOrders:
         self.items: list[tuple[str, ...]] = []
         self._prune = prune
         self.done = False
-        self._r = relax
         self._m = margin
         self._z = z
         self._rank = {v: i for i, v in enumerate(first)}
         self._failed: dict[frozenset, list[tuple[float, ...]]] = {}
-        self._gen = self._dfs(tuple(first), (), {})
+        self._coop = relax.coop
+        # plain tuples in _LinkRow's layout: CPython specialises the unpacking of exact tuples only
+        self._links = {v: [tuple(_LinkRow.of(relax, v, li, u, pv)) for li, u, pv, _ in lst]
+                       for v, lst in relax.vlinks.items()}
+        n = 1 + max((row[0] for lst in self._links.values() for row in lst), default=-1)
+        self._gen = self._dfs(tuple(first), (), [None] * n)
 
-    def _entry(self, v: str, pv: Passage, req: float) -> float | None:
-        """v's earliest entry of range pv when it must be at least req; None when impossible."""
-        if not self._r.coop[v]:
-            return pv.t_in if pv.t_in >= req - TIME_EPS_S else None
-        e = max(float(self._r.T[v][pv.k_in]), req)
-        return e if e <= float(self._r.S[v][pv.k_in]) + TIME_EPS_S else None
+    def _place(self, v: str, placed, X: list) -> list | None:
+        """X extended with v's relaxed exits of its links to unplaced vehicles; None if v cannot enter.
 
-    def _place(self, v: str, placed, X: dict) -> dict | None:
-        """X extended with v's relaxed exits of its links to unplaced vehicles; None if v cannot enter."""
-        r, m = self._r, self._m
+        X holds, per constraint index, the relaxed exit (s) of the placed vehicle of that link.
+        """
+        m, coop = self._m, self._coop[v]
         delays = []
-        for li, u, pv, pu in r.vlinks[v]:
-            if u in placed:
-                e = self._entry(v, pv, X[(u, li)] + m)
+        rows = self._links[v]
+        for li, other, k_in, fast_in, slow_in, _, _, t_in, _, _ in rows:  # unpacked: the hot loop
+            if other in placed:
+                e = _entry(coop, fast_in, slow_in, t_in, X[li] + m)
                 if e is None:
                     return None
-                if r.coop[v]:
-                    delays.append((pv.k_in, e - float(r.T[v][pv.k_in])))
-        X2 = dict(X)
-        for li, u, pv, pu in r.vlinks[v]:
-            if u in placed:
+                if coop:
+                    delays.append((k_in, e - fast_in))
+        later = _prefix_max(delays)
+        X2 = list(X)
+        for li, other, _, _, _, fast_out, k_out, _, t_out, open_exit in rows:
+            if other in placed:
                 continue
-            if pv.open_exit:
-                X2[(v, li)] = math.inf
-            elif not r.coop[v]:
-                X2[(v, li)] = pv.t_out
+            if open_exit:
+                X2[li] = math.inf
+            elif not coop:
+                X2[li] = t_out
             else:
-                d = max((dl for k, dl in delays if k <= pv.k_out), default=0.0)
-                X2[(v, li)] = float(r.T[v][pv.k_out]) + max(d, 0.0)
+                X2[li] = fast_out + max(later(k_out), 0.0)
         return X2
 
-    def _state(self, placed, X: dict) -> tuple[float, ...]:
-        r = self._r
-        return tuple(X[(u, li)] for u in sorted(placed) for li, w, _, _ in r.vlinks[u] if w not in placed)
+    def _state(self, placed, X: list) -> tuple[float, ...]:
+        links = self._links
+        return tuple(X[li] for u in sorted(placed) for li, other, *_ in links[u] if other not in placed)
 
     def _dfs(self, rest, prefix, X):
         """Yield the orders completing prefix; return True when the subtree is not a proven failure."""
@@ -207,8 +260,9 @@ class _ZoneOrders:
                 if all(a <= b for a, b in zip(old, state)):
                     return False
             for v in rest:
-                for li, u, pv, pu in self._r.vlinks[v]:
-                    if u in placed and self._entry(v, pv, X[(u, li)] + self._m) is None:
+                coop = self._coop[v]
+                for li, other, _, fast_in, slow_in, _, _, t_in, _, _ in self._links[v]:
+                    if other in placed and _entry(coop, fast_in, slow_in, t_in, X[li] + self._m) is None:
                         self._remember(placed, state)
                         return False
         alive = False
