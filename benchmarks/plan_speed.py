@@ -21,7 +21,14 @@ Cases:
   25 m/s, predicted at t = 8 s over 60 s (every crossing in view); the diagonal ones collide.
 
 Goals on this machine: 20, 200 and 2000 ms (paper, ring8, ring16; the lanes cases borrow the
-ring goals). The last line is a JSON object.
+ring goals).
+
+The search's compiled kernels (schedule._envelope, schedule._arrival, kinematics.accel_step;
+numba) are then timed against the same code run by Python (their py_func), on the lanes8 case,
+alternating call by call in this run (--kernel-repeats calls each): `kernels_speedup` is the
+median of the per-call ratios Python / compiled (same answers: the kernels give the same bits).
+
+The last line is a JSON object.
 """
 
 from __future__ import annotations
@@ -34,6 +41,8 @@ import time
 
 import numpy as np
 
+import testbed.plan.kinematics as kinematics
+import testbed.plan.schedule as schedule
 from testbed.config import PlannerConfig
 from testbed.plan.detect import detect
 from testbed.plan.planner import plan
@@ -102,9 +111,37 @@ def time_plan(det, states, t_now, repeats, warm=False):
     return statistics.median(times), res
 
 
+_KERNELS = {"_envelope": schedule._envelope, "_arrival": schedule._arrival, "accel_step": kinematics.accel_step}
+"""The compiled kernels, by their names in testbed.plan.schedule (whose Python code calls them)."""
+
+
+def _python_kernels(on: bool) -> None:
+    """Run the search's kernels as Python (their py_func) when `on`, else compiled: each py_func
+    calls the others through schedule's globals, so the whole search runs uncompiled."""
+    for name, compiled in _KERNELS.items():
+        setattr(schedule, name, compiled.py_func if on else compiled)
+
+
+def kernels_ratio(case, repeats: int) -> tuple[float, float, float]:
+    """(median ms with the kernels run by Python, median ms compiled, median per-call ratio) of
+    planner calls on `case`, alternating the two."""
+    det, states, _, t_now = case
+    py, fast = [], []
+    try:
+        for _ in range(repeats):
+            for on, out in ((True, py), (False, fast)):
+                _python_kernels(on)
+                out.append(time_plan(det, states, t_now, 1)[0])
+    finally:
+        _python_kernels(False)
+    ratio = statistics.median(a / b for a, b in zip(py, fast))
+    return round(statistics.median(py), 3), round(statistics.median(fast), 3), round(ratio, 3)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--kernel-repeats", type=int, default=5)
     args = ap.parse_args()
     out = {}
     goals = {"paper": 20.0, "ring8": 200.0, "ring16": 2000.0, "lanes8": 200.0, "lanes16": 2000.0}
@@ -128,6 +165,10 @@ def main() -> None:
         out[f"{name}_ms"] = round(ms, 3)
         out[f"{name}_warm_ms"] = round(warm_ms, 3)
         out[f"{name}_status"] = res.status
+    out["kernels_python_ms"], out["kernels_compiled_ms"], out["kernels_speedup"] = kernels_ratio(
+        lanes_case(4), args.kernel_repeats)
+    print(f"lanes8 with the search's kernels run by Python {out['kernels_python_ms']:.1f} ms, compiled "
+          f"{out['kernels_compiled_ms']:.1f} ms: x{out['kernels_speedup']:.2f} (median of per-call ratios)")
     print(json.dumps(out))
 
 
