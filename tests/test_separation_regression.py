@@ -117,7 +117,7 @@ NOT_YET = {"ring_8": "issue 12 goal not met: ring_8 answers 'infeasible' in near
                      "8-vehicle zone fits at 95 %) and its best-effort plans keep separation only when the "
                      "machine leaves them their budget (docs/monte_carlo.md)"}
 """Solvable scenarios the planner does not solve yet: strict xfail, so a fix shows up as a failure.
-They fly with the scenario's own planner budget: with BUDGET_S a ring_8 period spends 30-60 s in
+They fly with the scenario's own planner budget: with BUDGET_S a ring_8 period spends 10-60 s in
 searches that end "infeasible" (the status the xfail expects whatever the budget), 50 periods.
 Every seed of them is `all_seeds`, seed 0 too: ring_8's run takes about 2 min with the best effort
 (docs/planner.md), an eighth of the CI budget, to confirm a known failure; CI still flies ring_8

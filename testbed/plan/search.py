@@ -31,7 +31,6 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
 
 import numpy as np
 
@@ -128,36 +127,24 @@ _MEMO_CAP = 8
 """Failed interface states remembered per set of placed vehicles (_ZoneOrders)."""
 
 
-class _LinkRow(NamedTuple):
-    """One of a vehicle v's links as the relaxation reads it, its floats taken out of the arrays
-    once (_ZoneOrders): the constraint index, the other vehicle, v's passage's knots, v's fastest
-    and latest arrival at k_in and fastest at k_out (s; 0 for a non-cooperative v, which keeps
-    its predicted times t_in, t_out), and whether its exit is cut by the horizon."""
-
-    li: int
-    other: str
-    k_in: int
-    fast_in: float
-    slow_in: float
-    fast_out: float
-    k_out: int
-    t_in: float
-    t_out: float
-    open_exit: bool
-
-    @classmethod
-    def of(cls, relax: _ZoneRelax, v: str, li: int, u: str, pv: Passage) -> "_LinkRow":
-        coop = relax.coop[v]
-        fast_in = float(relax.T[v][pv.k_in]) if coop else 0.0
-        slow_in = float(relax.S[v][pv.k_in]) if coop else 0.0
-        fast_out = float(relax.T[v][pv.k_out]) if coop and not pv.open_exit else 0.0
-        return cls(li, u, pv.k_in, fast_in, slow_in, fast_out, pv.k_out, pv.t_in, pv.t_out, pv.open_exit)
+def _link_row(relax: _ZoneRelax, v: str, li: int, u: str, pv: Passage) -> tuple:
+    """One of vehicle v's links as the relaxation reads it, its floats taken out of the arrays once
+    (_ZoneOrders), as the plain tuple (li, other, k_in, fast_in, slow_in, fast_out, k_out, t_in,
+    t_out, open_exit): the constraint index, the other vehicle, v's passage's knots, v's fastest and
+    latest arrival at k_in and fastest at k_out (s; 0 for a non-cooperative v, which keeps its
+    predicted times t_in, t_out), and whether its exit is cut by the horizon. A plain tuple because
+    CPython specialises the unpacking of exact tuples only (a NamedTuple lost the gain)."""
+    coop = relax.coop[v]
+    fast_in = float(relax.T[v][pv.k_in]) if coop else 0.0
+    slow_in = float(relax.S[v][pv.k_in]) if coop else 0.0
+    fast_out = float(relax.T[v][pv.k_out]) if coop and not pv.open_exit else 0.0
+    return (li, u, pv.k_in, fast_in, slow_in, fast_out, pv.k_out, pv.t_in, pv.t_out, pv.open_exit)
 
 
 def _entry(coop: bool, fast_in: float, slow_in: float, t_in: float, req: float) -> float | None:
     """A vehicle's earliest entry (s) of a link's range when it must be at least req (s): between
     its fastest and latest arrival at the range (a cooperative vehicle), at its predicted t_in (a
-    non-cooperative one); None when impossible (`_LinkRow`'s fields)."""
+    non-cooperative one); None when impossible (`_link_row`'s fields)."""
     if not coop:
         return t_in if t_in >= req - TIME_EPS_S else None
     e = max(fast_in, req)
@@ -208,8 +195,7 @@ class _ZoneOrders:
         self._rank = {v: i for i, v in enumerate(first)}
         self._failed: dict[frozenset, list[tuple[float, ...]]] = {}
         self._coop = relax.coop
-        # plain tuples in _LinkRow's layout: CPython specialises the unpacking of exact tuples only
-        self._links = {v: [tuple(_LinkRow.of(relax, v, li, u, pv)) for li, u, pv, _ in lst]
+        self._links = {v: [_link_row(relax, v, li, u, pv) for li, u, pv, _ in lst]
                        for v, lst in relax.vlinks.items()}
         n = 1 + max((row[0] for lst in self._links.values() for row in lst), default=-1)
         self._gen = self._dfs(tuple(first), (), [None] * n)

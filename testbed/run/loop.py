@@ -273,10 +273,11 @@ def _planning_period(state: _Run, t: float) -> None:
     by_id = _predict(state, tracked)
     if state.observe is not None:
         state.observe(t, by_id)
-    detection = _detect(state, t, by_id)
+    trajectories = _trajectories(state, by_id)
+    detection = _detect(state, t, trajectories)
     result = None
     if state.avoidance and detection.has_collision:
-        result = _replan(state, by_id, detection, tracked, t)
+        result = _replan(state, by_id, trajectories, detection, tracked, t)
     for i, a in enumerate(tracked):
         for b in tracked[i + 1:]:
             key = tuple(sorted((a, b)))
@@ -300,10 +301,10 @@ def _predict(state: _Run, tracked: list[str]) -> dict:
     return dict(zip(tracked, preds))
 
 
-def _detect(state: _Run, t: float, by_id: dict) -> Detection:
+def _detect(state: _Run, t: float, trajectories: list[Trajectory]) -> Detection:
     """Conflict zones and collisions of the predictions; logs each newly predicted collision."""
     log = state.log
-    detection = _detection(state, by_id)
+    detection = _detection(state, trajectories)
     pairs_now = {(c.a, c.b) for c in detection.collisions}
     for a, b in sorted(pairs_now - state.colliding_before):
         log.event(t, f"collision predicted {a}-{b}", "WARN")
@@ -315,14 +316,19 @@ def _detect(state: _Run, t: float, by_id: dict) -> Detection:
     return detection
 
 
-def _detection(state: _Run, by_id: dict, scale: float = 1.0) -> Detection:
-    """The detector's answer on the predictions (carried past the horizon), their spreads scaled
-    by `scale` (best_effort.narrowed; 1: as predicted)."""
+def _trajectories(state: _Run, by_id: dict) -> list[Trajectory]:
+    """The detector's inputs: each prediction as a Trajectory, carried past the horizon."""
     scenario, sep = state.scenario, state.scenario.separation
-    trajectories = [_carried(state, uid, p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
-                                                         scenario.uav(uid).max_speed_mps,
-                                                         scenario.uav(uid).cooperative, sep.spread))
-                    for uid, p in by_id.items()]
+    return [_carried(state, uid, p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
+                                                 scenario.uav(uid).max_speed_mps,
+                                                 scenario.uav(uid).cooperative, sep.spread))
+            for uid, p in by_id.items()]
+
+
+def _detection(state: _Run, trajectories: list[Trajectory], scale: float = 1.0) -> Detection:
+    """The detector's answer on `trajectories` (`_trajectories`), their spreads scaled by `scale`
+    (best_effort.narrowed; 1: as predicted)."""
+    scenario, sep = state.scenario, state.scenario.separation
     if scale != 1.0:
         trajectories = [narrowed(tr, scale) for tr in trajectories]
     c0 = time.perf_counter()
@@ -393,7 +399,8 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
         particles=settings.particles, loop=loop, settings=settings).to_dict()
 
 
-def _replan(state: _Run, by_id: dict, detection: Detection, tracked: list[str], t: float) -> PlanResult:
+def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection: Detection, tracked: list[str],
+            t: float) -> PlanResult:
     """Call the planner (and after an "infeasible" answer its best effort, run/best_effort.py)
     and apply its profiles to the truth and to the filters."""
     scenario, fleet, log = state.scenario, state.fleet, state.log
@@ -405,7 +412,7 @@ def _replan(state: _Run, by_id: dict, detection: Detection, tracked: list[str], 
     result = plan(detection, states, t, config, current=current, qp_solver=state.qp_solver)
     detection_s = log.phase_s["detection"]
     if result.status == "infeasible" and config.best_effort:
-        flown = best_effort(result, detection, lambda scale: _detection(state, by_id, scale), states, t, config,
+        flown = best_effort(result, detection, lambda scale: _detection(state, trajectories, scale), states, t, config,
                             current, state.qp_solver)
         log.best_effort_periods += flown is not result
         result = flown
