@@ -31,7 +31,7 @@ scenarios never used in any fit (crossing_two, overtake) and the non-cooperative
 
     python benchmarks/calibration.py [--scenarios ...] [--levels light moderate severe]
         [--modes open closed] [--seeds 100 101 ...] [--particles N] [--jobs N] [--quick]
-        [--factors SIGMA TAU] [--fit]
+        [--factors SIGMA TAU] [--cross-factor C] [--fit]
 
 --fit: FIT_SCENARIOS and FIT_SEEDS instead (what the factors were chosen on). --quick: two
 never-fitted scenarios, three held-out seeds, moderate and severe (a few minutes on 2 cores).
@@ -43,7 +43,9 @@ n, coverage, the 95th percentile of the true error and the mean predicted quanti
 coverage95_min / coverage95_max over every evaluated level, mode, horizon and direction (speed
 hold included), along95_30s_m (schedule tracking, moderate, open mode: the 95th percentile of
 the true along-track error at 30 s), along95_30s_m_speed (the same flights under speed hold),
-cross95_30s_m (schedule tracking, moderate, open).
+cross95_30s_m (schedule tracking, moderate, open), and along95_30s_m_coop /
+along95_30s_m_speed_coop: the two along-track figures over the cooperative UAVs only (a
+non-cooperative intruder flies no schedule of ours under either law).
 """
 
 from __future__ import annotations
@@ -280,6 +282,20 @@ def summarise(samples: Samples, prefix: str = "") -> dict[str, dict[str, float]]
     return res
 
 
+def cooperative_along_p95(samples: Samples, horizon: float) -> float | None:
+    """The 95th percentile of the true |along-track error| (m) at one horizon over the flights of
+    cooperative UAVs only (None without any): a non-cooperative aircraft flies no schedule of
+    ours, so it measures neither speed law."""
+    grp = np.asarray(samples.group).astype(str)
+    coop = {}
+    for g in set(grp.tolist()):
+        name, uid, _ = g.split("/")
+        coop[g] = load_scenario(name).uav(uid).cooperative
+    sel = (np.asarray(samples.horizon) == horizon) & np.array([coop[g] for g in grp], dtype=bool)
+    err, _ = samples.direction("along")
+    return float(np.quantile(err[sel], 0.95)) if sel.any() else None
+
+
 @dataclasses.dataclass(frozen=True)
 class Job:
     """One flight of the benchmark."""
@@ -360,6 +376,9 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
                     help="tracking_max_correction_mps instead of the scenarios' (m/s)")
     ap.add_argument("--factors", nargs=2, type=float, metavar=("SIGMA", "TAU"), default=None,
                     help="gust factors (open mode) instead of the fitted GustCalibration()")
+    ap.add_argument("--cross-factor", type=float, default=None, metavar="C",
+                    help="the gust's cross-path std over its along-path std (open mode) instead "
+                    "of GustCalibration()'s (1: isotropic)")
     args = ap.parse_args(argv)
     sc, seeds, levels = SCORE_SCENARIOS, SCORE_SEEDS, LEVELS
     if args.fit:
@@ -375,6 +394,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> dict:
     args = parse(argv)
     gust = GustCalibration() if args.factors is None else GustCalibration(*args.factors)
+    if args.cross_factor is not None:
+        gust = dataclasses.replace(gust, cross_factor=args.cross_factor)
     combos = [(lv, m, "schedule") for lv in args.levels for m in args.modes]
     if "moderate" in args.levels and "open" in args.modes:
         combos.append(("moderate", "open", "speed"))
@@ -385,13 +406,15 @@ def main(argv: list[str] | None = None) -> dict:
     results = run_all(jobs, args.jobs)
     out: dict = {"scenarios": args.scenarios, "seeds": args.seeds, "particles": args.particles,
                  "gust_sigma_factor": gust.sigma_factor, "gust_tau_factor": gust.tau_factor,
+                 "gust_cross_factor": gust.cross_factor,
                  "results": {}}
-    covs = []
+    covs, coop = [], {}
     for lv, m, tr in combos:
         s = Samples()
         for job, r in zip(jobs, results):
             if (job.level, job.mode, job.tracking) == (lv, m, tr):
                 s.extend(r)
+        coop[(lv, m, tr)] = cooperative_along_p95(s, 30.0) if s.horizon else None
         res = summarise(s)
         key = f"{lv}/{m}/{tr}"
         print_table(f"{key}: {len(set(s.group))} UAV flights", res)
@@ -404,6 +427,8 @@ def main(argv: list[str] | None = None) -> dict:
     out["along95_30s_m"] = pick("moderate/open/schedule", "along_error_p95_m")
     out["along95_30s_m_speed"] = pick("moderate/open/speed", "along_error_p95_m")
     out["cross95_30s_m"] = pick("moderate/open/schedule", "cross_error_p95_m")
+    out["along95_30s_m_coop"] = coop.get(("moderate", "open", "schedule"))
+    out["along95_30s_m_speed_coop"] = coop.get(("moderate", "open", "speed"))
     print(json.dumps(out))
     return out
 

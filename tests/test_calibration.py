@@ -43,7 +43,7 @@ def effective_count(samples, horizon: float) -> float:
     return n
 
 
-def coverage_se(samples, horizon: float, p: float = 0.95) -> float:
+def coverage_se(samples, horizon: float, p: float = 0.95, direction: str = "3d") -> float:
     """Standard error of the coverage at one horizon: the larger of the binomial std of p over
     `effective_count` windows and the cluster-robust std over UAV flights (each flight's hits
     minus coverage times its count; flights are independent: every UAV has its own turbulence
@@ -110,6 +110,24 @@ def test_predicted_95_radius_covers_the_truth(flights):
     sd = 1.0 / (2.0 * 0.636 * math.sqrt(n10)) / 1.96
     ratio = float(np.median(err / spr))
     assert ratio >= 0.6745 / 1.96 - 3.0 * sd, (ratio, sd)
+
+
+def test_cross_track_quantile_covers_the_truth(flights):
+    """The cross-track 95 % quantile (`Prediction.cross_q_m`), same flights and bound as the 3-D
+    radius above: coverage at least 0.95 - 3 standard errors at each horizon. This is the side
+    that costs separation (the detector's neighbourhood is the spread across the path): a gust
+    scaled down across the path by `GustCalibration(cross_factor=0.3)` covers 0.73-0.76 here and
+    fails. The default isotropic gust covers 1.000 at every horizon, wider than the truth needs
+    (median |cross error| / cross_q 0.177 against 0.344 for an honest Gaussian quantile); the
+    factor the fitting set asks for (0.6-0.7) is too narrow on held-out scenarios
+    (docs/predictor.md, Calibration), so it is not the default."""
+    samples = flights
+    hz = np.asarray(samples.horizon)
+    err, q = samples.direction("cross")
+    for h in calibration.HORIZONS_S:
+        sel = hz == h
+        se = coverage_se(samples, h, direction="cross")
+        assert float(np.mean(err[sel] <= q[sel])) >= 0.95 - 3.0 * se, (h, se)
 
 
 @pytest.fixture(scope="module")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 
 from testbed.errors import InputError
 from testbed.guidance import guide, path_geometry, wrap_pi
-from testbed.predict.filter import ParticleFilter
+from testbed.predict.filter import ParticleFilter, along_cross_to_enu
 from testbed.predict.speed_channel import SpeedLag, speed_step
 from testbed.predict.model import (
     ModelParams,
@@ -402,6 +403,40 @@ def test_gust_has_the_gauss_markov_statistics():
     assert np.std(pred.particles[-1, :, 1]) < 0.5 * math.sqrt(var_along)
 
 
+def test_anisotropic_gust_has_its_stds_along_and_across_the_path():
+    """GustCalibration.cross_factor: on a straight leg the gust keeps std sigma along the path and
+    c sigma across it, from the filter's first draw (oriented by the GPS track) through every
+    OU transition; the along-track spread of the positions is that of the along gust alone."""
+    sigma, tau, c, m, t_end = 1.5, 8.0, 0.4, 4000, 30.0
+    noise = ProcessNoise(wind_speed_sigma=0.0, wind_dir_sigma=0.0, gust_sigma=sigma, gust_tau=tau,
+                         gust_cross_factor=c)
+    f = quiet_filter([[0, 0, 100], [0, 5000, 100]], m=m, noise=noise, seed=8)
+    f.initialize([0.0, 0.0, 100.0], [0.0, 20.0, 0.0])  # flying north: along = north
+    assert np.std(f.state.gust_n) == pytest.approx(sigma, rel=0.06)
+    assert np.std(f.state.gust_e) == pytest.approx(c * sigma, rel=0.06)
+    pred = f.predict_horizon(t_end, 1.0, n_keep=m)
+    f.predict(t_end)
+    assert np.std(f.state.gust_n) == pytest.approx(sigma, rel=0.06)
+    assert np.std(f.state.gust_e) == pytest.approx(c * sigma, rel=0.08)
+    x = t_end / tau
+    var_along = 2 * sigma ** 2 * tau ** 2 * (x - 1 + math.exp(-x))
+    # the GPS's 2 m and the initial airspeed spread add a little to the integrated gust
+    assert np.var(pred.particles[-1, :, 1]) == pytest.approx(var_along, rel=0.15)
+    isotropic = quiet_filter([[0, 0, 100], [0, 5000, 100]], m=m, seed=8,
+                             noise=dataclasses.replace(noise, gust_cross_factor=1.0))
+    isotropic.initialize([0.0, 0.0, 100.0], [0.0, 20.0, 0.0])
+    wide = isotropic.predict_horizon(t_end, 1.0, n_keep=m)
+    assert np.std(pred.particles[-1, :, 0]) < 0.6 * np.std(wide.particles[-1, :, 0])
+
+
+def test_along_cross_to_enu_turns_the_draws_into_the_track_frame():
+    draws = np.array([[1.0, 0.0], [0.0, 1.0]])  # one along, one across (to the right)
+    east = along_cross_to_enu(draws, 0.5, np.array([10.0, 0.0]))
+    assert east[:, 0] == pytest.approx([1.0, 0.0]) and east[:, 1] == pytest.approx([0.0, -0.5])
+    north = along_cross_to_enu(draws, 0.5, np.array([0.0, 3.0]))
+    assert north[:, 0] == pytest.approx([0.0, 1.0]) and north[:, 1] == pytest.approx([0.5, 0.0])
+
+
 def test_gust_calibration_scales_the_milspec_gust():
     fitted = ProcessNoise.for_turbulence("moderate", 120.0, 22.0)
     milspec = ProcessNoise.for_turbulence("moderate", 120.0, 22.0, gust=GustCalibration(1.0, 1.0))
@@ -414,6 +449,12 @@ def test_gust_calibration_scales_the_milspec_gust():
     for bad in ((-1.0, 0.5), (1.2, 0.0), (float("nan"), 0.5)):
         with pytest.raises(ValueError):
             GustCalibration(*bad)
+    for bad in (-0.1, float("inf")):
+        with pytest.raises(ValueError):
+            GustCalibration(cross_factor=bad)
+        with pytest.raises(ValueError):
+            ProcessNoise(gust_cross_factor=bad)
+    assert ProcessNoise.for_turbulence("moderate", gust=GustCalibration(cross_factor=0.5)).gust_cross_factor == 0.5
 
 
 def test_altitude_hold_error_scales_with_the_vertical_intensity_and_is_read_from_model_toml(tmp_path):

@@ -66,6 +66,21 @@ class SensorModel:
             raise ValueError("sensor sigmas must be > 0")
 
 
+def along_cross_to_enu(gust: np.ndarray, cross_factor: float, track: np.ndarray) -> np.ndarray:
+    """(2, M) east and north gust (m/s) from (2, M) draws along and across a track direction.
+
+    gust[0] is the component along `track` ((2,) east, north; any length), gust[1] across it,
+    to the right, scaled by cross_factor. A track shorter than 1e-6 m/s has no direction: the
+    draws are then taken as east (along) and north (across).
+    """
+    norm = float(np.hypot(track[0], track[1]))
+    if norm < 1e-6:
+        return np.stack([gust[0], cross_factor * gust[1]])
+    te, tn = track[0] / norm, track[1] / norm
+    along, across = gust[0], cross_factor * gust[1]
+    return np.stack([along * te + across * tn, along * tn - across * te])
+
+
 class ParticleFilter:
     """Sequential Monte-Carlo filter of one vehicle.
 
@@ -164,6 +179,8 @@ class ParticleFilter:
         wind_e, wind_n = draw_wind(self.wind_mean, self.noise, m, rng)
         if self.noise.gust_on:
             gust = self.noise.gust_sigma * rng.standard_normal((2, m))
+            if self.noise.gust_cross_factor != 1.0:
+                gust = along_cross_to_enu(gust, self.noise.gust_cross_factor, z_vel[:2])
         else:
             gust = np.zeros((2, m))
         air_e = vel[:, 0] - wind_e - gust[0]

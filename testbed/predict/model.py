@@ -154,18 +154,22 @@ def vertical_intensity_mps(level: str) -> float:
 
 @dataclass(frozen=True)
 class GustCalibration:
-    """The two factors that turn the Milspec gust into the particles' (`ProcessNoise.for_turbulence`).
+    """The factors that turn the Milspec gust into the particles' (`ProcessNoise.for_turbulence`).
 
     Attributes:
-        sigma_factor: particle gust std over the Milspec sigma_u.
+        sigma_factor: particle gust std along the path over the Milspec sigma_u.
         tau_factor: particle gust correlation time over L_u / airspeed.
+        cross_factor: the gust's std across the path over its std along it (1: isotropic).
 
-    The defaults are the values fitted with benchmarks/calibration.py (see `for_turbulence`);
-    `GustCalibration(1.0, 1.0)` is the uncalibrated Milspec gust.
+    sigma_factor and tau_factor are the values fitted with benchmarks/calibration.py (see
+    `for_turbulence`); `GustCalibration(1.0, 1.0)` is the uncalibrated Milspec gust.
+    cross_factor stays 1: the fitting set asks for 0.6-0.7, which leaves the cross-track
+    quantile too narrow on the held-out scenarios (docs/predictor.md, Calibration).
     """
 
     sigma_factor: float = 1.6
     tau_factor: float = 0.28
+    cross_factor: float = 1.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.sigma_factor) and self.sigma_factor >= 0):
@@ -173,6 +177,9 @@ class GustCalibration:
                              f"got {self.sigma_factor!r}")
         if not (math.isfinite(self.tau_factor) and self.tau_factor > 0):
             raise ValueError(f"GustCalibration.tau_factor must be finite and > 0, got {self.tau_factor!r}")
+        if not (math.isfinite(self.cross_factor) and self.cross_factor >= 0):
+            raise ValueError(f"GustCalibration.cross_factor must be finite and >= 0, "
+                             f"got {self.cross_factor!r}")
 
 
 @dataclass(frozen=True)
@@ -183,7 +190,10 @@ class ProcessNoise:
         wind_speed_sigma: std of each particle's wind modulus about the mean wind's (m/s).
         wind_dir_sigma: std of each particle's wind direction about the mean wind's (rad).
             With a calm mean wind (modulus < CALM_WIND_MPS) the direction is drawn uniformly.
-        gust_sigma: stationary std of the horizontal gust, per axis (m/s); 0 switches it off.
+        gust_sigma: stationary std of the horizontal gust along the vehicle's heading (m/s);
+            0 switches it off.
+        gust_cross_factor: the gust's std across the heading over gust_sigma (1: isotropic,
+            the same law on every horizontal axis).
         gust_tau: correlation time of the Gauss-Markov gust (s).
         gust_step_s: the gust is drawn exactly (OU transition) every gust_step_s and linearly
             interpolated in between: fewer random numbers, same statistics at the knots.
@@ -200,6 +210,7 @@ class ProcessNoise:
     wind_dir_sigma: float = math.radians(10.0)
     gust_sigma: float = 1.0
     gust_tau: float = 10.0
+    gust_cross_factor: float = 1.0
     gust_step_s: float = 3.0
     roughen_wind_sigma: float = 0.05
     alt_sigma_m: float = 0.0
@@ -209,7 +220,7 @@ class ProcessNoise:
         if self.mode not in ("gauss_markov", "paper"):
             raise ValueError(f"ProcessNoise.mode must be 'gauss_markov' or 'paper', got {self.mode!r}")
         for name in ("wind_speed_sigma", "wind_dir_sigma", "gust_sigma", "roughen_wind_sigma",
-                     "alt_sigma_m"):
+                     "alt_sigma_m", "gust_cross_factor"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0):
                 raise ValueError(f"ProcessNoise.{name} must be finite and >= 0, got {val!r}")
@@ -259,9 +270,10 @@ class ProcessNoise:
         the error is the integral of that deviation, whose 30 s spread depends on sigma^2 tau
         only (sigma 1.2 x, tau 0.5 x were the first fit); under schedule tracking the law removes
         the slow part, and what is left is the fast part, which a shorter tau with the same
-        sigma^2 tau (sigma 1.6 x, tau 0.28 x) represents. One gust law serves both horizontal
-        axes, so the cross-track spread comes out wide (the truth's guidance damps the lateral
-        gust more than the particles'). The altitude channel of the model is deterministic,
+        sigma^2 tau (sigma 1.6 x, tau 0.28 x) represents. Across the path the gust's std is
+        gust.cross_factor times that (1 by default: the cross-track spread comes out wide, the
+        truth's guidance damping the lateral gust more than the particles', but the factor
+        fitted for it is too narrow on held-out scenarios). The altitude channel of the model is deterministic,
         while the truth's altitude hold wanders with the vertical gust: alt_sigma_m =
         alt_hold_s sigma_w, sigma_w = 0.1 W20 the Milspec low-altitude vertical intensity,
         alt_hold_s the airframe's (`ModelParams.alt_hold_s`). The other fields keep their
@@ -276,7 +288,7 @@ class ProcessNoise:
         tau = gust.tau_factor * length_m / max(airspeed_mps, 1.0)
         sigma_w = vertical_intensity_mps(level)
         return cls(gust_sigma=gust.sigma_factor * sigma_u, gust_tau=max(tau, 1.0),
-                   alt_sigma_m=alt_hold_s * sigma_w)
+                   gust_cross_factor=gust.cross_factor, alt_sigma_m=alt_hold_s * sigma_w)
 
 
 @dataclass(frozen=True)

@@ -299,7 +299,7 @@ class FleetPropagator:
             sn1, cs1 = np.sin(psi), np.cos(psi)
             # position: exact mean airspeed along the mean of the start and end directions
             # (trapezoid on the direction only), plus the wind and gust displacement
-            w_e, w_n = wind.step(k)
+            w_e, w_n = wind.step(k, sn, cs)
             de = v_mean_hh * (sn + sn1) + w_e
             dn = v_mean_hh * (cs + cs1) + w_n
             e = e + de
