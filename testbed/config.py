@@ -138,6 +138,9 @@ class PlannerConfig:
             pairs), plan/problem.py.
         best_effort: after an "infeasible" answer the loop plans again on narrower spreads and
             flies what holds there (testbed/run/best_effort.py); False: the fallback (the draft).
+        confirm: the loop predicts the UAVs under a new "ok" plan and plans again on that
+            prediction, so that the plan flown is planned on the spreads it will have
+            (testbed/run/confirm.py); False: the plan is flown as found (the draft).
         tracking: "schedule" or "speed" (Tracking).
         tracking_gain_per_s: the schedule law's gain K (1/s): lag corrected with time constant 1/K.
         tracking_max_correction_mps: the limit of the law's correction |K (s_plan - s)| (m/s).
@@ -159,6 +162,7 @@ class PlannerConfig:
     commit: bool = True
     slack_rate: float = 0.02
     best_effort: bool = True
+    confirm: bool = True
     tracking: Tracking = "schedule"
     tracking_gain_per_s: float = 0.3
     tracking_max_correction_mps: float = 5.0

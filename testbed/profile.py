@@ -56,3 +56,8 @@ class SpeedProfile:
     @property
     def is_constant(self) -> bool:
         return bool(np.all(self.v_mps == self.v_mps[0]))
+
+    def same_as(self, other: "SpeedProfile") -> bool:
+        """The same knots and speeds, bit for bit (a profile re-sent unchanged is no new plan)."""
+        return (self.s_m.shape == other.s_m.shape and np.array_equal(self.s_m, other.s_m)
+                and np.array_equal(self.v_mps, other.v_mps))

@@ -10,6 +10,6 @@ def seed_streams(seed: int) -> dict[str, np.random.SeedSequence]:
 
     The names are fixed so that adding a component never changes another's stream.
     """
-    names = ("turbulence", "sensors", "predictor", "planner")
+    names = ("turbulence", "sensors", "predictor", "planner", "confirm")
     root = np.random.SeedSequence(int(seed))
     return dict(zip(names, root.spawn(len(names))))

@@ -158,11 +158,14 @@ def test_the_core_names_parameters_not_flags(tmp_path):
 def test_an_internal_failure_is_a_failed_run_with_its_metrics_written(tmp_path, monkeypatch, where):
     import testbed.run.loop as loop
 
-    real_plan, calls = loop.plan, []
+    real_plan, periods = loop.plan, []
 
     def broken(*args, **kwargs):
-        calls.append(1)
-        if where == "planner" and len(calls) == 1:
+        # the first planning period works (its calls include the confirmation's, run/confirm.py)
+        t = args[2]  # plan(detection, states, t, config, ...)
+        if t not in periods:
+            periods.append(t)
+        if where == "planner" and len(periods) == 1:
             return real_plan(*args, **kwargs)
         raise InternalError(f"broken invariant in the {where}")
 

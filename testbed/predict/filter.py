@@ -307,7 +307,8 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
                           sample_s: float = 1.0, profiles: list[SpeedProfile] | None = None,
                           n_keep: int = 100, quantile: float = 0.95,
                           cache: PropagatorCache | None = None,
-                          schedules: list[PlannedSchedule] | None = None) -> list[Prediction]:
+                          schedules: list[PlannedSchedule] | None = None,
+                          rngs: list[np.random.Generator] | None = None) -> list[Prediction]:
     """Predict several vehicles at once (one stacked array), without measurements.
 
     The filters' own particles are not changed: a copy is propagated (resampled first with the
@@ -328,6 +329,9 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
             propagator and its buffers); None builds a new one. The result is the same.
         schedules: under schedule tracking, one schedule per filter to track (default: each
             filter's own, the schedule of its own profile).
+        rngs: one Generator per filter for the resampling and the gust noise (default: each
+            filter's own; a prediction of what-ifs passes its own so the filters' streams, and
+            so the run's other predictions, stay as they are).
 
     Horizon and sample interval are plain numbers rather than a `PredictorConfig`: the function
     needs only these two of its fields, and callers predict other horizons than the scenario's
@@ -345,12 +349,13 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
         raise ValueError("the filters of one batch must share their speed law (tracking gains)")
     profiles = [f.profile for f in filters] if profiles is None else list(profiles)
     schedules = [f.schedule for f in filters] if schedules is None else list(schedules)
+    rngs = [f.rng for f in filters] if rngs is None else list(rngs)
     n_samples, per, h = _horizon_steps(horizon_s, sample_s, min(f.dt_model for f in filters))
     copies = []
-    for f in filters:
+    for f, rng in zip(filters, rngs):
         st = f._require()
         if np.ptp(f.log_w) > UNIFORM_LOG_WEIGHT_TOL:
-            copies.append(st.take(systematic_resample(f.weights, f.rng)))
+            copies.append(st.take(systematic_resample(f.weights, rng)))
         else:
             copies.append(st.copy())
     counts = [f.m for f in filters]
@@ -359,7 +364,7 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
     prop = FleetPropagator(*args) if cache is None else cache.get(*args)
     # the position records are reused by the propagator's next run: everything kept from them
     # below is a copy (means, spreads, the particle subsample); s_particles views the fresh s record
-    recs = prop.run(ParticleState.concat(copies), n_samples * per, [f.rng for f in filters],
+    recs = prop.run(ParticleState.concat(copies), n_samples * per, rngs,
                     sample_every=per, reuse_positions=True, schedules=schedules,
                     t0_s=[f.t for f in filters])
     t_rel = sample_s * np.arange(n_samples + 1)

@@ -9,7 +9,8 @@ the rest of it is how the loop flies and detects, so it is set here on the scena
   (`[separation] spread = "paper"`), so sigma_req = sigma_i + sigma_j + sigma_safe as eq. 9;
 - its 30 s horizon taken literally: no prediction carried past it (`carry_s = 0`);
 - an "infeasible" period flies the fallback, with no best-effort plan on narrower spreads
-  (`PlannerConfig.best_effort = False`, run/best_effort.py).
+  (`PlannerConfig.best_effort = False`, run/best_effort.py), and a plan is flown as found, not
+  planned again on its own prediction (`PlannerConfig.confirm = False`, run/confirm.py).
 The run's recorded settings keep the scenario as given (a batch resumes on them), with resolver
 "draft".
 """
@@ -25,5 +26,5 @@ def as_draft(scenario: Scenario) -> Scenario:
     """The scenario flown by the "draft" resolver (module docstring)."""
     return replace(scenario,
                    planner=replace(scenario.planner, resolver="draft", tracking="speed", stay_model="chord_tangent",
-                                   pieces=False, commit=False, best_effort=False),
+                                   pieces=False, commit=False, best_effort=False, confirm=False),
                    separation=replace(scenario.separation, spread="paper", carry_s=0.0))

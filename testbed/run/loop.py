@@ -24,9 +24,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from testbed.config import ResolverName, choices
+from testbed.config import PlannerConfig, ResolverName, choices
 from testbed.errors import InputError
 from testbed.run.best_effort import best_effort, narrowed
+from testbed.run.confirm import confirmed
 from testbed.run.draft import as_draft
 from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.run.results import LoopStats, PlanEvent, RunSettings
@@ -39,6 +40,7 @@ from testbed.plan.types import Detection, PlanResult, VehicleState
 from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.predict.prediction import Prediction
 from testbed.profile import SpeedProfile
+from testbed.schedule_tracking import PlannedSchedule
 from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet
 from testbed.run.tracking import FleetTracker
@@ -71,6 +73,7 @@ class LoopLog:
     infeasible: bool = False
     infeasible_periods: int = 0
     best_effort_periods: int = 0
+    confirm_replans: int = 0
     first_collision_s: float | None = None
     events: list[tuple[float, str, str]] = field(default_factory=list)
     plan_statuses: list[tuple[float, str]] = field(default_factory=list)
@@ -301,6 +304,20 @@ def _predict(state: _Run, tracked: list[str]) -> dict:
     return dict(zip(tracked, preds))
 
 
+def _predict_what_if(state: _Run, tracked: list[str], profiles: dict[str, SpeedProfile],
+                     schedules: dict[str, PlannedSchedule | None]) -> dict:
+    """The tracked UAVs predicted under other profiles and schedules (by UAV id), with the
+    tracker's what-if Generators: the filters and their own streams are left as they are."""
+    filters, pr, tracker = state.tracker.filters, state.scenario.predictor, state.tracker
+    c0 = time.perf_counter()
+    preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
+                                  [profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED,
+                                  cache=tracker.propagators, schedules=[schedules[i] for i in tracked],
+                                  rngs=[tracker.what_if_rngs[i] for i in tracked])
+    state.log.phase_s["prediction"] += time.perf_counter() - c0
+    return dict(zip(tracked, preds))
+
+
 def _detect(state: _Run, t: float, trajectories: list[Trajectory]) -> Detection:
     """Conflict zones and collisions of the predictions; logs each newly predicted collision."""
     log = state.log
@@ -316,12 +333,15 @@ def _detect(state: _Run, t: float, trajectories: list[Trajectory]) -> Detection:
     return detection
 
 
-def _trajectories(state: _Run, by_id: dict) -> list[Trajectory]:
-    """The detector's inputs: each prediction as a Trajectory, carried past the horizon."""
+def _trajectories(state: _Run, by_id: dict, profiles: dict[str, SpeedProfile] | None = None
+                  ) -> list[Trajectory]:
+    """The detector's inputs: each prediction as a Trajectory, carried past the horizon along
+    the profile it was made for (`profiles`, by UAV id; default the ones being flown)."""
     scenario, sep = state.scenario, state.scenario.separation
+    profiles = profiles or state.fleet.profiles
     return [_carried(state, uid, p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
                                                  scenario.uav(uid).max_speed_mps,
-                                                 scenario.uav(uid).cooperative, sep.spread))
+                                                 scenario.uav(uid).cooperative, sep.spread), profiles[uid])
             for uid, p in by_id.items()]
 
 
@@ -338,8 +358,8 @@ def _detection(state: _Run, trajectories: list[Trajectory], scale: float = 1.0) 
     return detection
 
 
-def _carried(state: _Run, uid: str, traj: Trajectory) -> Trajectory:
-    """The trajectory carried `[separation] carry_s` past the horizon along UAV uid's profile
+def _carried(state: _Run, uid: str, traj: Trajectory, profile: SpeedProfile) -> Trajectory:
+    """The trajectory carried `[separation] carry_s` past the horizon along UAV uid's `profile`
     (plan/carry.py), with the mean wind along its current leg."""
     carry_s = state.scenario.separation.carry_s
     if not carry_s > 0:
@@ -348,7 +368,7 @@ def _carried(state: _Run, uid: str, traj: Trajectory) -> Trajectory:
     geom = fleet.geoms[uid]
     leg = min(fleet.leg_of(uid), geom.n_legs - 1)
     wind = float(np.asarray(state.scenario.environment.wind_mps[:2], dtype=float) @ geom.unit_h[leg])
-    return carry_along_plan(traj, geom.point_at, geom.length_m, fleet.profiles[uid].speed_at, wind, carry_s,
+    return carry_along_plan(traj, geom.point_at, geom.length_m, profile.speed_at, wind, carry_s,
                             state.scenario.predictor.sample_s)
 
 
@@ -388,6 +408,7 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
     """The metrics dict of the run (interfaces.md) from the loop's log and the truth (`fleet`
     None: the run failed before its truth was built)."""
     loop = LoopStats(infeasible_periods=log.infeasible_periods, best_effort_periods=log.best_effort_periods,
+                     confirm_replans=log.confirm_replans,
                      first_collision_predicted_s=log.first_collision_s,
                      plan_events=tuple(PlanEvent(round(t, 3), s) for t, s in log.plan_statuses),
                      phase_wall_s=tuple((k, round(v, 4)) for k, v in log.phase_s.items()))
@@ -410,13 +431,19 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
     c0 = time.perf_counter()
     config = replace(scenario.planner, resolver=resolver)
     result = plan(detection, states, t, config, current=current, qp_solver=state.qp_solver)
-    detection_s = log.phase_s["detection"]
+    others_s = log.phase_s["detection"] + log.phase_s["prediction"]
+    if result.status == "ok" and config.confirm:
+        first = result
+        result = confirmed(first, current, lambda flown: _plan_on_own_prediction(state, flown, states, tracked, t,
+                                                                                   config))
+        log.confirm_replans += result is not first
     if result.status == "infeasible" and config.best_effort:
         flown = best_effort(result, detection, lambda scale: _detection(state, trajectories, scale), states, t, config,
                             current, state.qp_solver)
         log.best_effort_periods += flown is not result
         result = flown
-    planning_s = time.perf_counter() - c0 - (log.phase_s["detection"] - detection_s)  # re-detections count there
+    # re-detections and what-if predictions count in their own phases
+    planning_s = time.perf_counter() - c0 - (log.phase_s["detection"] + log.phase_s["prediction"] - others_s)
     log.planner_ms.append(planning_s * 1e3)
     log.phase_s["planning"] += planning_s
     log.planner_calls += 1
@@ -437,7 +464,7 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
             log.event(t, f"planner: no solution yet (collision predicted at {soonest:.1f} s, flying the "
                          f"fallback): {result.message}", "WARN")
     changed = [uid for uid, prof in result.profiles.items()
-               if uid in fleet.profiles and not _same_profile(prof, fleet.profiles[uid])]
+               if uid in fleet.profiles and not prof.same_as(fleet.profiles[uid])]
     if changed and result.status in ("ok", "infeasible"):
         log.replans += 1
         orders = "; ".join(f"zone {z}: {' > '.join(o)}" for z, o in sorted(result.orders.items()))
@@ -450,5 +477,16 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
     return result
 
 
-def _same_profile(a: SpeedProfile, b: SpeedProfile) -> bool:
-    return a.s_m.shape == b.s_m.shape and np.array_equal(a.s_m, b.s_m) and np.array_equal(a.v_mps, b.v_mps)
+def _plan_on_own_prediction(state: _Run, flown: dict[str, SpeedProfile], states: dict[str, VehicleState],
+                            tracked: list[str], t: float, config: PlannerConfig) -> PlanResult:
+    """The planner's answer on the prediction of the tracked UAVs under `flown` (the new plan's
+    profiles of the cooperative UAVs, by id; run/confirm.py), with that plan as the one being
+    flown. A changed profile's schedule is issued now, as `Fleet.set_profile` will issue it."""
+    fleet = state.fleet
+    profiles = {uid: flown.get(uid, fleet.profiles[uid]) for uid in tracked}
+    schedules = {uid: (PlannedSchedule.issue(p, t, states[uid].s_m, fleet.wind_along_mps(uid))
+                       if not p.same_as(fleet.profiles[uid]) else fleet.schedules.get(uid))
+                 for uid, p in profiles.items()}
+    by_id = _predict_what_if(state, tracked, profiles, schedules)
+    detection = _detection(state, _trajectories(state, by_id, profiles))
+    return plan(detection, states, t, config, current=flown, qp_solver=state.qp_solver)

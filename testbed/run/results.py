@@ -102,6 +102,8 @@ class LoopStats:
         phase_wall_s: wall time per part of the loop (s), as (phase, seconds) in the loop's order.
         best_effort_periods: infeasible periods that flew a plan found on narrower spreads
             (testbed/run/best_effort.py) instead of the planner's fallback.
+        confirm_replans: periods that flew the planner's second answer, made on the prediction
+            under its first one (testbed/run/confirm.py).
     """
 
     infeasible_periods: int
@@ -109,10 +111,12 @@ class LoopStats:
     plan_events: tuple[PlanEvent, ...]
     phase_wall_s: tuple[tuple[str, float], ...]
     best_effort_periods: int = 0
+    confirm_replans: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"infeasible_periods": self.infeasible_periods,
                 "best_effort_periods": self.best_effort_periods,
+                "confirm_replans": self.confirm_replans,
                 "first_collision_predicted_s": self.first_collision_predicted_s,
                 "plan_events": [e.to_dict() for e in self.plan_events],
                 "phase_wall_s": dict(self.phase_wall_s)}

@@ -92,6 +92,8 @@ class FleetTracker:
         filters: the filter of each UAV that has had its first fix.
         first_fix_s: the time of each UAV's first fix (s).
         propagators: the run's propagator cache, for `predict_horizon_batch(..., cache=)`.
+        what_if_rngs: one Generator per UAV for predictions under profiles it does not fly yet
+            (run/confirm.py), from the seed's "confirm" stream.
     """
 
     def __init__(self, scenario: Scenario, fleet: Fleet, seed: int, particles: int,
@@ -104,6 +106,8 @@ class FleetTracker:
         self.navigation = GpsNavigation(scenario, fleet, seed)
         self._rngs = {uid: np.random.default_rng(ss)
                       for uid, ss in zip(fleet.ids, streams["predictor"].spawn(len(fleet.ids)))}
+        self.what_if_rngs = {uid: np.random.default_rng(ss)
+                             for uid, ss in zip(fleet.ids, streams["confirm"].spawn(len(fleet.ids)))}
         self.filters: dict[str, ParticleFilter] = {}
         self.first_fix_s: dict[str, float] = {}
         self.propagators = PropagatorCache()
