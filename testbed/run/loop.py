@@ -8,7 +8,9 @@ Once per planning period (`[predictor] period_s`):
    being flown (one batched call);
 3. the detector finds the conflict zones and collisions of the predicted trajectories;
 4. if a collision is predicted (a new one, or the current plan no longer holds) and avoidance is
-   on, the planner replans; otherwise the plan is kept;
+   on, the planner replans; otherwise the plan is kept. A new "ok" plan is confirmed on the
+   prediction made under it (run/confirm.py), an "infeasible" answer gets a best effort on
+   narrower spreads (run/best_effort.py);
 5. the new profiles go to the autopilots (the truth) and to the filters (the prediction).
 
 The truth then flies one period. Everything is recorded to Rerun (optional) and summarised in the
