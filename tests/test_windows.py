@@ -138,3 +138,34 @@ def test_carry_stops_at_the_path_end_with_a_sample_there():
     assert out.t[-1] == pytest.approx(35.0, abs=1e-3)
     assert np.all(out.along_m[31:] == 5.0)  # a flat spread does not grow
     assert carry_along_plan(out, path, 700.0, _profile_speed(20.0), 0.0, 15.0, 1.0) is out
+
+
+@pytest.mark.parametrize("margin_s", [0.0, 1.0])
+def test_the_compiled_pair_test_answers_as_cells_collide(margin_s):
+    """windows.cells_collide_pairs (the detector's, compiled) against cells_collide (the readable
+    reference) on 400 random range pairs of crossing and in-trail lines with along-track spreads,
+    both time-margin branches; both answers occur, and they agree on every pair."""
+    from testbed.plan.windows import cell_occupancy, cells_collide, cells_collide_pairs
+
+    rng = np.random.default_rng(5)
+    grow = np.linspace(2.0, 30.0, 61)
+    seqs = [_seq(_line("A", (-300.0, 0.0), (1.0, 0.0), 20.0, 0.0, 5.0, grow)),
+            _seq(_line("B", (0.0, -300.0), (0.0, 1.0), 20.0, 0.5, 8.0, grow)),
+            _seq(_line("C", (-420.0, 0.0), (1.0, 0.0), 20.0, 0.0, 5.0, 0.5 * grow))]
+    va, vb = rng.integers(0, 3, 400), rng.integers(0, 3, 400)
+    keep = va != vb
+    va, vb = va[keep], vb[keep]
+    n = np.array([len(sq.t_in) for sq in seqs])
+
+    def ranges(v):
+        a = rng.integers(0, n[v])
+        b = rng.integers(0, n[v])
+        return np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+
+    ka, kb = ranges(va), ranges(vb)
+    sig = rng.uniform(1.0, 6.0, va.size)
+    fast = cells_collide_pairs(cell_occupancy(seqs), va, ka, vb, kb, sig, margin_s)
+    slow = [cells_collide(seqs[a], tuple(x), seqs[b], tuple(y), s, margin_s)
+            for a, x, b, y, s in zip(va, ka, vb, kb, sig)]
+    assert fast.tolist() == slow
+    assert 0 < sum(slow) < len(slow)

@@ -82,7 +82,7 @@ from testbed.plan.types import (
     Trajectory,
     ZoneVisit,
 )
-from testbed.plan.windows import cells_collide, widen_visits, with_along
+from testbed.plan.windows import cell_occupancy, cells_collide_pairs, widen_visits, with_along
 from testbed.plan.zones import PairZones, merge_pair_zones, pair_zones
 
 PATH_END_TOL_M = 1e-6
@@ -277,10 +277,13 @@ def _zones_and_collisions(pz: PairZones, zone: np.ndarray, fleet: _FleetCells, s
     a_vis, a_in, a_out = _zone_visit_objects(pa, seqs)
     b_vis, b_in, b_out = _zone_visit_objects(pb, seqs)
     sig = np.full(n_zones, -np.inf); np.maximum.at(sig, zone, pz.sig)
-    hit = _collides(a_in, a_out, b_in, b_out, time_margin_s).tolist()
-    for p in np.flatnonzero(hit).tolist():  # the whole ranges overlap: is a pair of cells occupied together?
-        hit[p] = cells_collide(seqs[int(pa.veh[p])], (int(pa.k0[p]), int(pa.k1[p])), seqs[int(pb.veh[p])],
-                               (int(pb.k0[p]), int(pb.k1[p])), float(sig[pa.zone[p]]), time_margin_s)
+    hit = _collides(a_in, a_out, b_in, b_out, time_margin_s)
+    cand = np.flatnonzero(hit)  # the whole ranges overlap: is a pair of cells occupied together?
+    if cand.size:
+        hit[cand] = cells_collide_pairs(
+            cell_occupancy(seqs), pa.veh[cand], np.stack([pa.k0[cand], pa.k1[cand]], axis=1),
+            pb.veh[cand], np.stack([pb.k0[cand], pb.k1[cand]], axis=1), sig[pa.zone[cand]], time_margin_s)
+    hit = hit.tolist()
     cells = _zone_cells(vis, fleet, n_zones)
     vb = np.searchsorted(vis.zone, np.arange(n_zones + 1)).tolist()
     pbnd = np.searchsorted(pa.zone, np.arange(n_zones + 1)).tolist()

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
+from numba import njit
 
 from testbed.contracts import Trajectory
 from testbed.plan.grid import are_neighbours
@@ -113,3 +114,70 @@ def cells_collide(seq_a: CellSequence, ka: tuple[int, int], seq_b: CellSequence,
         zero = (a_in == a_out)[:, None] | (b_in == b_out)[None, :]
         hit = (lo < hi) | (zero & (lo <= hi))
     return bool(np.any(near & hit))
+
+
+def cell_occupancy(seqs: Sequence[CellSequence]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every cell of every sequence, stacked: (cells (C, 3) int64, t_in (C,), t_out (C,) float64 s,
+    each cell's own range widened by the along-track spread as `cells_collide` reads it, and
+    offsets (V + 1,) int64 of each sequence's first row)."""
+    parts = [widened_bounds(sq, np.arange(len(sq.t_in)), np.arange(len(sq.t_in))) for sq in seqs]
+    offsets = np.concatenate([[0], np.cumsum([len(sq.t_in) for sq in seqs])]).astype(np.int64)
+    cells = np.ascontiguousarray(np.concatenate([sq.cells for sq in seqs]), dtype=np.int64)
+    t_in = np.ascontiguousarray(np.concatenate([p[2] for p in parts]), dtype=np.float64)
+    t_out = np.ascontiguousarray(np.concatenate([p[3] for p in parts]), dtype=np.float64)
+    return cells, t_in, t_out, offsets
+
+
+def cells_collide_pairs(occupancy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                        va: np.ndarray, ka: np.ndarray, vb: np.ndarray, kb: np.ndarray,
+                        sigma_req_cells: np.ndarray, margin_s: float) -> np.ndarray:
+    """(P,) bool: `cells_collide` for P pairs at once, in one compiled call.
+
+    Args:
+        occupancy: `cell_occupancy` of the sequences that the vehicle numbers index.
+        va, vb: (P,) vehicle numbers; ka, kb: (P, 2) their inclusive cell ranges.
+        sigma_req_cells: (P,) required separation of each pair (cells); margin_s: s.
+
+    The same arithmetic as `cells_collide` (the readable reference, which
+    detect_reference.py uses) on every cell pair of every range pair, stopping at the first
+    collision: the same answers bit for bit (tests/test_detect_reference.py).
+    """
+    cells, t_in, t_out, off = occupancy
+    a0 = (off[va] + ka[:, 0]).astype(np.int64)
+    a1 = (off[va] + ka[:, 1]).astype(np.int64)
+    b0 = (off[vb] + kb[:, 0]).astype(np.int64)
+    b1 = (off[vb] + kb[:, 1]).astype(np.int64)
+    return _collide_pairs(cells, t_in, t_out, a0, a1, b0, b1,
+                          np.ascontiguousarray(sigma_req_cells, dtype=np.float64), float(margin_s))
+
+
+@njit("boolean[:](int64[:, :], float64[:], float64[:], int64[:], int64[:], int64[:], int64[:], float64[:], float64)",
+      cache=True)
+def _collide_pairs(cells, t_in, t_out, a0, a1, b0, b1, sig, margin_s):  # pragma: no cover (compiled)
+    """Compiled body of `cells_collide_pairs`: rows a0..a1 against rows b0..b1 (inclusive) of
+    the stacked cells, per pair; the box gap as grid.cell_gap sums it (axes in order)."""
+    out = np.zeros(a0.shape[0], dtype=np.bool_)
+    for p in range(a0.shape[0]):
+        found = False
+        for i in range(a0[p], a1[p] + 1):
+            for k in range(b0[p], b1[p] + 1):
+                g = 0.0
+                for ax in range(3):
+                    d = float(max(abs(cells[i, ax] - cells[k, ax]) - 1, 0))
+                    g = g + d * d
+                if not np.sqrt(g) < sig[p]:
+                    continue
+                lo = max(t_in[i], t_in[k])
+                hi = min(t_out[i], t_out[k])
+                if margin_s > 0:
+                    hit = lo - hi < margin_s
+                else:
+                    zero = t_in[i] == t_out[i] or t_in[k] == t_out[k]
+                    hit = lo < hi or (zero and lo <= hi)
+                if hit:
+                    found = True
+                    break
+            if found:
+                break
+        out[p] = found
+    return out
