@@ -225,7 +225,7 @@ class _ZoneOrders:
             elif not coop:
                 X2[li] = t_out
             else:
-                X2[li] = fast_out + max(later(k_out), 0.0)
+                X2[li] = fast_out + later(k_out)
         return X2
 
     def _state(self, placed, X: list) -> tuple[float, ...]:

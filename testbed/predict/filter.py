@@ -33,6 +33,7 @@ from testbed.predict.model import (
 from testbed.predict.prediction import Prediction, SetStatistics, set_statistics
 from testbed.predict.propagate import FleetPropagator, PropagatorCache
 from testbed.predict.resample import RESAMPLERS, effective_size, systematic_resample
+from testbed.predict.wind import heading_to_enu
 from testbed.profile import SpeedProfile
 from testbed.schedule_tracking import PlannedSchedule, TrackingGains
 
@@ -76,9 +77,7 @@ def along_cross_to_enu(gust: np.ndarray, cross_factor: float, track: np.ndarray)
     norm = float(np.hypot(track[0], track[1]))
     if norm < 1e-6:
         return np.stack([gust[0], cross_factor * gust[1]])
-    te, tn = track[0] / norm, track[1] / norm
-    along, across = gust[0], cross_factor * gust[1]
-    return np.stack([along * te + across * tn, along * tn - across * te])
+    return np.stack(heading_to_enu(gust[0], cross_factor * gust[1], track[0] / norm, track[1] / norm))
 
 
 class ParticleFilter:

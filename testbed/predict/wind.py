@@ -13,6 +13,12 @@ import numpy as np
 from testbed.predict.model import F32, ParticleState, ProcessNoise
 
 
+def heading_to_enu(along: np.ndarray, across: np.ndarray, sn, cs) -> tuple[np.ndarray, np.ndarray]:
+    """East and north components of a horizontal vector given along a direction (sine sn and
+    cosine cs of its heading from north, scalars or arrays) and across it, to the right."""
+    return along * sn + across * cs, along * cs - across * sn
+
+
 def gust_plan(noises: list[ProcessNoise], counts: np.ndarray, h: float, n_steps: int,
               rngs: list[np.random.Generator]):
     """The gust's knots and the normals of its transitions for a run of n_steps steps of h (s),
@@ -113,9 +119,7 @@ class GustWind:
         q = self._sig * np.sqrt(1.0 - dec * dec)
         x_e, x_n = self._xi[ki, 0], self._xi[ki, 1]
         if self._cross is not None:
-            # xi along the heading (sn, cs) and across it, to the right (cs, -sn)
-            x_c = self._cross * x_n
-            x_e, x_n = x_e * sn + x_c * cs, x_e * cs - x_c * sn
+            x_e, x_n = heading_to_enu(x_e, self._cross * x_n, sn, cs)
         gb_e = (dec * ge + q * x_e).astype(F32)
         gb_n = (dec * gn + q * x_n).astype(F32)
         db_e = (gb_e - ge) * F32(h / span)

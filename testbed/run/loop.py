@@ -29,7 +29,7 @@ import numpy as np
 from testbed.config import PlannerConfig, ResolverName, choices
 from testbed.errors import InputError
 from testbed.run.best_effort import best_effort, narrowed
-from testbed.run.confirm import confirmed
+from testbed.run.confirm import changed_profiles, confirmed
 from testbed.run.draft import as_draft
 from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.run.results import LoopStats, PlanEvent, RunSettings
@@ -294,29 +294,28 @@ def _planning_period(state: _Run, t: float) -> None:
         log.phase_s["recording"] += time.perf_counter() - c0
 
 
-def _predict(state: _Run, tracked: list[str]) -> dict:
-    """One batched prediction of the tracked UAVs to the horizon, by UAV id."""
-    fleet, filters, log, pr = state.fleet, state.tracker.filters, state.log, state.scenario.predictor
+def _predict(state: _Run, tracked: list[str],
+             what_if: tuple[dict[str, SpeedProfile], dict[str, PlannedSchedule | None]] | None = None) -> dict:
+    """One batched prediction of the tracked UAVs to the horizon, by UAV id.
+
+    what_if: (profiles, schedules) by UAV id to predict under instead of the ones being flown,
+    with the tracker's what-if Generators, so that the filters' own streams are left as they are
+    (run/confirm.py); such predictions are not counted in `predictor_ms`.
+    """
+    fleet, filters, log, pr, tracker = (state.fleet, state.tracker.filters, state.log,
+                                        state.scenario.predictor, state.tracker)
     c0 = time.perf_counter()
-    preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
-                                  [fleet.profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED,
-                                  cache=state.tracker.propagators)
-    log.predictor_ms.append((time.perf_counter() - c0) * 1e3)
+    profiles, schedules, rngs = [fleet.profiles[i] for i in tracked], None, None
+    if what_if is not None:
+        profiles = [what_if[0][i] for i in tracked]
+        schedules = [what_if[1][i] for i in tracked]
+        rngs = [tracker.what_if_rngs[i] for i in tracked]
+    preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s, profiles,
+                                  n_keep=PARTICLES_LOGGED, cache=tracker.propagators,
+                                  schedules=schedules, rngs=rngs)
+    if what_if is None:
+        log.predictor_ms.append((time.perf_counter() - c0) * 1e3)
     log.phase_s["prediction"] += time.perf_counter() - c0
-    return dict(zip(tracked, preds))
-
-
-def _predict_what_if(state: _Run, tracked: list[str], profiles: dict[str, SpeedProfile],
-                     schedules: dict[str, PlannedSchedule | None]) -> dict:
-    """The tracked UAVs predicted under other profiles and schedules (by UAV id), with the
-    tracker's what-if Generators: the filters and their own streams are left as they are."""
-    filters, pr, tracker = state.tracker.filters, state.scenario.predictor, state.tracker
-    c0 = time.perf_counter()
-    preds = predict_horizon_batch([filters[i] for i in tracked], pr.horizon_s, pr.sample_s,
-                                  [profiles[i] for i in tracked], n_keep=PARTICLES_LOGGED,
-                                  cache=tracker.propagators, schedules=[schedules[i] for i in tracked],
-                                  rngs=[tracker.what_if_rngs[i] for i in tracked])
-    state.log.phase_s["prediction"] += time.perf_counter() - c0
     return dict(zip(tracked, preds))
 
 
@@ -465,8 +464,7 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
         elif log.infeasible_periods == 1:
             log.event(t, f"planner: no solution yet (collision predicted at {soonest:.1f} s, flying the "
                          f"fallback): {result.message}", "WARN")
-    changed = [uid for uid, prof in result.profiles.items()
-               if uid in fleet.profiles and not prof.same_as(fleet.profiles[uid])]
+    changed = list(changed_profiles(result, fleet.profiles))
     if changed and result.status in ("ok", "infeasible"):
         log.replans += 1
         orders = "; ".join(f"zone {z}: {' > '.join(o)}" for z, o in sorted(result.orders.items()))
@@ -486,9 +484,9 @@ def _plan_on_own_prediction(state: _Run, flown: dict[str, SpeedProfile], states:
     flown. A changed profile's schedule is issued now, as `Fleet.set_profile` will issue it."""
     fleet = state.fleet
     profiles = {uid: flown.get(uid, fleet.profiles[uid]) for uid in tracked}
-    schedules = {uid: (PlannedSchedule.issue(p, t, states[uid].s_m, fleet.wind_along_mps(uid))
+    schedules = {uid: (fleet.schedule_for(uid, p, t, states[uid].s_m)
                        if not p.same_as(fleet.profiles[uid]) else fleet.schedules.get(uid))
                  for uid, p in profiles.items()}
-    by_id = _predict_what_if(state, tracked, profiles, schedules)
+    by_id = _predict(state, tracked, (profiles, schedules))
     detection = _detection(state, _trajectories(state, by_id, profiles))
     return plan(detection, states, t, config, current=flown, qp_solver=state.qp_solver)

@@ -133,9 +133,15 @@ class Fleet:
         time t_s (s, default now) to the UAV at s_m (m, default its navigation estimate): its
         schedule starts there."""
         self.profiles[uav_id] = profile
+        self.schedules[uav_id] = self.schedule_for(uav_id, profile, t_s, s_m)
+
+    def schedule_for(self, uav_id: str, profile: SpeedProfile, t_s: float | None = None,
+                     s_m: float | None = None) -> PlannedSchedule:
+        """The schedule `set_profile` would give UAV `uav_id` for `profile` issued at t_s (s,
+        default now) at s_m (m, default its navigation estimate), without setting it."""
         t = self.t_s if t_s is None else float(t_s)
         s = self.navigation_s(uav_id) if s_m is None else float(s_m)
-        self.schedules[uav_id] = PlannedSchedule.issue(profile, t, s, self.wind_along_mps(uav_id))
+        return PlannedSchedule.issue(profile, t, s, self.wind_along_mps(uav_id))
 
     def navigation_fix(self, uav_id: str, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray) -> None:
         """A GPS fix of UAV `uav_id` (ENU position (3,) m, velocity (3,) m/s at t_s): its own
