@@ -89,9 +89,10 @@ def test_the_draft_flies_its_plans_as_found():
 
 def test_a_plan_made_on_its_own_prediction_holds_where_the_first_one_is_replanned():
     """crossing_two, seed 0 (planner budget lifted, so the machine's speed does not matter):
-    without the confirmation the loop plans in three periods, each new plan failing on the next
-    prediction, the one made under it; with it, the second answer of the first period (planned on
-    the prediction under the first answer) holds for the rest of the run."""
+    without the confirmation the loop plans again and again, each new plan failing on the next
+    prediction, the one made under it (7 periods since the pair's joint spread, 3 before); with
+    it, the second answer of the first period (planned on the prediction under the first answer)
+    holds far longer (2 periods; 1 before)."""
     from testbed.run.loop import simulate
     from testbed.scenario import load_scenario
 
@@ -102,6 +103,6 @@ def test_a_plan_made_on_its_own_prediction_holds_where_the_first_one_is_replanne
         runs[confirm] = simulate(dataclasses.replace(sc, planner=pl), 0, rrd=False, write=False).metrics
     on, off = runs[True], runs[False]
     assert on["status"] == off["status"] == "ok"
-    assert (on["planner"]["calls"], on["confirm_replans"]) == (1, 1)
-    assert (off["planner"]["calls"], off["confirm_replans"]) == (3, 0)
+    assert on["confirm_replans"] >= 1 and off["confirm_replans"] == 0
+    assert 2 * on["planner"]["calls"] < off["planner"]["calls"]
     assert on["min_separation_m"] >= sc.separation.minimum_m

@@ -11,7 +11,7 @@ import pytest
 from testbed.guidance import path_geometry
 from testbed.predict.filter import ParticleFilter, predict_horizon_batch
 from testbed.predict.model import ModelParams, ParticleState, ProcessNoise
-from testbed.predict.prediction import direction_quantiles, leg_normals, order_index
+from testbed.predict.prediction import direction_quantiles, leg_normals, order_index, pair_share_quantile
 from testbed.predict.propagate import PROFILE_DS_M, FleetPropagator
 from testbed.profile import SpeedProfile
 from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command
@@ -258,13 +258,15 @@ def test_leg_normals_follow_the_leg_at_the_mean():
     mean = np.float32([[[10.5, 7.0, 7.0]]])
     q = direction_quantiles(east, same, same, same, mean, np.float32([[7.0]]), np.float32([[0.0]]),
                             np.float32([[1.0]]), 1.0)
-    np.testing.assert_allclose(q[:, 0, 0], [0.0, 2.5, 0.0])  # a north leg: east is across
+    # a north leg: east is across (along, cross, vertical, along's pair share)
+    np.testing.assert_allclose(q[:, 0, 0], [0.0, 2.5, 0.0, 0.0])
 
 
 @pytest.mark.parametrize("gains", [None, GAINS])
 def test_direction_spreads_equal_a_direct_computation_at_every_sample(gains):
     """A gusty set through the corner of TURN (two filters of different sizes: the per-set
-    path), recomputed from the returned particles (all kept) one sample at a time."""
+    path), recomputed from the returned particles (all kept) one sample at a time; the along-track
+    pair share too (prediction.pair_share_quantile)."""
     fs = [tracking_filter(path=TURN, m=m, gains=gains, seed=i, noise=ProcessNoise.for_turbulence("moderate"),
                           a_max=2.0) for i, m in enumerate((200, 300))]
     for f in fs:
@@ -273,7 +275,7 @@ def test_direction_spreads_equal_a_direct_computation_at_every_sample(gains):
     for p in predict_horizon_batch(fs, 30.0, 1.0, n_keep=300):
         m = p.s_particles.shape[1]
         assert p.stride == 1 and p.particles.shape[1] == m
-        kq = order_index(0.95, m)
+        kq, kp = order_index(0.95, m), order_index(pair_share_quantile(0.95), m)
         for j in range(p.t.size):
             x = p.particles[j].astype(np.float32)
             d = x - x.mean(axis=0)
@@ -282,4 +284,6 @@ def test_direction_spreads_equal_a_direct_computation_at_every_sample(gains):
             ue, un = g.unit_h[leg].astype(np.float32)
             expect = [np.sort(np.abs(v))[kq] for v in (s - s.mean(), d[:, 0] * un - d[:, 1] * ue, d[:, 2])]
             np.testing.assert_allclose([p.along_q_m[j], p.cross_q_m[j], p.vert_q_m[j]], expect, rtol=1e-5, atol=1e-4)
+            share = np.sort(np.abs(s - s.mean()))[kp]
+            np.testing.assert_allclose(p.along_pair_m[j], share, rtol=1e-5, atol=1e-4)
         assert p.s_mean[0] < 500.0 < p.s_mean[-1]  # the mean passed the corner

@@ -169,3 +169,76 @@ def test_the_compiled_pair_test_answers_as_cells_collide(margin_s):
             for a, x, b, y, s in zip(va, ka, vb, kb, sig)]
     assert fast.tolist() == slow
     assert 0 < sum(slow) < len(slow)
+
+
+# --- the pair's joint spread (windows.joint_extra_s, prediction.pair_share_quantile) ---------------
+
+
+def test_the_joint_extra_makes_two_widths_the_joint_buffer():
+    """a + b + extra is sqrt(2 (a^2 + b^2)) for any widths; the extra is zero for equal widths and
+    within its bound EXTRA_BOUND * max(a, b), which the zone-level test uses."""
+    from testbed.plan.windows import EXTRA_BOUND, joint_extra_s
+
+    rng = np.random.default_rng(11)
+    a, b = rng.uniform(0.0, 5.0, 1000), rng.uniform(0.0, 5.0, 1000)
+    b[:100] = 0.0
+    e = joint_extra_s(a, b)
+    np.testing.assert_allclose(a + b + e, np.sqrt(2.0 * (a * a + b * b)), rtol=1e-12)
+    assert np.all(e >= 0.0) and np.all(e <= EXTRA_BOUND * np.maximum(a, b) + 1e-12)
+    assert np.all(joint_extra_s(a, a) == 0.0)
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.5, 0.1, 0.0])
+def test_shares_and_extra_hold_a_pair_of_independent_gaussian_errors_at_95_percent(ratio):
+    """Two independent Gaussian along-track errors (std 1 and `ratio`): each vehicle's share, the
+    order statistic of |error| at pair_share_quantile(0.95) of 4000 particles as the predictor reads
+    it, plus the pair's extra, is a buffer that the leader's lag plus the follower's lead exceeds
+    in 5 % of 400 000 draws (+- 0.5 %); the two shares alone (no extra) hold less once the spreads
+    differ, and two-sided 95 % quantiles (the draft's windows) hold far more."""
+    from testbed.plan.windows import joint_extra_s
+    from testbed.predict.prediction import order_index, pair_share_quantile
+
+    rng = np.random.default_rng(3)
+    k = order_index(pair_share_quantile(0.95), 4000)
+    share = [np.sort(np.abs(rng.normal(0.0, sd, 4000)))[k] for sd in (1.0, ratio)]
+    buffer = share[0] + share[1] + float(joint_extra_s(share[0], share[1]))
+    lag, lead = rng.normal(0.0, 1.0, 400_000), rng.normal(0.0, ratio, 400_000)
+    fail = float(np.mean(lag + lead > buffer))
+    assert abs(fail - 0.05) < 0.005
+    if ratio < 0.5:
+        assert np.mean(lag + lead > share[0] + share[1]) > 0.07
+    assert np.mean(lag + lead > 1.96 * (1.0 + ratio)) < 0.03
+
+
+def test_the_planner_keeps_the_joint_extra_between_two_unequally_spread_vehicles():
+    """A crossing of two vehicles whose along-track spreads differ (B's a twentieth of A's): the
+    problem's ordering constraints carry an extra of about 1.2 s, and the plan returned "ok"
+    keeps, in both vehicles' exact profile times, the margin plus that extra between the first's
+    exit and the second's entry (a QP and a verification without the extra leave 1.6-1.7 s)."""
+    import dataclasses
+
+    from testbed.config import PlannerConfig
+    from testbed.plan.kinematics import profile_times
+    from testbed.plan.planner import plan
+    from testbed.plan.problem import build_problem
+    from testbed.plan.types import VehicleState
+
+    q = 2.0 + np.linspace(0.0, 3.0 * ALONG_GROWTH_M, 61)
+    a = _line("A", (-600.0, 0.0), (1.0, 0.0), 20.0, 0.0, 4.0, q)
+    b = _line("B", (0.0, -600.0), (0.0, 1.0), 20.0, 0.0, 4.0, 0.05 * q)
+    det = detect([a, b], CELL_M, SAFETY, "time", time_margin_s=1.0)
+    assert det.has_collision
+    states = {v: VehicleState(v, 0.0, 20.0, 15.0, 30.0, 2.0, 20.0, 1200.0) for v in "AB"}
+    config = dataclasses.replace(PlannerConfig(), margin_s=1.0, max_time_s=60.0)
+    res = plan(det, states, 0.0, config)
+    assert res.status == "ok"
+    problem = build_problem(det, states, 0.0, config)
+    (z,) = problem.zones
+    order = tuple(res.orders[z.zone_id]) if res.orders else None
+    assert order is not None
+    cons = z.constraints(order)
+    assert cons and max(c[4] for c in cons) > 1.0
+    times = {v: profile_times(res.profiles[v], 0.0, problem.vehicles[v].s, problem.vehicles[v].wind) for v in "AB"}
+    for first, second, pa, pb, extra in cons:
+        gap = times[second][pb.k_in] - times[first][pa.k_out]
+        assert gap >= config.margin_s + extra - 1e-6

@@ -82,7 +82,7 @@ from testbed.plan.types import (
     Trajectory,
     ZoneVisit,
 )
-from testbed.plan.windows import cell_occupancy, cells_collide_pairs, widen_visits, with_along
+from testbed.plan.windows import EXTRA_BOUND, cell_occupancy, cells_collide_pairs, widen_visits, widest_s, with_along
 from testbed.plan.zones import PairZones, merge_pair_zones, pair_zones
 
 PATH_END_TOL_M = 1e-6
@@ -247,19 +247,19 @@ def _zone_cells(vis: _Visits, fleet: _FleetCells, n_zones: int) -> list[np.ndarr
 
 
 def _collides(a_in: np.ndarray, a_out: np.ndarray, b_in: np.ndarray, b_out: np.ndarray,
-              margin: float) -> np.ndarray:
+              margin: float, extra: np.ndarray) -> np.ndarray:
     """(P,) whether occupancy intervals [a_in, a_out] and [b_in, b_out] (s) collide.
 
-    They collide when they overlap or, with margin > 0 (s), come closer than margin. Intervals
+    They collide when they overlap or, with margin + extra > 0 (s; extra (P,) >= 0 a bound on
+    what each pair adds to the margin, windows.joint_extra_s), come closer than that. Intervals
     that only touch (one leaves at the instant the other enters) do not collide: at that instant
     both are on the boundary of cells outside each other's conflicts. A visit of zero duration
     (a one-sample trajectory) collides with any interval that contains it.
     """
     lo = np.maximum(a_in, b_in)
     hi = np.minimum(a_out, b_out)
-    if margin > 0:
-        return lo - hi < margin
-    return (lo < hi) | (((a_in == a_out) | (b_in == b_out)) & (lo <= hi))
+    plain = (lo < hi) | (((a_in == a_out) | (b_in == b_out)) & (lo <= hi))
+    return np.where((margin > 0) | (extra > 0), lo - hi < margin + extra, plain)
 
 
 def _zones_and_collisions(pz: PairZones, zone: np.ndarray, fleet: _FleetCells, seqs: list[CellSequence],
@@ -277,7 +277,9 @@ def _zones_and_collisions(pz: PairZones, zone: np.ndarray, fleet: _FleetCells, s
     a_vis, a_in, a_out = _zone_visit_objects(pa, seqs)
     b_vis, b_in, b_out = _zone_visit_objects(pb, seqs)
     sig = np.full(n_zones, -np.inf); np.maximum.at(sig, zone, pz.sig)
-    hit = _collides(a_in, a_out, b_in, b_out, time_margin_s)
+    widest = np.array([widest_s(sq) for sq in seqs])
+    extra = EXTRA_BOUND * np.maximum(widest[pa.veh], widest[pb.veh])
+    hit = _collides(a_in, a_out, b_in, b_out, time_margin_s, extra)
     cand = np.flatnonzero(hit)  # the whole ranges overlap: is a pair of cells occupied together?
     if cand.size:
         hit[cand] = cells_collide_pairs(

@@ -32,7 +32,7 @@ from testbed.plan.types import (
     Trajectory,
     ZoneVisit,
 )
-from testbed.plan.windows import cells_collide, widened_bounds, with_along
+from testbed.plan.windows import EXTRA_BOUND, cells_collide, widened_bounds, widest_s, with_along
 from testbed.plan.zones import PairZones, pair_zones
 
 Group = tuple[list[int], dict[int, list[int]]]
@@ -166,16 +166,18 @@ def _pair_ranges(members: list[int], pz_veh: list[tuple[int, int]],
 
 
 def overlap(t_in_a: float, t_out_a: float, t_in_b: float, t_out_b: float,
-            margin: float) -> tuple[bool, float, float]:
-    """Whether two occupancy intervals overlap (or come closer than margin), and the interval.
+            margin: float, extra: float = 0.0) -> tuple[bool, float, float]:
+    """Whether two occupancy intervals overlap (or come closer than margin + extra), and the
+    interval.
 
     Intervals that only touch (one leaves at the instant the other enters) do not collide; a
-    visit of zero duration collides with any interval that contains it. Times and margin in s.
+    visit of zero duration collides with any interval that contains it. Times, margin and extra
+    (a bound on what the pair adds to the margin, windows.joint_extra_s) in s.
     """
     lo = max(t_in_a, t_in_b)
     hi = min(t_out_a, t_out_b)
     degenerate = t_in_a == t_out_a or t_in_b == t_out_b
-    hit = (lo - hi < margin) if margin > 0 else (lo < hi or (degenerate and lo <= hi))
+    hit = (lo - hi < margin + extra) if (margin > 0 or extra > 0) else (lo < hi or (degenerate and lo <= hi))
     return hit, min(lo, hi), max(lo, hi)
 
 
@@ -207,7 +209,8 @@ def _number(zones: list[ConflictZone], time_margin_s: float, seqs: dict[str, Cel
     for zid, z in enumerate(zones):
         hit_any = False
         for p, q in z.pair_visits:
-            hit, t0, t1 = overlap(p.t_in, p.t_out, q.t_in, q.t_out, time_margin_s)
+            extra = EXTRA_BOUND * max(widest_s(seqs[p.vehicle]), widest_s(seqs[q.vehicle]))
+            hit, t0, t1 = overlap(p.t_in, p.t_out, q.t_in, q.t_out, time_margin_s, extra)
             if hit and cells_collide(seqs[p.vehicle], (p.k_first, p.k_last), seqs[q.vehicle], (q.k_first, q.k_last),
                                      z.sigma_req_cells, time_margin_s):
                 hit_any = True

@@ -153,10 +153,10 @@ def _yield_to_obstacles(problem: Problem, orders: dict[int, tuple[str, ...]]) ->
         o = list(out[z.zone_id])
         for _ in range(len(o) * len(o)):
             moved = False
-            for a, b, pa, pb in z.constraints(tuple(o)):
+            for a, b, pa, pb, extra in z.constraints(tuple(o)):
                 if pa.cooperative and not pb.cooperative:
                     ex = math.inf if pa.open_exit else float(fast[a][pa.k_out])
-                    if ex + problem.plan_margin_s > pb.t_in + TIME_EPS_S:
+                    if ex + problem.plan_margin_s + extra > pb.t_in + TIME_EPS_S:
                         o.remove(a)
                         o.insert(o.index(b) + 1, a)
                         moved = True

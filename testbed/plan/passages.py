@@ -15,6 +15,7 @@ from testbed.config import Truncation
 from testbed.plan.pieces import PairGeometry, range_bounds
 from testbed.plan.tolerances import KNOT_EPS_M
 from testbed.plan.types import Detection, VehicleState, ZoneVisit
+from testbed.plan.windows import joint_extra_s, time_widths
 
 
 @dataclass(frozen=True)
@@ -25,6 +26,9 @@ class Passage:
     open_exit: the vehicle's predicted cell sequence ends inside the zone before its path ends,
     so the zone's true exit lies beyond the horizon, and the pair is read strictly
     (`Passages.strict`): such a vehicle can only pass the zone last.
+    w_in_s, w_out_s: the along-track spread at the range's entry and exit in time, at the
+    vehicle's mean predicted ground speed (s, windows.time_widths; 0 without along spread): what
+    `order_extra_s` reads.
     """
 
     vehicle: str
@@ -34,6 +38,15 @@ class Passage:
     t_in: float = math.nan
     t_out: float = math.nan
     open_exit: bool = False
+    w_in_s: float = 0.0
+    w_out_s: float = 0.0
+
+
+def order_extra_s(first: Passage, second: Passage) -> float:
+    """What a pair adds to the margin (s, >= 0) when `first` leaves before `second` enters: the
+    joint spread's share beyond the two widths (windows.joint_extra_s of first's exit width and
+    second's entry width)."""
+    return float(joint_extra_s(first.w_out_s, second.w_in_s))
 
 
 class Passages:
@@ -71,7 +84,8 @@ class Passages:
     def of(self, v: ZoneVisit, strict: bool) -> Passage | None:
         """The passage of a visit, None when it is behind the vehicle; strict: a cut visit's
         exit is open (`strict`)."""
-        return self._passage(v.vehicle, v.s_in, v.s_out, v.t_in, v.t_out, lambda: strict and self.open_exit(v))
+        return self._passage(v.vehicle, v.s_in, v.s_out, v.t_in, v.t_out, lambda: strict and self.open_exit(v),
+                             self._widths(v.vehicle, v.k_first, v.k_last))
 
     def piece(self, vehicle: str, k0: int, k1: int, strict: bool) -> Passage | None:
         """The passage of the cells k0..k1 of the vehicle's sequence (a piece of a pair,
@@ -80,22 +94,33 @@ class Passages:
         pairs cut by the horizon)."""
         s_in, s_out, t_in, t_out = range_bounds(self.detection.sequences[vehicle], k0, k1)
         zv = ZoneVisit(vehicle, k0, k1, t_in, t_out, s_in, s_out)
-        return self._passage(vehicle, s_in, s_out, t_in, t_out, lambda: strict and self.open_exit(zv))
+        return self._passage(vehicle, s_in, s_out, t_in, t_out, lambda: strict and self.open_exit(zv),
+                             self._widths(vehicle, k0, k1))
+
+    def _widths(self, vehicle: str, k0: int, k1: int) -> tuple[float, float]:
+        """(w_in, w_out) (s) of the vehicle's cells k0..k1 (windows.time_widths); zeros for a
+        visit without a cell sequence (a zone built by hand)."""
+        seq = self.detection.sequences.get(vehicle)
+        if seq is None:
+            return 0.0, 0.0
+        w_in, w_out = time_widths(seq, np.array([k0]), np.array([k1]))
+        return float(w_in[0]), float(w_out[0])
 
     def _passage(self, vehicle: str, s_in: float, s_out: float, t_in: float, t_out: float,
-                 open_exit) -> Passage | None:
+                 open_exit, widths: tuple[float, float]) -> Passage | None:
         """The passage of the range [s_in, s_out] (m) / [t_in, t_out] (s, absolute): its nearest
         knots for a planned vehicle (the range's bounds are breakpoints, so knots), the times
         relative to t_now for the others; None when it is behind the vehicle. open_exit: a
-        callable giving the Passage's flag."""
+        callable giving the Passage's flag; widths: (w_in_s, w_out_s)."""
         if self.is_coop[vehicle]:
             m = self.models.get(vehicle)
             if m is None or s_out <= m.s[0]:
                 return None
             k_in = int(np.argmin(np.abs(m.s - max(s_in, m.s[0]))))
             k_out = int(np.argmin(np.abs(m.s - min(s_out, m.s[-1]))))
-            return Passage(vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=open_exit())
+            return Passage(vehicle, True, k_in=k_in, k_out=max(k_out, k_in), open_exit=open_exit(),
+                           w_in_s=widths[0], w_out_s=widths[1])
         if t_out <= self.t_now:
             return None
         return Passage(vehicle, False, t_in=float(t_in - self.t_now), t_out=float(t_out - self.t_now),
-                       open_exit=open_exit())
+                       open_exit=open_exit(), w_in_s=widths[0], w_out_s=widths[1])

@@ -63,7 +63,7 @@ import numpy as np
 from testbed.config import PlannerConfig, Truncation, choices
 from testbed.errors import InternalError
 from testbed.plan.deadline import Deadline
-from testbed.plan.passages import Passage, Passages
+from testbed.plan.passages import Passage, Passages, order_extra_s
 from testbed.plan.pieces import PairGeometry, link_geometries, pair_ranges, piece_ranges
 from testbed.plan.tolerances import KNOT_EPS_M
 from testbed.plan.types import ConflictZone, Detection, VehicleState, ZoneVisit
@@ -186,13 +186,14 @@ class ZoneProblem:
         key = (a, b) if a < b else (b, a)
         return key in self.links
 
-    def constraints(self, order: tuple[str, ...]) -> list[tuple[str, str, Passage, Passage]]:
+    def constraints(self, order: tuple[str, ...]) -> list[tuple[str, str, Passage, Passage, float]]:
         """The ordering constraints of eq. 14 that an arrival order imposes in this zone.
 
         For every i < j with (order[i], order[j]) a link: (first, second, passage of the first,
-        passage of the second) over the link's ranges, one per piece of a link with pieces
+        passage of the second, extra) over the link's ranges, one per piece of a link with pieces
         (Link.parts) that no other piece of the link implies (`_strongest`); the first must leave
-        before the second enters. Pairs that do not conflict directly are not constrained: the
+        the margin plus extra (s, passages.order_extra_s: the pair's joint spread) before the
+        second enters. Pairs that do not conflict directly are not constrained: the
         detector's guarantee is pairwise (docs/detector.md), so the order among them does not
         matter. Memoised per order (the tree and the QP ask for the same orders many times).
         """
@@ -208,7 +209,7 @@ class ZoneProblem:
                 if lk is None:
                     continue
                 parts = [(pa, pb) if lk.a == x else (pb, pa) for pa, pb in lk.parts]
-                out.extend((x, y, px, py) for px, py in _strongest(parts))
+                out.extend((x, y, px, py, order_extra_s(px, py)) for px, py in _strongest(parts))
         self._memo[order] = out
         return out
 
@@ -217,13 +218,17 @@ def _strongest(parts: list[tuple[Passage, Passage]]) -> list[tuple[Passage, Pass
     """The (first's passage, second's passage) pieces of one ordered pair that no other implies.
 
     A piece asks the first vehicle to leave its range (exit knot, or fixed exit time; an open exit
-    is the latest) before the second enters its own (entry knot or time). Times grow with the knot
-    index along a path, so a piece whose exit is no later and whose entry is no earlier than
-    another's holds whenever that one does, and is dropped (of equal ones, the first is kept).
-    Kept in the parts' order.
+    is the latest) the margin plus its extra (passages.order_extra_s) before the second enters its
+    own (entry knot or time). Times grow with the knot index along a path, so a piece whose exit
+    is no later, whose entry is no earlier and whose extra is no larger than another's holds
+    whenever that one does, and is dropped (of equal ones, the first is kept). Kept in the parts'
+    order.
     """
     if len(parts) < 2:
         return parts
+    extras = [order_extra_s(px, py) for px, py in parts]
+    if any(e > 0.0 for e in extras):
+        return _strongest_with_extras(parts, extras)
 
     def exit_key(p: Passage) -> float:
         return math.inf if p.open_exit else float(p.k_out if p.cooperative else p.t_out)
@@ -238,6 +243,26 @@ def _strongest(parts: list[tuple[Passage, Passage]]) -> list[tuple[Passage, Pass
         if e < lowest:
             keep.add(i)
             lowest = e
+    return [parts[i] for i in sorted(keep)]
+
+
+def _strongest_with_extras(parts: list[tuple[Passage, Passage]], extras: list[float]
+                           ) -> list[tuple[Passage, Passage]]:
+    """`_strongest` when the pieces' extras differ: a piece is dropped when another one, kept,
+    has an exit no earlier, an entry no later and an extra no smaller (the stronger ones are
+    examined first, so of equal ones the first is kept)."""
+    def key(i: int) -> tuple[float, float, float]:
+        pa, pb = parts[i]
+        ex = math.inf if pa.open_exit else float(pa.k_out if pa.cooperative else pa.t_out)
+        return ex, float(pb.k_in if pb.cooperative else pb.t_in), extras[i]
+
+    keys = [key(i) for i in range(len(parts))]
+    ranked = sorted(range(len(parts)), key=lambda i: (-keys[i][0], keys[i][1], -keys[i][2], i))
+    keep: list[int] = []
+    for i in ranked:
+        ex, en, e = keys[i]
+        if not any(keys[j][0] >= ex and keys[j][1] <= en and keys[j][2] >= e for j in keep):
+            keep.append(i)
     return [parts[i] for i in sorted(keep)]
 
 

@@ -119,26 +119,26 @@ StaySum = Callable[[str, int, float, list, list], None]
 variables to a row's (cols, vals)."""
 
 
-def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]) -> list[tuple[str, str, Passage, Passage]]:
-    """(a, b, passage_a, passage_b) for every ordering constraint (ZoneProblem.constraints) of every ordered zone."""
+def _order_rows(problem: Problem, orders: dict[int, tuple[str, ...]]) -> list[tuple[str, str, Passage, Passage, float]]:
+    """(a, b, passage_a, passage_b, extra) of every ordering constraint (ZoneProblem.constraints)."""
     zones = {z.zone_id: z for z in problem.zones}
     rows = []
     for zid in sorted(orders):
-        for a, b, pa, pb in zones[zid].constraints(orders[zid]):
+        for a, b, pa, pb, extra in zones[zid].constraints(orders[zid]):
             if pa.cooperative or pb.cooperative:
-                rows.append((a, b, pa, pb))
+                rows.append((a, b, pa, pb, extra))
     return rows
 
 
 def _ordering_rows(rows: _Rows, problem: Problem, orders: dict[int, tuple[str, ...]],
                    stay_sum: StaySum) -> list[tuple[str, str, int, int]]:
-    """Eq. 14 rows of both stay models: T_a(exit) (1 + slack_rate) + margin <= T_b(entry) (the
-    planning slack, problem.Problem), the times T in the
-    model's variables (stay_sum); fixed times of a non-cooperative vehicle move to the right-hand
-    side. Returns the rows' shape (a, b, exit knot of a, entry knot of b)."""
+    """Eq. 14 rows of both stay models: T_a(exit) (1 + slack_rate) + margin + extra <= T_b(entry)
+    (the planning slack, problem.Problem; the pair's joint-spread extra), the times T in the model's
+    variables (stay_sum); a non-cooperative vehicle's fixed times move to the right-hand side.
+    Returns the rows' shape (a, b, exit knot of a, entry knot of b)."""
     shape = []
-    for a, b, pa, pb in _order_rows(problem, orders):
-        bound = -problem.plan_margin_s
+    for a, b, pa, pb, extra in _order_rows(problem, orders):
+        bound = -problem.plan_margin_s - extra
         cols: list[int] = []
         vals: list[float] = []
         for pas, J, sgn in ((pa, pa.k_out, 1.0 + problem.slack_rate), (pb, pb.k_in, -1.0)):

@@ -272,14 +272,14 @@ def schedule(
         deadline.check()
         changed = False
         for zid in sorted(orders):
-            for a, b, pa, pb in cons[zid]:
+            for a, b, pa, pb, extra in cons[zid]:
                 if pa.open_exit:
                     first_fail = first_fail or Failure(zid, (a, b), f"{a} leaves the zone beyond its prediction horizon, so it cannot pass before {b}")
                     if not best_effort:
                         return result(first_fail)
                     # best effort: yield at least to the end of what was predicted
                 out_a = float(sch[a].T[pa.k_out]) if pa.cooperative else pa.t_out
-                req = out_a * (1.0 + problem.slack_rate) + margin
+                req = out_a * (1.0 + problem.slack_rate) + margin + extra
                 if not pb.cooperative:
                     if pb.t_in < req - TIME_EPS_S:
                         first_fail = first_fail or Failure(zid, (a, b), f"{a} cannot leave before non-cooperative {b} arrives")

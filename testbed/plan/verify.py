@@ -19,6 +19,7 @@ import numpy as np
 
 from testbed.plan.deadline import Deadline
 from testbed.plan.kinematics import check_limits, profile_times
+from testbed.plan.passages import order_extra_s
 from testbed.plan.problem import ACCEL_SAFETY, Passage, Problem
 from testbed.plan.tolerances import RELATIVE_EPS, SPEED_EPS_MPS, TIME_EPS_S
 from testbed.plan.types import VehicleState
@@ -63,16 +64,16 @@ def verify(
     zones = {z.zone_id: z for z in problem.zones}
     for zid in sorted(orders):
         deadline.check()
-        for a, b, pa, pb in zones[zid].constraints(orders[zid]):
+        for a, b, pa, pb, extra in zones[zid].constraints(orders[zid]):
             if pa.open_exit:
                 out.append(f"zone {zid}: {a} leaves it beyond its prediction horizon and cannot pass before {b}")
                 continue
             t_out = float(exact[a][pa.k_out]) if pa.cooperative else pa.t_out
             t_in = float(exact[b][pb.k_in]) if pb.cooperative else pb.t_in
-            if t_out + problem.margin_s > t_in + TIME_EPS_S:
+            if t_out + problem.margin_s + extra > t_in + TIME_EPS_S:
                 out.append(
                     f"zone {zid}: {a} leaves at t+{t_out:.3f} s, {b} enters at t+{t_in:.3f} s "
-                    f"(margin {problem.margin_s} s)"
+                    f"(margin {problem.margin_s} s + {extra:.3f} s of joint spread)"
                 )
     return out
 
@@ -131,9 +132,11 @@ def orders_from_profiles(problem: Problem, profiles: dict[str, SpeedProfile],
         deadline.check()
         before: dict[str, set[str]] = {p.vehicle: set() for p in z.passages}
         for lk in z.links.values():
-            if all(t_out(pa) + problem.margin_s <= t_in(pb) + TIME_EPS_S for pa, pb in lk.parts):
+            if all(t_out(pa) + problem.margin_s + order_extra_s(pa, pb) <= t_in(pb) + TIME_EPS_S
+                   for pa, pb in lk.parts):
                 before[lk.b].add(lk.a)
-            elif all(t_out(pb) + problem.margin_s <= t_in(pa) + TIME_EPS_S for pa, pb in lk.parts):
+            elif all(t_out(pb) + problem.margin_s + order_extra_s(pb, pa) <= t_in(pa) + TIME_EPS_S
+                     for pa, pb in lk.parts):
                 before[lk.a].add(lk.b)
             else:
                 return None

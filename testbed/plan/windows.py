@@ -9,20 +9,28 @@ vehicle's along-track quantile (Trajectory.along_m, kept per cell in CellSequenc
 along_out by `with_along`) at the times its mean enters and leaves the range, and its times
 become those at which the mean reaches the widened ends (`widened_bounds`).
 
-What it guarantees: a vehicle whose true along-path distance lies within q of its mean (the
-quantile's probability, two-sided) is inside its true range [s_in, s_out] only while its mean is
-inside the widened one (q read at the mean's entry and exit times of the range). An ordering
-constraint on the widened ranges (the first leaves before the second enters) therefore keeps the
-two true vehicles out of neighbouring cells whenever the first is not further behind, and the
-second not further ahead, than their quantiles. Only one tail of each vehicle matters: with a
-two-sided quantile of probability p and symmetric errors each such tail holds (1 - p) / 2, so by a
-union bound the pair's constraint holds with probability at least p (at least 2p - 1 without
-symmetry). The spatial part (across the path) holds at the quantile of the cross-track and
-vertical spreads, as in the other modes.
+What it guarantees. A vehicle whose true along-path distance lies within q of its mean is inside
+its true range [s_in, s_out] only while its mean is inside the widened one (q read at the mean's
+entry and exit times of the range). An ordering constraint (the first leaves before the second
+enters) fails only when the first vehicle's lag plus the second one's lead, in time, exceeds the
+buffer between their ranges' own ends: the first's exit width plus the second's entry width
+(`time_widths`) plus what the pair adds, `joint_extra_s`. The spread is the joint spread of the
+two, not the sum of two quantiles: q is each vehicle's share of the pair's quantile p
+(prediction.pair_share_quantile, the |along| order statistic at 0.755 for p = 0.95: 1.163 sigma
+of a Gaussian), and joint_extra_s(a, b) = sqrt(2 (a^2 + b^2)) - a - b >= 0 makes the buffer
+1.645 sqrt(sigma_a^2 + sigma_b^2) in time, the one-sided 95 % quantile of the sum. So the pair's
+order holds with probability p when the two vehicles' along-track errors are independent and
+Gaussian (each flies its own turbulence and is tracked by its own filter). Errors that are
+positively correlated (a shared gust) only narrow the sum, so independence is the worst case
+among them; heavier tails than Gaussian would not be covered, which benchmarks/calibration.py
+measures on the flown pairs (pair coverage). Without the independence, the union bound gives
+only 1 - 2 (1 - Phi(1.163)) = 0.755 per pair. The spatial part (across the path) holds at the
+quantile of the cross-track and vertical spreads, as in the other modes.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -77,6 +85,50 @@ def widened_bounds(seq: CellSequence, k0: np.ndarray, k1: np.ndarray
     return lo, hi, time_at(seq, lo), time_at(seq, hi)
 
 
+def mean_ground_speed(seq: CellSequence) -> float:
+    """The sequence's mean ground speed (m/s) from its first entry to its last exit; +inf when it
+    does not move (no along spread is then read as time)."""
+    ds = float(seq.s_out[-1] - seq.s_in[0])
+    dt = float(seq.t_out[-1] - seq.t_in[0])
+    return ds / dt if ds > 0.0 and dt > 0.0 else math.inf
+
+
+def time_widths(seq: CellSequence, k0: np.ndarray, k1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(w_in, w_out) (n,) s >= 0: the along-track spread at the entry of cells k0..k1 and at their
+    exit, in time at the sequence's mean ground speed (`mean_ground_speed`); zeros without along
+    spread. The time buffer each vehicle brings to a pair's order (module docstring); only the
+    pair's extra (`joint_extra_s`) reads it. The mean speed, not the local one: at the end of a
+    prediction the local one can be that of a cell cut short, and the plan changes it anyway."""
+    k0, k1 = np.asarray(k0, dtype=np.int64), np.asarray(k1, dtype=np.int64)
+    if seq.along_in is None or seq.along_out is None or len(seq.t_in) == 0:
+        return np.zeros(k0.shape), np.zeros(k1.shape)
+    v = mean_ground_speed(seq)
+    return (np.maximum(seq.along_in[k0].astype(float), 0.0) / v,
+            np.maximum(seq.along_out[k1].astype(float), 0.0) / v)
+
+
+EXTRA_BOUND = math.sqrt(2.0) - 1.0
+"""joint_extra_s(a, b) <= EXTRA_BOUND * max(a, b): the bound the zone-level test uses."""
+
+
+def joint_extra_s(w_first_out, w_second_in):
+    """What a pair adds to the margin (s, >= 0; arrays broadcast) so that the widths of its two
+    vehicles, the first's exit width and the second's entry width (s, `time_widths`), make the
+    joint buffer sqrt(2 (a^2 + b^2)) (module docstring): zero for equal widths, at most
+    EXTRA_BOUND * max(a, b); exactly zero for equal widths."""
+    a, b = np.asarray(w_first_out, dtype=float), np.asarray(w_second_in, dtype=float)
+    return np.where(a == b, 0.0, np.maximum(np.sqrt(2.0 * (a * a + b * b)) - a - b, 0.0))
+
+
+def widest_s(seq: CellSequence) -> float:
+    """The largest entry or exit width (s) of any cell of the sequence (`time_widths`)."""
+    if seq.along_in is None or len(seq.t_in) == 0:
+        return 0.0
+    k = np.arange(len(seq.t_in))
+    w_in, w_out = time_widths(seq, k, k)
+    return float(max(w_in.max(), w_out.max()))
+
+
 def widen_visits(seqs: Sequence[CellSequence], veh: np.ndarray, k0: np.ndarray, k1: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`widened_bounds` of M ranges of several vehicles: veh (M,) the vehicle number of each (an
@@ -106,29 +158,43 @@ def cells_collide(seq_a: CellSequence, ka: tuple[int, int], seq_b: CellSequence,
     near = are_neighbours(seq_a.cells[ia][:, None, :] - seq_b.cells[ib][None, :, :], sigma_req_cells)
     _, _, a_in, a_out = widened_bounds(seq_a, ia, ia)
     _, _, b_in, b_out = widened_bounds(seq_b, ib, ib)
+    wa_in, wa_out = time_widths(seq_a, ia, ia)
+    wb_in, wb_out = time_widths(seq_b, ib, ib)
+    e_ab = joint_extra_s(wa_out[:, None], wb_in[None, :])  # a first
+    e_ba = joint_extra_s(wb_out[None, :], wa_in[:, None])  # b first
+    gap = np.maximum(b_in[None, :] - a_out[:, None] - e_ab, a_in[:, None] - b_out[None, :] - e_ba)
     lo = np.maximum(a_in[:, None], b_in[None, :])
     hi = np.minimum(a_out[:, None], b_out[None, :])
-    if margin_s > 0:
-        hit = lo - hi < margin_s
-    else:
-        zero = (a_in == a_out)[:, None] | (b_in == b_out)[None, :]
-        hit = (lo < hi) | (zero & (lo <= hi))
+    zero = (a_in == a_out)[:, None] | (b_in == b_out)[None, :]
+    plain = (lo < hi) | (zero & (lo <= hi))
+    # with a margin or a pair's extra: the first must leave margin + extra before the second enters
+    hit = np.where((margin_s > 0) | (e_ab > 0) | (e_ba > 0), gap < margin_s, plain)
     return bool(np.any(near & hit))
 
 
-def cell_occupancy(seqs: Sequence[CellSequence]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+Occupancy = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""`cell_occupancy`: (cells, t_in, t_out, w_in, w_out, offsets)."""
+
+
+def cell_occupancy(seqs: Sequence[CellSequence]) -> Occupancy:
     """Every cell of every sequence, stacked: (cells (C, 3) int64, t_in (C,), t_out (C,) float64 s,
-    each cell's own range widened by the along-track spread as `cells_collide` reads it, and
-    offsets (V + 1,) int64 of each sequence's first row)."""
-    parts = [widened_bounds(sq, np.arange(len(sq.t_in)), np.arange(len(sq.t_in))) for sq in seqs]
+    each cell's own range widened by the along-track spread as `cells_collide` reads it, w_in,
+    w_out (C,) float64 s its `time_widths`, and offsets (V + 1,) int64 of each sequence's first
+    row)."""
+    ks = [np.arange(len(sq.t_in)) for sq in seqs]
+    parts = [widened_bounds(sq, k, k) for sq, k in zip(seqs, ks)]
+    widths = [time_widths(sq, k, k) for sq, k in zip(seqs, ks)]
     offsets = np.concatenate([[0], np.cumsum([len(sq.t_in) for sq in seqs])]).astype(np.int64)
     cells = np.ascontiguousarray(np.concatenate([sq.cells for sq in seqs]), dtype=np.int64)
-    t_in = np.ascontiguousarray(np.concatenate([p[2] for p in parts]), dtype=np.float64)
-    t_out = np.ascontiguousarray(np.concatenate([p[3] for p in parts]), dtype=np.float64)
-    return cells, t_in, t_out, offsets
+
+    def stack(arrays):
+        return np.ascontiguousarray(np.concatenate(arrays), dtype=np.float64)
+
+    return (cells, stack([p[2] for p in parts]), stack([p[3] for p in parts]),
+            stack([w[0] for w in widths]), stack([w[1] for w in widths]), offsets)
 
 
-def cells_collide_pairs(occupancy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+def cells_collide_pairs(occupancy: Occupancy,
                         va: np.ndarray, ka: np.ndarray, vb: np.ndarray, kb: np.ndarray,
                         sigma_req_cells: np.ndarray, margin_s: float) -> np.ndarray:
     """(P,) bool: `cells_collide` for P pairs at once, in one compiled call.
@@ -142,18 +208,26 @@ def cells_collide_pairs(occupancy: tuple[np.ndarray, np.ndarray, np.ndarray, np.
     detect_reference.py uses) on every cell pair of every range pair, stopping at the first
     collision: the same answers bit for bit (tests/test_detect_reference.py).
     """
-    cells, t_in, t_out, off = occupancy
+    cells, t_in, t_out, w_in, w_out, off = occupancy
     a0 = (off[va] + ka[:, 0]).astype(np.int64)
     a1 = (off[va] + ka[:, 1]).astype(np.int64)
     b0 = (off[vb] + kb[:, 0]).astype(np.int64)
     b1 = (off[vb] + kb[:, 1]).astype(np.int64)
-    return _collide_pairs(cells, t_in, t_out, a0, a1, b0, b1,
+    return _collide_pairs(cells, t_in, t_out, w_in, w_out, a0, a1, b0, b1,
                           np.ascontiguousarray(sigma_req_cells, dtype=np.float64), float(margin_s))
 
 
-@njit("boolean[:](int64[:, :], float64[:], float64[:], int64[:], int64[:], int64[:], int64[:], float64[:], float64)",
-      cache=True)
-def _collide_pairs(cells, t_in, t_out, a0, a1, b0, b1, sig, margin_s):  # pragma: no cover (compiled)
+@njit("float64(float64, float64)", cache=True)
+def _extra(a, b):  # pragma: no cover (compiled)
+    """`joint_extra_s` of two floats, compiled."""
+    if a == b:
+        return 0.0
+    return max(np.sqrt(2.0 * (a * a + b * b)) - a - b, 0.0)
+
+
+@njit("boolean[:](int64[:, :], float64[:], float64[:], float64[:], float64[:], int64[:], int64[:], int64[:], "
+      "int64[:], float64[:], float64)", cache=True)
+def _collide_pairs(cells, t_in, t_out, w_in, w_out, a0, a1, b0, b1, sig, margin_s):  # pragma: no cover (compiled)
     """Compiled body of `cells_collide_pairs`: rows a0..a1 against rows b0..b1 (inclusive) of
     the stacked cells, per pair; the box gap as grid.cell_gap sums it (axes in order)."""
     out = np.zeros(a0.shape[0], dtype=np.bool_)
@@ -167,10 +241,12 @@ def _collide_pairs(cells, t_in, t_out, a0, a1, b0, b1, sig, margin_s):  # pragma
                     g = g + d * d
                 if not np.sqrt(g) < sig[p]:
                     continue
+                e_ik = _extra(w_out[i], w_in[k])
+                e_ki = _extra(w_out[k], w_in[i])
                 lo = max(t_in[i], t_in[k])
                 hi = min(t_out[i], t_out[k])
-                if margin_s > 0:
-                    hit = lo - hi < margin_s
+                if margin_s > 0 or e_ik > 0 or e_ki > 0:
+                    hit = max(t_in[k] - t_out[i] - e_ik, t_in[i] - t_out[k] - e_ki) < margin_s
                 else:
                     zero = t_in[i] == t_out[i] or t_in[k] == t_out[k]
                     hit = lo < hi or (zero and lo <= hi)

@@ -373,7 +373,7 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
                        along_q_m=st.along_q, cross_q_m=st.cross_q,
                        vert_q_m=np.hypot(st.vert_q, z * f.noise.alt_sigma_m),
                        quantile=float(quantile), s_mean=st.s_mean, s_particles=st.s,
-                       path_m=f.geom.length_m)
+                       path_m=f.geom.length_m, along_pair_m=st.along_pair)
             for f, st in zip(filters, _statistics(filters, recs, quantile, n_keep))]
 
 

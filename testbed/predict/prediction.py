@@ -5,13 +5,16 @@ The set is unweighted (the prediction resamples a weighted set first), so its me
 mean. Spreads are order statistics of the particles' deviations from the mean: the 3-D distance
 (the draft's isotropic radius), and the along-track, cross-track and vertical deviations
 (`direction_quantiles`), so that a detector can use time windows along the path instead of
-spheres.
+spheres. The along-track spread comes at two orders: the `quantile` one (`along_q_m`, what
+the calibration scores) and each vehicle's share of a pair's joint quantile (`along_pair_m`,
+`pair_share_quantile`), which the detector widens time windows by (plan/windows.py).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from statistics import NormalDist
 from typing import NamedTuple
 
 import numpy as np
@@ -47,6 +50,8 @@ class Prediction:
         s_mean: (T,) mean along-path distance (m).
         s_particles: (T, M) float32 along-path distance of every particle (m), non-decreasing.
         path_m: total length of the vehicle's path (m).
+        along_pair_m: (T,) the order statistic of |s - s_mean| at pair_share_quantile(quantile)
+            (m): this vehicle's share of a pair's joint along-track quantile (plan/windows.py).
     """
 
     vehicle: str
@@ -63,6 +68,7 @@ class Prediction:
     s_mean: np.ndarray
     s_particles: np.ndarray
     path_m: float
+    along_pair_m: np.ndarray
 
     @property
     def sigma_max(self) -> float:
@@ -133,14 +139,15 @@ class Prediction:
 
         mode "time" (the default): spread_m is the spread across the path, the hypotenuse of the
         cross-track and vertical quantiles (conservative for the quantile of their radius), and
-        along_m the along-track quantile, which the detector turns into time windows;
+        along_m the vehicle's share of a pair's along-track quantile (along_pair_m), which the
+        detector turns into time windows;
         "encounter": spread_m is the per-time 3-D quantile spread; "paper": the draft's single
         value per iteration, sigma_max over the horizon, repeated.
         """
         along = None
         if mode == "time":
             spread = np.hypot(self.cross_q_m, self.vert_q_m).astype(float)
-            along = self.along_q_m.astype(float)
+            along = self.along_pair_m.astype(float)
         elif mode == "encounter":
             spread = self.spread_q.astype(float)
         elif mode == "paper":
@@ -161,6 +168,7 @@ class SetStatistics(NamedTuple):
         spread_max, spread_q: (T, V) greatest and `quantile` order statistic of the 3-D
             distance from the mean (m).
         along_q, cross_q, vert_q: (T, V) the directional spreads (m), `direction_quantiles`.
+        along_pair: (T, V) the along-track spread at pair_share_quantile(quantile) (m).
         s_mean: (T, V) mean along-path distance (m).
         particles: (T, V, m, 3) float32 subsample of the positions (every `stride`-th).
         s: (T, V, M) float32 along-path distances (m), the input.
@@ -173,6 +181,7 @@ class SetStatistics(NamedTuple):
     along_q: np.ndarray
     cross_q: np.ndarray
     vert_q: np.ndarray
+    along_pair: np.ndarray
     s_mean: np.ndarray
     particles: np.ndarray
     s: np.ndarray
@@ -181,6 +190,21 @@ class SetStatistics(NamedTuple):
     def vehicle(self, i: int) -> "SetStatistics":
         """The statistics of set i alone, without the V axis ((T, ...) arrays)."""
         return SetStatistics(*(x[:, i] for x in self[:-1]), self.stride)
+
+
+def pair_share_quantile(quantile: float) -> float:
+    """The order of |along deviation| that is one vehicle's share of a pair's joint quantile.
+
+    Two vehicles' along-track errors X_a, X_b (independent, Gaussian, std sigma_a, sigma_b) keep
+    an order whenever the leader's lag plus the follower's lead stays below the pair's buffer;
+    that sum is exceeded with probability 1 - quantile when the buffer is z sqrt(sigma_a^2 +
+    sigma_b^2), z the one-sided normal quantile of `quantile` (1.645 at 0.95). Each vehicle's
+    window is widened by c sigma, c = z / sqrt(2) (1.163), and the pair adds what sqrt falls short
+    of (windows.joint_extra_s, >= 0, zero for equal spreads). c sigma is the order statistic of
+    |X| at 2 Phi(c) - 1: 0.755 at 0.95.
+    """
+    z = NormalDist().inv_cdf(min(quantile, 1.0 - 1e-12))
+    return 2.0 * NormalDist().cdf(z / math.sqrt(2.0)) - 1.0
 
 
 def order_index(quantile: float, m: int) -> int:
@@ -210,8 +234,9 @@ def leg_normals(geoms: list[PathGeometry], s: np.ndarray) -> tuple[np.ndarray, n
 
 
 def direction_quantiles(e, n, u, s, mean, s_mean, ue, un, quantile: float) -> np.ndarray:
-    """(3, T, V) the `quantile` order statistics (m) of the |along|, |cross| and |vertical|
-    deviations of V sets of M particles from their means.
+    """(4, T, V) the `quantile` order statistics (m) of the |along|, |cross| and |vertical|
+    deviations of V sets of M particles from their means, and that of |along| at
+    pair_share_quantile(quantile).
 
     Args:
         e, n, u, s: (T, V, M) float32 east, north, up and along-path distance (m).
@@ -224,14 +249,18 @@ def direction_quantiles(e, n, u, s, mean, s_mean, ue, un, quantile: float) -> np
     One direction at a time and in place, so that at most two (T, V, M) temporaries live at once.
     """
     kq = order_index(quantile, e.shape[2])
+    kp = order_index(pair_share_quantile(quantile), e.shape[2])
 
     def order_statistic(dev: np.ndarray) -> np.ndarray:  # dev: a fresh array, overwritten
         np.abs(dev, out=dev)
         dev.partition(kq, axis=2)
         return dev[..., kq]
 
-    out = np.empty((3,) + e.shape[:2])
-    out[0] = order_statistic(s - s_mean[..., None])
+    out = np.empty((4,) + e.shape[:2])
+    along = np.abs(s - s_mean[..., None])
+    along.partition(sorted({kp, kq}), axis=2)
+    out[0], out[3] = along[..., kq], along[..., kp]
+    del along
     cross = e - mean[..., 0:1]
     cross *= un[..., None]
     north = n - mean[..., 1:2]
@@ -258,8 +287,8 @@ def set_statistics(e, n, u, s, geoms: list[PathGeometry], quantile: float,
     del d2
     s_mean = s.mean(axis=2)
     ue, un = leg_normals(geoms, s_mean)
-    along_q, cross_q, vert_q = direction_quantiles(e, n, u, s, mf, s_mean, ue, un, quantile)
+    along_q, cross_q, vert_q, along_pair = direction_quantiles(e, n, u, s, mf, s_mean, ue, un, quantile)
     stride = max(1, m // max(1, n_keep))
     parts = np.stack([e[..., ::stride], n[..., ::stride], u[..., ::stride]], axis=3)
-    return SetStatistics(mf.astype(float), spread_max, spread_q, along_q, cross_q, vert_q,
+    return SetStatistics(mf.astype(float), spread_max, spread_q, along_q, cross_q, vert_q, along_pair,
                          s_mean.astype(float), parts, s, stride)
