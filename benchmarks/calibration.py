@@ -21,6 +21,15 @@ H seconds later, with the truth:
 - vert: |up_true - mean up| against `vert_q_m`;
 - 3d: |p_true - mean| against the 3-D radius `spread_q` (the draft's sphere).
 
+- pair: for every ordered pair of UAVs (i, j) of one flight predicted at the same time, the
+  order "i leaves before j enters" that the detector's time windows protect fails when i's lag
+  plus j's lead, in time, exceeds the pair's joint buffer: covered when
+  -along_i / v_i + along_j / v_j <= sqrt(2 (a_i^2 + a_j^2)), a = along_pair_m / v (the vehicles'
+  shares of the pair's quantile, prediction.pair_share_quantile; v the predicted mean's ground
+  speed): plan/windows.py's guarantee, which assumes the two errors independent. The pair table
+  also gives each share's own coverage (0.755 for a Gaussian) and the correlation of the two
+  vehicles' errors (each over its share).
+
 An honest 95 % quantile covers about 95 % of the truths. Predictions whose UAV arrives before
 t + H are not scored, nor the first WARMUP_S of each UAV's flight.
 
@@ -40,7 +49,7 @@ moderate flights are flown a second time under speed hold for `along95_30s_m_spe
 
 The LAST line is one JSON object: per level, mode and tracking law, per horizon and direction,
 n, coverage, the 95th percentile of the true error and the mean predicted quantile; and
-coverage95_min / coverage95_max over every evaluated level, mode, horizon and direction (speed
+coverage95_min / coverage95_max over every evaluated level, mode, horizon and direction (pair and speed
 hold included), along95_30s_m (schedule tracking, moderate, open mode: the 95th percentile of
 the true along-track error at 30 s), along95_30s_m_speed (the same flights under speed hold),
 cross95_30s_m (schedule tracking, moderate, open), and along95_30s_m_coop /
@@ -111,6 +120,12 @@ class Samples:
     along_q: list[float] = dataclasses.field(default_factory=list)
     cross_q: list[float] = dataclasses.field(default_factory=list)
     vert_q: list[float] = dataclasses.field(default_factory=list)
+    along_pair_q: list[float] = dataclasses.field(default_factory=list)
+    """each vehicle's share of a pair's along-track quantile (m)"""
+    t0: list[float] = dataclasses.field(default_factory=list)
+    """when the prediction was made (s)"""
+    speed: list[float] = dataclasses.field(default_factory=list)
+    """the predicted mean's ground speed at the horizon (m/s)"""
 
     def extend(self, other: "Samples") -> None:
         for f in dataclasses.fields(self):
@@ -142,6 +157,8 @@ class Kept:
     along_q: np.ndarray
     cross_q: np.ndarray
     vert_q: np.ndarray
+    along_pair_q: np.ndarray
+    speed: np.ndarray  # (H,) m/s
 
     @classmethod
     def of(cls, uid: str, t0: float, p: Prediction) -> "Kept | None":
@@ -151,8 +168,9 @@ class Kept:
         if not ok:
             return None
         j = np.asarray(ok)
+        speed = np.abs(p.s_mean[j] - p.s_mean[j - 1]) / (t_rel[j] - t_rel[j - 1])
         return cls(uid, t0, t_rel[j], p.mean[j], p.mean[j - 1], p.s_mean[j], p.spread_q[j],
-                   p.along_q_m[j], p.cross_q_m[j], p.vert_q_m[j])
+                   p.along_q_m[j], p.cross_q_m[j], p.vert_q_m[j], p.along_pair_m[j], speed)
 
 
 def fly_open(scenario: Scenario, seed: int, particles: int | None = None,
@@ -236,6 +254,9 @@ def score(scenario: Scenario, seed: int, kept: list[Kept], tracks: dict,
             out.along_q.append(float(k.along_q[i]))
             out.cross_q.append(float(k.cross_q[i]))
             out.vert_q.append(float(k.vert_q[i]))
+            out.along_pair_q.append(float(k.along_pair_q[i]))
+            out.t0.append(float(k.t0))
+            out.speed.append(float(k.speed[i]))
     return out
 
 
@@ -280,6 +301,53 @@ def summarise(samples: Samples, prefix: str = "") -> dict[str, dict[str, float]]
         row["spread_q_mean_m"] = row["3d_q_mean_m"]
         res[f"{h:g}"] = row
     return res
+
+
+MIN_SPEED_MPS = 1.0
+"""A prediction whose mean moves slower than this at the horizon (m/s) is left out of the pair
+figures (an arrived UAV has no time error)."""
+
+
+def pair_summary(samples: Samples) -> dict[str, dict[str, float]]:
+    """Per horizon: the pair coverage of the module docstring over every ordered pair of UAVs of
+    one flight predicted at the same time (n_pairs of them), each share's own coverage
+    (share_coverage) and the correlation of the two errors over their shares (error_corr)."""
+    hz = np.asarray(samples.horizon)
+    run = np.array([g.rsplit("/", 2)[0] + "/" + g.rsplit("/", 1)[1] for g in samples.group], dtype=object)
+    t0, v = np.asarray(samples.t0), np.asarray(samples.speed)
+    along, q = np.asarray(samples.along, dtype=float), np.asarray(samples.along_pair_q, dtype=float)
+    res = {}
+    for h in HORIZONS_S:
+        sel = np.flatnonzero((hz == h) & (v > MIN_SPEED_MPS) & (q > 0))
+        if sel.size == 0:
+            continue
+        keys: dict[tuple, list[int]] = {}
+        for i in sel.tolist():
+            keys.setdefault((run[i], t0[i]), []).append(i)
+        lag, lead, width, zi, zj = [], [], [], [], []
+        for rows in keys.values():
+            for i in rows:
+                for j in rows:
+                    if i != j:
+                        a, b = q[i] / v[i], q[j] / v[j]
+                        lag.append(-along[i] / v[i])
+                        lead.append(along[j] / v[j])
+                        width.append(np.sqrt(2.0 * (a * a + b * b)))
+                        zi.append(along[i] / q[i])
+                        zj.append(along[j] / q[j])
+        if not lag:
+            continue
+        cover = np.asarray(lag) + np.asarray(lead) <= np.asarray(width)
+        res[f"{h:g}"] = {"n_pairs": int(cover.size), "pair_coverage": float(cover.mean()),
+                         "share_coverage": float(np.mean(np.abs(along[sel]) <= q[sel])),
+                         "error_corr": float(np.corrcoef(zi, zj)[0, 1]) if len(zi) > 2 else float("nan")}
+    return res
+
+
+def print_pairs(res: dict[str, dict[str, float]]) -> None:
+    print(f"{'H s':>4} {'pairs':>7} {'pair cov':>9} {'share cov':>10} {'corr':>6}")
+    for h, r in res.items():
+        print(f"{h:>4} {r['n_pairs']:>7} {r['pair_coverage']:>9.3f} {r['share_coverage']:>10.3f} {r['error_corr']:>6.2f}")
 
 
 def cooperative_along_p95(samples: Samples, horizon: float) -> float | None:
@@ -419,8 +487,11 @@ def main(argv: list[str] | None = None) -> dict:
         key = f"{lv}/{m}/{tr}"
         print_table(f"{key}: {len(set(s.group))} UAV flights", res)
         by_sc = {name: summarise(s, name + "/") for name in args.scenarios}
-        out["results"][key] = {"horizons": res, "by_scenario": by_sc}
+        pairs = pair_summary(s)
+        print_pairs(pairs)
+        out["results"][key] = {"horizons": res, "by_scenario": by_sc, "pairs": pairs}
         covs += [r[f"{d}_coverage"] for r in res.values() for d in DIRECTIONS]
+        covs += [r["pair_coverage"] for r in pairs.values()]
     out["coverage95_min"] = min(covs)
     out["coverage95_max"] = max(covs)
     pick = lambda key, field: out["results"].get(key, {}).get("horizons", {}).get("30", {}).get(field)  # noqa: E731

@@ -130,6 +130,29 @@ def test_cross_track_quantile_covers_the_truth(flights):
         assert float(np.mean(err[sel] <= q[sel])) >= 0.95 - 3.0 * se, (h, se)
 
 
+def test_the_pairs_joint_buffer_covers_the_flown_pairs(flights):
+    """The detector's time windows keep a pair's order when the first UAV's lag plus the second's
+    lead (in time) stays within the pair's joint buffer, sqrt(2 (a^2 + b^2)) of the two UAVs'
+    shares (`Prediction.along_pair_m`, plan/windows.py). Over every ordered pair of UAVs of these
+    flights predicted at the same time (`calibration.pair_summary`), that holds at least 0.95 - 3
+    standard errors of the along-track coverage at each horizon (a pair's hits are no more
+    independent than its two UAVs' ones); and each share alone covers less than the 95 %
+    quantile does (it is the smaller, 0.755 order statistic). Measured: 0.971 / 0.962 / 0.969 at
+    10 / 20 / 30 s (2000-2500 pairs), bounds 0.882 / 0.854 / 0.832. The test is coarse (two
+    seeds): shares at the |along| order statistic 0.5 instead of 0.755 cover 0.873 / 0.879 /
+    0.884 and fail at 10 s only; benchmarks/calibration.py measures it on held-out flights."""
+    samples = flights
+    pairs = calibration.pair_summary(samples)
+    hz = np.asarray(samples.horizon)
+    err, q95 = samples.direction("along")
+    for h in calibration.HORIZONS_S:
+        r = pairs[f"{h:g}"]
+        se = coverage_se(samples, h, direction="along")
+        assert r["n_pairs"] > 100
+        assert r["pair_coverage"] >= 0.95 - 3.0 * se, (h, r, se)
+        assert r["share_coverage"] < float(np.mean(err[hz == h] <= q95[hz == h])), (h, r)
+
+
 @pytest.fixture(scope="module")
 def speed_hold_flights():
     """The same flights as `flights` under the draft's speed hold."""
