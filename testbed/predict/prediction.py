@@ -257,9 +257,16 @@ def direction_quantiles(e, n, u, s, mean, s_mean, ue, un, quantile: float) -> np
         return dev[..., kq]
 
     out = np.empty((4,) + e.shape[:2])
-    along = np.abs(s - s_mean[..., None])
-    along.partition(sorted({kp, kq}), axis=2)
-    out[0], out[3] = along[..., kq], along[..., kp]
+    along = s - s_mean[..., None]
+    np.abs(along, out=along)
+    along.partition(kp, axis=2)
+    out[3] = along[..., kp]
+    if kq > kp:  # the kq-th lies above the kp-th: select it among the rest only (cheaper)
+        rest = along[..., kp + 1:]
+        rest.partition(kq - kp - 1, axis=2)
+        out[0] = rest[..., kq - kp - 1]
+    else:
+        out[0] = np.partition(along, kq, axis=2)[..., kq]
     del along
     cross = e - mean[..., 0:1]
     cross *= un[..., None]
