@@ -114,8 +114,8 @@ EXTRA_BOUND = math.sqrt(2.0) - 1.0
 def joint_extra_s(w_first_out, w_second_in):
     """What a pair adds to the margin (s, >= 0; arrays broadcast) so that the widths of its two
     vehicles, the first's exit width and the second's entry width (s, `time_widths`), make the
-    joint buffer sqrt(2 (a^2 + b^2)) (module docstring): zero for equal widths, at most
-    EXTRA_BOUND * max(a, b); exactly zero for equal widths."""
+    joint buffer sqrt(2 (a^2 + b^2)) (module docstring): exactly zero for equal widths, at most
+    EXTRA_BOUND * max(a, b)."""
     a, b = np.asarray(w_first_out, dtype=float), np.asarray(w_second_in, dtype=float)
     return np.where(a == b, 0.0, np.maximum(np.sqrt(2.0 * (a * a + b * b)) - a - b, 0.0))
 
