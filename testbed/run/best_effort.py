@@ -41,8 +41,10 @@ from testbed.profile import SpeedProfile
 
 BEST_EFFORT_SCALES = (0.5, 0.0)
 """The spread factors tried in turn. 0.5 of a 95 % quantile is about one standard deviation of a
-Gaussian error (1.645 sigma at 95 % one-sided, 1.96 sigma two-sided); 0 plans on the mean
-predictions with the safety distance and the time margin only."""
+Gaussian error (1.645 sigma at 95 % one-sided, 1.96 sigma two-sided) across the path, and 0.58
+sigma along it (the along-track spread is each vehicle's share of a pair's quantile, 1.163 sigma,
+plan/windows.py); 0 plans on the mean predictions with the safety distance and the time margin
+only."""
 
 
 def narrowed(traj: Trajectory, scale: float) -> Trajectory:
