@@ -1,7 +1,10 @@
 """Test options: `--all-seeds` also runs the tests marked `all_seeds` (the separation regression's
-seeds beyond the first, which CI's time budget leaves out; `python -m pytest -q --all-seeds`)."""
+seeds beyond the first, which CI's time budget leaves out; `python -m pytest -q --all-seeds`);
+and the `flown_with_and_without` fixture."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import pytest
 
@@ -18,3 +21,22 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "all_seeds" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture
+def flown_with_and_without():
+    """fly(scenario name, seed, flag) -> (metrics with the PlannerConfig flag on, with it off, the
+    scenario): one library scenario flown twice, the planner budget lifted to 60 s so that the
+    machine's speed does not matter."""
+    from testbed.run.loop import simulate
+    from testbed.scenario import load_scenario
+
+    def fly(name: str, seed: int, flag: str):
+        sc = load_scenario(name)
+        out = []
+        for on in (True, False):
+            pl = dataclasses.replace(sc.planner, **{flag: on}, max_time_s=60.0)
+            out.append(simulate(dataclasses.replace(sc, planner=pl), seed, rrd=False, write=False).metrics)
+        return out[0], out[1], sc
+
+    return fly

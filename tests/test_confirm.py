@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from testbed.plan.types import PlanResult
@@ -87,21 +85,13 @@ def test_the_draft_flies_its_plans_as_found():
     assert sc.planner.confirm and not as_draft(sc).planner.confirm
 
 
-def test_a_plan_made_on_its_own_prediction_holds_where_the_first_one_is_replanned():
+def test_a_plan_made_on_its_own_prediction_holds_where_the_first_one_is_replanned(flown_with_and_without):
     """crossing_two, seed 0 (planner budget lifted, so the machine's speed does not matter):
     without the confirmation the loop plans again and again, each new plan failing on the next
     prediction, the one made under it (7 periods since the pair's joint spread, 3 before); with
     it, the second answer of the first period (planned on the prediction under the first answer)
     holds far longer (2 periods; 1 before)."""
-    from testbed.run.loop import simulate
-    from testbed.scenario import load_scenario
-
-    sc = load_scenario("crossing_two")
-    runs = {}
-    for confirm in (True, False):
-        pl = dataclasses.replace(sc.planner, confirm=confirm, max_time_s=60.0)
-        runs[confirm] = simulate(dataclasses.replace(sc, planner=pl), 0, rrd=False, write=False).metrics
-    on, off = runs[True], runs[False]
+    on, off, sc = flown_with_and_without("crossing_two", 0, "confirm")
     assert on["status"] == off["status"] == "ok"
     assert on["confirm_replans"] >= 1 and off["confirm_replans"] == 0
     assert 2 * on["planner"]["calls"] < off["planner"]["calls"]

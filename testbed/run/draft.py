@@ -26,5 +26,6 @@ def as_draft(scenario: Scenario) -> Scenario:
     """The scenario flown by the "draft" resolver (module docstring)."""
     return replace(scenario,
                    planner=replace(scenario.planner, resolver="draft", tracking="speed", stay_model="chord_tangent",
-                                   pieces=False, commit=False, best_effort=False, confirm=False),
+                                   pieces=False, commit=False, best_effort=False, confirm=False,
+                                   whole_range=False),
                    separation=replace(scenario.separation, spread="paper", carry_s=0.0))

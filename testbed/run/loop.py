@@ -8,9 +8,10 @@ Once per planning period (`[predictor] period_s`):
    being flown (one batched call);
 3. the detector finds the conflict zones and collisions of the predicted trajectories;
 4. if a collision is predicted (a new one, or the current plan no longer holds) and avoidance is
-   on, the planner replans; otherwise the plan is kept. A new "ok" plan is confirmed on the
-   prediction made under it (run/confirm.py), an "infeasible" answer gets a best effort on
-   narrower spreads (run/best_effort.py);
+   on, the planner replans; otherwise the plan is kept. An "infeasible" answer is planned again
+   in the UAVs' whole speed ranges (run/reserve.py), a new "ok" plan is confirmed on the
+   prediction made under it (run/confirm.py), an "infeasible" one gets a best effort on narrower
+   spreads (run/best_effort.py);
 5. the new profiles go to the autopilots (the truth) and to the filters (the prediction).
 
 The truth then flies one period. Everything is recorded to Rerun (optional) and summarised in the
@@ -32,6 +33,7 @@ from testbed.run.best_effort import best_effort, narrowed
 from testbed.run.confirm import changed_profiles, confirmed
 from testbed.run.draft import as_draft
 from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
+from testbed.run.reserve import in_whole_range
 from testbed.run.results import LoopStats, PlanEvent, RunSettings
 from testbed.contracts import Trajectory
 from testbed.plan.carry import carry_along_plan
@@ -76,6 +78,7 @@ class LoopLog:
     infeasible_periods: int = 0
     best_effort_periods: int = 0
     confirm_replans: int = 0
+    reserve_periods: int = 0
     first_collision_s: float | None = None
     events: list[tuple[float, str, str]] = field(default_factory=list)
     plan_statuses: list[tuple[float, str]] = field(default_factory=list)
@@ -83,7 +86,6 @@ class LoopLog:
     """(t (s), UAV id) of every new profile sent to a UAV (its schedule restarts there)."""
     required_sep_m: dict[tuple[str, str], list[tuple[float, float]]] = field(default_factory=dict)
     phase_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
-
     zone_snapshots: list[tuple[float, Detection]] = field(default_factory=list)
 
     def event(self, t: float, text: str, level: str = "INFO") -> None:
@@ -106,24 +108,25 @@ class RunOutcome:
     log: LoopLog
 
 
-def planning_band(scenario: Scenario, uid: str) -> tuple[float, float]:
+def planning_band(scenario: Scenario, uid: str, whole: bool = False) -> tuple[float, float]:
     """The airspeed range (m/s) the planner may use for UAV `uid`: its limits, less the schedule
     law's reserve at each end under schedule tracking (`PlannerConfig.tracking_reserve_mps`, at
-    most a quarter of the range), so that a plan leaves the law room to absorb gusts."""
+    most a quarter of the range), so that a plan leaves the law room to absorb gusts; whole: the
+    limits themselves (run/reserve.py)."""
     u, pl = scenario.uav(uid), scenario.planner
-    if pl.tracking != "schedule":
+    if pl.tracking != "schedule" or whole:
         return u.min_speed_mps, u.max_speed_mps
     r = min(pl.tracking_reserve_mps, 0.25 * (u.max_speed_mps - u.min_speed_mps))
     return u.min_speed_mps + r, u.max_speed_mps - r
 
 
 def _vehicle_states(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter],
-                    predictions: dict, ids: list[str]) -> dict[str, VehicleState]:
+                    predictions: dict, ids: list[str], whole: bool = False) -> dict[str, VehicleState]:
     wind = np.asarray(scenario.environment.wind_mps[:2], dtype=float)
     out = {}
     for uid in ids:
         u = scenario.uav(uid)
-        lo, hi = planning_band(scenario, uid)
+        lo, hi = planning_band(scenario, uid, whole)
         f = filters[uid]
         w = f.weights
         v_now = float(np.clip(w @ f.state.v.astype(float), lo, hi))
@@ -409,7 +412,7 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
     """The metrics dict of the run (interfaces.md) from the loop's log and the truth (`fleet`
     None: the run failed before its truth was built)."""
     loop = LoopStats(infeasible_periods=log.infeasible_periods, best_effort_periods=log.best_effort_periods,
-                     confirm_replans=log.confirm_replans,
+                     confirm_replans=log.confirm_replans, reserve_periods=log.reserve_periods,
                      first_collision_predicted_s=log.first_collision_s,
                      plan_events=tuple(PlanEvent(round(t, 3), s) for t, s in log.plan_statuses),
                      phase_wall_s=tuple((k, round(v, 4)) for k, v in log.phase_s.items()))
@@ -432,6 +435,11 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
     c0 = time.perf_counter()
     config = replace(scenario.planner, resolver=resolver)
     result = plan(detection, states, t, config, current=current, qp_solver=state.qp_solver)
+    if config.whole_range:
+        band = result
+        result, states = in_whole_range(result, states, lambda: _vehicle_states(scenario, fleet, filters, by_id, tracked, True),
+                                        lambda st: plan(detection, st, t, config, current=current, qp_solver=state.qp_solver))
+        log.reserve_periods += result is not band
     others_s = log.phase_s["detection"] + log.phase_s["prediction"]
     if result.status == "ok" and config.confirm:
         first = result

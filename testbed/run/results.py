@@ -104,6 +104,8 @@ class LoopStats:
             (testbed/run/best_effort.py) instead of the planner's fallback.
         confirm_replans: periods that flew the planner's second answer, made on the prediction
             under its first one (testbed/run/confirm.py).
+        reserve_periods: periods that flew a plan found in the UAVs' whole speed ranges after
+            an "infeasible" answer in the planning band (testbed/run/reserve.py).
     """
 
     infeasible_periods: int
@@ -112,11 +114,13 @@ class LoopStats:
     phase_wall_s: tuple[tuple[str, float], ...]
     best_effort_periods: int = 0
     confirm_replans: int = 0
+    reserve_periods: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"infeasible_periods": self.infeasible_periods,
                 "best_effort_periods": self.best_effort_periods,
                 "confirm_replans": self.confirm_replans,
+                "reserve_periods": self.reserve_periods,
                 "first_collision_predicted_s": self.first_collision_predicted_s,
                 "plan_events": [e.to_dict() for e in self.plan_events],
                 "phase_wall_s": dict(self.phase_wall_s)}

@@ -1,0 +1,45 @@
+"""After an "infeasible" answer in the planning band, a plan in the UAVs' whole speed ranges
+(testbed/run/reserve.py)."""
+
+from __future__ import annotations
+
+from testbed.plan.types import PlanResult, VehicleState
+from testbed.profile import SpeedProfile
+from testbed.run.reserve import in_whole_range
+
+BAND = {"A": VehicleState("A", 0.0, 20.0, 16.5, 38.5, 2.0, 20.0, 1000.0)}
+WHOLE = {"A": VehicleState("A", 0.0, 20.0, 15.0, 40.0, 2.0, 20.0, 1000.0)}
+FLAT = {"A": SpeedProfile.constant(20.0)}
+
+
+def _answer(status: str, message: str) -> PlanResult:
+    return PlanResult(status, FLAT, message=message)  # type: ignore[arg-type]
+
+
+def test_only_an_infeasible_answer_is_planned_again_and_only_an_ok_one_replaces_it():
+    calls = []
+
+    def replan(states):
+        calls.append(states)
+        return _answer("ok", "resolved")
+
+    ok = _answer("ok", "first")
+    assert in_whole_range(ok, BAND, lambda: WHOLE, replan) == (ok, BAND) and not calls
+    bad = _answer("infeasible", "B cannot slow down enough")
+    res, states = in_whole_range(bad, BAND, lambda: WHOLE, replan)
+    assert calls == [WHOLE] and states is WHOLE and res.status == "ok"
+    assert "reserve used" in res.message and "B cannot slow down enough" in res.message
+    # nothing wider to try (speed hold: the band is the whole range), or no better answer there
+    assert in_whole_range(bad, BAND, lambda: BAND, replan) == (bad, BAND)
+    assert in_whole_range(bad, BAND, lambda: WHOLE, lambda st: _answer("infeasible", "no")) == (bad, BAND)
+
+
+def test_crossing_two_seed_8_is_resolved_in_the_whole_range_where_the_band_says_infeasible(flown_with_and_without):
+    """crossing_two, seed 8 (planner budget lifted): B, at the planning band's 16.5 m/s floor, had
+    to reach its range 0.11 s later than it could at t = 22-24 s, and the run ended
+    "infeasible"; planned again in the whole range (15-40 m/s) those periods are "ok" and the run
+    keeps its separation. Without it the same run ends "infeasible"."""
+    on, off, sc = flown_with_and_without("crossing_two", 8, "whole_range")
+    assert on["status"] == "ok" and on["reserve_periods"] >= 1 and on["infeasible_periods"] == 0
+    assert on["min_separation_m"] >= sc.separation.minimum_m
+    assert off["status"] == "infeasible" and off["reserve_periods"] == 0
