@@ -141,9 +141,10 @@ class PlannerConfig:
         confirm: the loop predicts the UAVs under a new "ok" plan and plans again on that
             prediction, so that the plan flown is planned on the spreads it will have
             (testbed/run/confirm.py); False: the plan is flown as found (the draft).
-        whole_range: after an "infeasible" answer under schedule tracking, the loop plans once
-            more in each UAV's whole speed range, the law's reserve used, and flies an "ok"
-            answer there (testbed/run/reserve.py); False: never (the draft).
+        whole_range: after an "infeasible" answer for an imminent collision under schedule
+            tracking, the loop plans once more in each UAV's whole speed range, the law's
+            reserve used, and flies an "ok" answer there (testbed/run/reserve.py); False: never
+            (the draft).
         tracking: "schedule" or "speed" (Tracking).
         tracking_gain_per_s: the schedule law's gain K (1/s): lag corrected with time constant 1/K.
         tracking_max_correction_mps: the limit of the law's correction |K (s_plan - s)| (m/s).

@@ -36,10 +36,11 @@ def test_only_an_infeasible_answer_is_planned_again_and_only_an_ok_one_replaces_
 
 def test_crossing_two_seed_8_is_resolved_in_the_whole_range_where_the_band_says_infeasible(flown_with_and_without):
     """crossing_two, seed 8 (planner budget lifted): B, at the planning band's 16.5 m/s floor, had
-    to reach its range 0.11 s later than it could at t = 22-24 s, and the run ended
-    "infeasible"; planned again in the whole range (15-40 m/s) those periods are "ok" and the run
-    keeps its separation. Without it the same run ends "infeasible"."""
+    to reach its range 0.11 s later than it could at t = 22 s, and at t = 24 s, the collision then
+    imminent, the run was marked "infeasible"; planned again in the whole range (15-40 m/s) that
+    imminent period is "ok" and the run keeps its separation (the t = 22 s period, not imminent,
+    stays counted as infeasible). Without it the same run ends "infeasible"."""
     on, off, sc = flown_with_and_without("crossing_two", 8, "whole_range")
-    assert on["status"] == "ok" and on["reserve_periods"] >= 1 and on["infeasible_periods"] == 0
+    assert on["status"] == "ok" and on["reserve_periods"] >= 1
     assert on["min_separation_m"] >= sc.separation.minimum_m
     assert off["status"] == "infeasible" and off["reserve_periods"] == 0

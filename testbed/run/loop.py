@@ -435,7 +435,9 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
     c0 = time.perf_counter()
     config = replace(scenario.planner, resolver=resolver)
     result = plan(detection, states, t, config, current=current, qp_solver=state.qp_solver)
-    if config.whole_range:
+    soonest = min((c.t_start for c in detection.collisions), default=float("inf"))
+    imminent = soonest - t <= scenario.predictor.period_s + IMMINENT_S
+    if config.whole_range and imminent:
         band = result
         result, states = in_whole_range(result, states, lambda: _vehicle_states(scenario, fleet, filters, by_id, tracked, True),
                                         lambda st: plan(detection, st, t, config, current=current, qp_solver=state.qp_solver))
@@ -463,8 +465,6 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
             log.event(t, f"planner: time budget reached ({result.budget_phase}): {result.message}", "WARN")
     if result.status == "infeasible":
         log.infeasible_periods += 1
-        soonest = min((c.t_start for c in detection.collisions), default=float("inf"))
-        imminent = soonest - t <= scenario.predictor.period_s + IMMINENT_S
         if imminent and not log.infeasible:
             log.event(t, f"planner: no solution for the collision predicted at {soonest:.1f} s: "
                          f"{result.message}", "ERROR")

@@ -1,16 +1,20 @@
-"""When no plan fits the planning band: plan once more in the UAVs' whole speed ranges.
+"""When no plan fits the planning band and the collision is imminent: plan once more in the
+UAVs' whole speed ranges.
 
 Under schedule tracking the planner plans each UAV inside its speed limits less the law's
 reserve (loop.planning_band, PlannerConfig.tracking_reserve_mps, 1.5 m/s at each end), so that a
 plan leaves the law room to pull the UAV back onto its schedule. An encounter that needs a little
 more than the band is then answered "infeasible" although the UAV could fly it: crossing_two seed
 8 at t = 22 s, where B, already at the band's 16.5 m/s floor, had to reach its range 0.11 s later
-than it could, and the run was marked "infeasible" for it. So after an "infeasible" answer the
-loop plans once more with each UAV's whole range (`in_whole_range`), and flies an "ok" answer
-there. What it costs is said, not hidden: the message names it, metrics["reserve_periods"] counts
-it, and the law has no room left beyond a limit the plan flies at; the particles' law clips at
-the same limits, so the prediction under that plan (its confirmation, run/confirm.py) carries the
-spread that costs. An answer that is not "ok" there changes nothing: the first one stands (and
+than it could, and the run was marked "infeasible" for it two seconds later. So after an
+"infeasible" answer for a collision predicted to start within the next period plus
+loop.IMMINENT_S (one that would mark the run "infeasible"), the loop plans once more with each
+UAV's whole range (`in_whole_range`), and flies an "ok" answer there. Only then: tried after
+every "infeasible" answer, it moved earlier plans to the speed limits and ring_4 seed 4 ended
+"infeasible" where it had not (docs/planner.md). What it costs is said, not hidden: the message
+names it, metrics["reserve_periods"] counts it, and the law has no room left beyond a limit the
+plan flies at; the particles' law clips at the same limits, so the prediction under that plan
+(its confirmation, run/confirm.py) carries the spread that costs. An answer that is not "ok" there changes nothing: the first one stands (and
 its best effort follows, run/best_effort.py). Off for the draft (PlannerConfig.whole_range).
 """
 
