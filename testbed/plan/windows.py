@@ -35,7 +35,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
-from numba import njit
+from numba import njit, vectorize
 
 from testbed.contracts import Trajectory
 from testbed.plan.grid import are_neighbours
@@ -111,22 +111,23 @@ EXTRA_BOUND = math.sqrt(2.0) - 1.0
 """joint_extra_s(a, b) <= EXTRA_BOUND * max(a, b): the bound the zone-level test uses."""
 
 
-def joint_extra_s(w_first_out, w_second_in):
-    """What a pair adds to the margin (s, >= 0; arrays broadcast) so that the widths of its two
-    vehicles, the first's exit width and the second's entry width (s, `time_widths`), make the
-    joint buffer sqrt(2 (a^2 + b^2)) (module docstring): exactly zero for equal widths, at most
-    EXTRA_BOUND * max(a, b)."""
-    a, b = np.asarray(w_first_out, dtype=float), np.asarray(w_second_in, dtype=float)
-    return np.where(a == b, 0.0, np.maximum(np.sqrt(2.0 * (a * a + b * b)) - a - b, 0.0))
+# joint_extra_s(a, b): what a pair adds to the margin (s, >= 0) so that the widths of its two
+# vehicles, the first's exit width a and the second's entry width b (s, `time_widths`), make the
+# joint buffer sqrt(2 (a^2 + b^2)) (module docstring): exactly zero for equal widths, at most
+# EXTRA_BOUND * max(a, b). A numpy ufunc (arrays broadcast), which the compiled pair test calls
+# too: one implementation (a ufunc has no docstring of its own, hence this comment).
+@vectorize(["float64(float64, float64)"], cache=True)
+def joint_extra_s(a, b):  # pragma: no cover (compiled)
+    if a == b:
+        return 0.0
+    return max(np.sqrt(2.0 * (a * a + b * b)) - a - b, 0.0)
 
 
 def widest_s(seq: CellSequence) -> float:
     """The largest entry or exit width (s) of any cell of the sequence (`time_widths`)."""
-    if seq.along_in is None or len(seq.t_in) == 0:
+    if seq.along_in is None or seq.along_out is None or len(seq.t_in) == 0:
         return 0.0
-    k = np.arange(len(seq.t_in))
-    w_in, w_out = time_widths(seq, k, k)
-    return float(max(w_in.max(), w_out.max()))
+    return max(float(np.max(seq.along_in)), float(np.max(seq.along_out)), 0.0) / mean_ground_speed(seq)
 
 
 def widen_visits(seqs: Sequence[CellSequence], veh: np.ndarray, k0: np.ndarray, k1: np.ndarray
@@ -217,14 +218,6 @@ def cells_collide_pairs(occupancy: Occupancy,
                           np.ascontiguousarray(sigma_req_cells, dtype=np.float64), float(margin_s))
 
 
-@njit("float64(float64, float64)", cache=True)
-def _extra(a, b):  # pragma: no cover (compiled)
-    """`joint_extra_s` of two floats, compiled."""
-    if a == b:
-        return 0.0
-    return max(np.sqrt(2.0 * (a * a + b * b)) - a - b, 0.0)
-
-
 @njit("boolean[:](int64[:, :], float64[:], float64[:], float64[:], float64[:], int64[:], int64[:], int64[:], "
       "int64[:], float64[:], float64)", cache=True)
 def _collide_pairs(cells, t_in, t_out, w_in, w_out, a0, a1, b0, b1, sig, margin_s):  # pragma: no cover (compiled)
@@ -241,8 +234,8 @@ def _collide_pairs(cells, t_in, t_out, w_in, w_out, a0, a1, b0, b1, sig, margin_
                     g = g + d * d
                 if not np.sqrt(g) < sig[p]:
                     continue
-                e_ik = _extra(w_out[i], w_in[k])
-                e_ki = _extra(w_out[k], w_in[i])
+                e_ik = joint_extra_s(w_out[i], w_in[k])
+                e_ki = joint_extra_s(w_out[k], w_in[i])
                 lo = max(t_in[i], t_in[k])
                 hi = min(t_out[i], t_out[k])
                 if margin_s > 0 or e_ik > 0 or e_ki > 0:

@@ -105,7 +105,8 @@ class LoopStats:
         confirm_replans: periods that flew the planner's second answer, made on the prediction
             under its first one (testbed/run/confirm.py).
         reserve_periods: periods that flew a plan found in the UAVs' whole speed ranges after
-            an "infeasible" answer in the planning band (testbed/run/reserve.py).
+            an "infeasible" answer in the planning band for an imminent collision
+            (testbed/run/reserve.py).
     """
 
     infeasible_periods: int
