@@ -1,9 +1,12 @@
 """Speed of the particle predictor: 10 UAVs x 1000 particles x 30 s horizon.
 
-Compares `predict_horizon_batch` (all vehicles in one float32 array, exact lag steps) with a
-plain float64 numpy loop at 0.1 s steps (Euler, the shared `guide` on the stacked paths, fresh
-gust noise every step), measured in the same run. Prints a table and, as its last line, a JSON
-object with predict_ms (median over repeated predictions of all vehicles), naive_ms and speedup.
+Compares `predict_horizon_batch` (all vehicles in one float32 array, exact lag steps, the
+compiled engine) with the same prediction by the numpy reference engine (measured alternately
+with it, A B A B, so that both see the same load: `reference_ratio` = the reference's median over
+the compiled one's) and with a plain float64 numpy loop at 0.1 s steps (Euler, the shared `guide`
+on the stacked paths, fresh gust noise every step). Prints a table and, as its last line, a JSON
+object with predict_ms (median over repeated predictions of all vehicles), reference_ms,
+reference_ratio, naive_ms and speedup.
 
 `--tracking schedule` runs the fast predictor's particles under the schedule-tracking law
 (gain TRACKING_GAINS, acceleration limit MAX_ACCEL_MPS2, each UAV's schedule issued at t = 0 at
@@ -134,6 +137,15 @@ def timed(fn, repeats: int) -> list[float]:
     return out
 
 
+def timed_ab(fn_a, fn_b, repeats: int) -> tuple[list[float], list[float]]:
+    """Wall times (ms) of fn_a and fn_b called alternately, repeats times each."""
+    out_a, out_b = [], []
+    for _ in range(repeats):
+        out_a += timed(fn_a, 1)
+        out_b += timed(fn_b, 1)
+    return out_a, out_b
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30)
@@ -145,10 +157,14 @@ def main() -> None:
 
     rows = []
     cache = PropagatorCache()  # as a run's FleetTracker.propagators
+    ref_cache = PropagatorCache(engine="numpy")
     fast = fleet(args.dt, tracking=args.tracking)
-    predict_horizon_batch(fast, cache=cache)  # warm-up
-    t_fast = timed(lambda: predict_horizon_batch(fast, cache=cache), args.repeats)
-    rows.append((f"batched float32, exact steps of {args.dt:g} s", t_fast))
+    predict_horizon_batch(fast, cache=cache)  # warm-up (and the kernel's compilation or load)
+    predict_horizon_batch(fast, cache=ref_cache)
+    t_fast, t_ref = timed_ab(lambda: predict_horizon_batch(fast, cache=cache),
+                             lambda: predict_horizon_batch(fast, cache=ref_cache), args.repeats)
+    rows.append((f"batched float32, exact steps of {args.dt:g} s (compiled)", t_fast))
+    rows.append(("the same, numpy reference engine (A B A B)", t_ref))
     coarse = fleet(1.0, tracking=args.tracking)
     t_coarse = timed(lambda: predict_horizon_batch(coarse, cache=cache), max(5, args.repeats // 3))
     rows.append(("batched float32, exact steps of 1 s", t_coarse))
@@ -166,8 +182,10 @@ def main() -> None:
     for name, ts in rows:
         print(f"{name:52s} {np.median(ts):10.1f} {np.min(ts):8.1f} {len(ts):5d}")
     predict_ms = float(np.median(t_fast))
+    ref_ms = float(np.median(t_ref))
     naive_ms = float(np.median(t_naive))
-    print(json.dumps({"predict_ms": round(predict_ms, 2), "naive_ms": round(naive_ms, 2),
+    print(json.dumps({"predict_ms": round(predict_ms, 2), "reference_ms": round(ref_ms, 2),
+                      "reference_ratio": round(ref_ms / predict_ms, 2), "naive_ms": round(naive_ms, 2),
                       "speedup": round(naive_ms / predict_ms, 2),
                       "predict_min_ms": round(float(np.min(t_fast)), 2),
                       "predict_1s_ms": round(float(np.median(t_coarse)), 2),

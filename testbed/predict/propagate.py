@@ -10,6 +10,12 @@ The speed command is the profile's speed at the particle (the draft's speed hold
 propagator is given `TrackingGains`, the schedule-tracking law of the truth's autopilot,
 `testbed.schedule_tracking.tracking_command`, on the particle's own state: see
 `FleetPropagator.speed_command`.
+
+Two engines compute the steps: "compiled" (the default; testbed/predict/kernel.py, numba, run by
+`testbed.predict.compiled.run_compiled`) and "numpy" (`FleetPropagator._integrate`, the
+readable reference, one array operation per term over all particles). They do the same float32
+operations in the same order and differ by the rounding of their transcendental functions
+(tests/test_predict_kernel.py; docs/predictor.md, "Speed").
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import math
 
 import numpy as np
 
+from testbed.predict import compiled
 from testbed.predict.model import (
     F32,
     ParticleState,
@@ -34,6 +41,8 @@ from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_c
 
 PROFILE_DS_M = 0.5
 """Grid step (m) on which non-constant speed profiles are tabulated for the inner loop."""
+ENGINES = ("compiled", "numpy")
+"""The propagator's engines: the compiled kernel, and the numpy reference it is tested against."""
 
 
 class FleetPropagator:
@@ -47,11 +56,14 @@ class FleetPropagator:
         tracking: None flies each profile's speed (speed hold); gains: every particle runs the
             schedule-tracking law with them, and `run` needs each vehicle's schedule.
         max_accel: (V) the law's acceleration limits (m/s^2), default none (inf).
+        engine: "compiled" (testbed/predict/kernel.py) or "numpy" (`_integrate`, the reference).
     """
 
     def __init__(self, vehicles: list[ParticleVehicle], counts, h: float,
                  profiles: list[SpeedProfile], tracking: TrackingGains | None = None,
-                 max_accel: list[float] | None = None):
+                 max_accel: list[float] | None = None, engine: str = "compiled"):
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
         if len(profiles) != len(vehicles):
             raise ValueError("one speed profile per vehicle")
         if max_accel is not None and len(max_accel) != len(vehicles):
@@ -77,6 +89,14 @@ class FleetPropagator:
         self._setup_heading_lag()
         self._pos_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         """(T, N) float32 east, north and up records kept for `run(reuse_positions=True)`."""
+        self.engine = engine
+        self._kernel_constants: compiled.Constants | None = None
+
+    def kernel_constants(self) -> compiled.Constants:
+        """The compiled engine's constants of this propagator (built on first use)."""
+        if self._kernel_constants is None:
+            self._kernel_constants = compiled.constants(self, PROFILE_DS_M)
+        return self._kernel_constants
 
     def _setup_profiles(self, profiles: list[SpeedProfile]) -> None:
         """The profiles' speed as `v_command` looks it up: v_const (N,) float32 (m/s) when
@@ -212,13 +232,16 @@ class FleetPropagator:
         g = self.guid
         rec = self._records(n_steps, len(st), sample_every, reuse_positions)
         plan = gust_plan([v.noise for v in self.vehicles], self.counts, self.h, n_steps, rngs)
-        wind = SteadyWind(st, self.h) if plan is None else GustWind(st, self.h, *plan)
-        self._prepare_guidance(st)
         s_plan = None
         if self.tracking is not None:
             if schedules is None or t0_s is None:
                 raise ValueError("schedule tracking needs each vehicle's schedule and start time")
             s_plan = self.s_plan_table(schedules, t0_s, n_steps)
+        if self.engine == "compiled":
+            compiled.run_compiled(self, st, n_steps, plan, rec, sample_every, s_plan)
+            return rec
+        wind = SteadyWind(st, self.h) if plan is None else GustWind(st, self.h, *plan)
+        self._prepare_guidance(st)
         # On level paths the altitude command is a constant per particle and the vertical
         # channel does not feed back into the horizontal one: solve it in closed form at the
         # recorded steps only, instead of stepping it.
@@ -372,10 +395,14 @@ class PropagatorCache:
     the tracker of a run, a benchmark) passes it explicitly: there is no module-level cache.
     """
 
-    def __init__(self, size: int = 8):
+    def __init__(self, size: int = 8, engine: str = "compiled"):
         if size < 1:
             raise ValueError(f"cache size must be >= 1, got {size!r}")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
         self.size = int(size)
+        self.engine = engine
+        """The engine of the propagators it builds (the benchmark's baseline uses "numpy")."""
         self._entries: list[tuple[tuple, FleetPropagator]] = []
         """(key, propagator), least recently used first."""
 
@@ -385,8 +412,8 @@ class PropagatorCache:
     def get(self, vehicles: list[ParticleVehicle], counts, h: float,
             profiles: list[SpeedProfile], tracking: TrackingGains | None = None,
             max_accel: list[float] | None = None) -> FleetPropagator:
-        """A FleetPropagator(vehicles, counts, h, profiles, tracking, max_accel): the cached one
-        built from equal values, else a new one (then cached)."""
+        """A FleetPropagator(vehicles, counts, h, profiles, tracking, max_accel, self.engine):
+        the cached one built from equal values, else a new one (then cached)."""
         key = (tuple(v.key for v in vehicles), tuple(int(c) for c in counts), float(h),
                tuple(map(_profile_key, profiles)), tracking,
                None if max_accel is None else tuple(map(float, max_accel)))
@@ -398,7 +425,7 @@ class PropagatorCache:
                 self._entries.append(entry)
                 return entry[1]
         prop = FleetPropagator(list(vehicles), counts, h, list(profiles), tracking,
-                               None if max_accel is None else list(max_accel))
+                               None if max_accel is None else list(max_accel), self.engine)
         self._entries.append((key, prop))
         if len(self._entries) > self.size:
             del self._entries[0]
