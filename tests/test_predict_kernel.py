@@ -18,12 +18,14 @@ import numpy as np
 import pytest
 
 from testbed.guidance import path_geometry
+from testbed.predict import compiled
+from testbed.predict import kernel as K
 from testbed.predict.filter import ParticleFilter
 from testbed.predict.model import ModelParams, ParticleState, ProcessNoise
 from testbed.predict.propagate import FleetPropagator
 from testbed.predict.trig32 import asin32, atan32, sincos32
 from testbed.profile import SpeedProfile
-from testbed.schedule_tracking import PlannedSchedule, TrackingGains
+from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command
 
 F32 = np.float32
 POSITION_TOL_M = 1e-2
@@ -116,6 +118,80 @@ def test_compiled_engine_equals_the_numpy_reference_to_rounding(tracking):
     for a, b in zip(rec_ref, rec_fast):
         assert diff(a, b) < POSITION_TOL_M
     assert np.all(np.diff(rec_fast[3], axis=0) >= 0)
+
+
+def _law_inputs(rng, n):
+    """Random states whose speed law saturates every clip: the correction both ways (lags of
+    +-40 m), the speed limits both ways (profile speeds 10-36 m/s) and the rate limit both ways
+    (previous commands +-3 m/s off)."""
+    s = rng.uniform(0.0, 1000.0, n).astype(F32)
+    lag = rng.uniform(-40.0, 40.0, n)
+    v_prof = rng.uniform(10.0, 36.0, n).astype(F32)
+    v_prev = (v_prof + rng.uniform(-3.0, 3.0, n)).astype(F32)
+    return s, lag, v_prof, v_prev
+
+
+def _kernel_law(cfg, C, s_plan_v, vid, s, v_prof, v_prev):
+    """kernel.track on particles with the given rows: the command (N,) float32."""
+    n = s.size
+    S = np.zeros((K.N_STATE, n), dtype=F32)
+    W = np.zeros((K.N_WORK, n), dtype=F32)
+    S[K.VC], W[K.SLEAD], W[K.VCMD] = v_prev, s, v_prof
+    K.track(0, n, 0, s_plan_v[None, :], vid, S, C, W, cfg)
+    return W[K.VCMD]
+
+
+def _assert_saturated(gains, lag, v_prof, v_lo, v_hi, v_prev, a_step):
+    """Each clip of the law acts on some inputs, both ways (float64 estimate, margins)."""
+    corr = np.clip(gains.gain_per_s * lag, -gains.max_correction_mps, gains.max_correction_mps)
+    assert np.any(corr == gains.max_correction_mps) and np.any(corr == -gains.max_correction_mps)
+    v = v_prof + corr
+    assert np.any(v < v_lo - 0.1) and np.any(v > v_hi + 0.1)
+    v = np.clip(v, v_lo, v_hi)
+    assert np.any(v > v_prev + a_step + 0.1) and np.any(v < v_prev - a_step - 0.1)
+
+
+@pytest.mark.parametrize("gains", [TrackingGains(0.3, 5.0), TrackingGains(0.15, 3.0)])
+def test_kernel_speed_law_equals_tracking_command_bit_for_bit(gains):
+    """kernel.track_law (through kernel.track) against schedule_tracking.tracking_command, the
+    truth's law: identical float32 bits on random inputs that saturate every clip, (a) with a
+    real propagator's packed constants (gains and limits Python floats, the gains not
+    float32-representable; a_max per vehicle, one inf), (b) with per-particle float32 speed
+    and acceleration limits (10 % inf) and a step of 0.37 s."""
+    rng = np.random.default_rng(13)
+    fs = _fleet(True)
+    max_accel = [1.5, np.inf, 0.7, 2.0]
+    prop = FleetPropagator([f.particle_vehicle for f in fs], [f.m for f in fs], 0.5,
+                           [f.profile for f in fs], gains, max_accel)
+    kc = prop.kernel_constants()
+    assert kc.cfg.tracking
+    n, vid = int(prop.counts.sum()), np.repeat(np.arange(len(fs)), prop.counts)
+    _, lag, v_prof, v_prev = _law_inputs(rng, n)
+    s_plan_v = rng.uniform(0.0, 1000.0, len(fs)).astype(F32)
+    s = (s_plan_v[vid] - lag).astype(F32)  # lags of +-40 m about each vehicle's planned distance
+    ref = tracking_command(v_prof, s_plan_v[vid], s, gains, prop.v_min, prop.v_max,
+                           v_prev_mps=v_prev, a_max_mps2=prop.a_max, dt_s=prop.h)
+    got = _kernel_law(kc.cfg, kc.C, s_plan_v, vid, s, v_prof, v_prev)
+    assert ref.dtype == got.dtype == F32
+    assert np.array_equal(got.view(np.int32), ref.view(np.int32))
+    _assert_saturated(gains, s_plan_v[vid].astype(float) - s, v_prof, 15.0, 32.0, v_prev,
+                      prop.a_max * prop.h)
+    # (b) per-particle limits and acceleration limits, one vehicle per particle
+    m = 50_000
+    s, lag, v_prof, v_prev = _law_inputs(rng, m)
+    s_plan_m = (s + lag).astype(F32)
+    v_lo = rng.uniform(14.3, 16.1, m).astype(F32)
+    v_hi = rng.uniform(30.7, 33.3, m).astype(F32)
+    a_max = np.where(rng.random(m) < 0.1, np.inf, rng.uniform(0.9, 2.1, m)).astype(F32)
+    h = 0.37
+    C = np.zeros((K.N_CONST, m), dtype=F32)
+    C[K.VMIN], C[K.VMAX], C[K.ASTEP] = v_lo, v_hi, a_max * F32(h)  # as tracking_command forms them
+    ref = tracking_command(v_prof, s_plan_m, s, gains, v_lo, v_hi, v_prev_mps=v_prev,
+                           a_max_mps2=a_max, dt_s=h)
+    got = _kernel_law(kc.cfg, C, s_plan_m, np.arange(m), s, v_prof, v_prev)
+    assert np.array_equal(got.view(np.int32), ref.view(np.int32))
+    _assert_saturated(gains, s_plan_m.astype(float) - s, v_prof, v_lo, v_hi, v_prev,
+                      a_max.astype(float) * h)
 
 
 def test_compiled_engine_without_records_and_without_gust():

@@ -54,12 +54,15 @@ def test_particle_command_is_the_truths_law_on_the_particles_state(profile, a_ma
     """One particle without noise, 40 m behind its schedule: at every model step its command
     is what the truth's autopilot computes (Fleet._speed_command's call of tracking_command,
     in float64) from the same state: the particle's along-path distance at the step's lead
-    point, the schedule at that instant, its previous command."""
+    point, the schedule at that instant, its previous command. The steps are recorded in the
+    numpy engine (the compiled one computes the law in its kernel, tested bit for bit equal
+    to tracking_command in tests/test_predict_kernel.py); the compiled engine ends with the
+    same command."""
     t0, h, n = 3.0, 0.5, 40
     sch = PlannedSchedule.issue(profile, 1.0, 40.0, 0.0)
     f = tracking_filter(profile=profile, schedule=sch, a_max=a_max, v_max=v_max)
     f.set_particles(ParticleState.uniform(1, (0.0, 20.0, 100.0), psi=0.0, v=19.0), t0)
-    prop = FleetPropagator([f.particle_vehicle], [1], h, [profile], GAINS, [a_max])
+    prop = FleetPropagator([f.particle_vehicle], [1], h, [profile], GAINS, [a_max], engine="numpy")
     rec = prop.speed_command = _Recorder(prop)
     st = f.state.copy()
     s_rec = prop.run(st, n, [f.rng], sample_every=1, schedules=[sch], t0_s=[t0])[3][:, 0]
@@ -80,6 +83,10 @@ def test_particle_command_is_the_truths_law_on_the_particles_state(profile, a_ma
         commands.append(v_prev)
         v_profile.append(profile.speed_at_scalar(float(s[0])))
     assert st.v_cmd.dtype == np.float32 and float(st.v_cmd[0]) == v_prev
+    fast = f.state.copy()
+    FleetPropagator([f.particle_vehicle], [1], h, [profile], GAINS, [a_max]).run(
+        fast, n, [f.rng], schedules=[sch], t0_s=[t0])
+    assert float(fast.v_cmd[0]) == pytest.approx(v_prev, abs=v_tol)
     commands = np.array(commands)
     assert commands.max() <= v_max + 1e-5
     assert np.abs(np.diff(np.concatenate(([19.0], commands)))).max() <= a_max * h + 1e-5

@@ -15,10 +15,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from testbed.errors import InternalError
 from testbed.predict import kernel as K
 from testbed.predict.model import F32, ParticleState, ProcessNoise, altitude_transition
 from testbed.predict.stacked_guidance import (AIRSPEED_FLOOR_MPS, CRAB_RATIO_MAX,
                                               MIN_STEP_ALONG_M)
+from testbed.schedule_tracking import TrackingGains
 
 
 class KernelConfig(NamedTuple):
@@ -39,6 +41,9 @@ class KernelConfig(NamedTuple):
     limited: bool
     gust_on: bool
     has_table: bool
+    tracking: bool
+    track_gain: np.float32
+    track_dv_max: np.float32
 
 
 class GustData(NamedTuple):
@@ -75,7 +80,7 @@ def _row(value, n: int, dtype=F32) -> np.ndarray:
 
 def constants(prop, profile_ds_m: float) -> Constants:
     """The per-propagator constants of a `FleetPropagator` (its heading lag, speed lag,
-    altitude transition, guidance and speed profiles)."""
+    altitude transition, guidance, speed profiles and speed law)."""
     g, lag, n = prop.guid, prop.speed_lag, int(prop.counts.sum())
     C = np.empty((K.N_CONST, n), dtype=F32)
     lead_h, rate, a_psi = prop.lead_h, prop.rate, prop.a_psi
@@ -88,6 +93,9 @@ def constants(prop, profile_ds_m: float) -> Constants:
     C[K.TOFF] = 0.0 if prop.t_off is None else prop.t_off
     for row, val in zip((K.P11, K.P12, K.P21, K.P22), prop.phi):
         C[row] = _row(val, n)
+    # the schedule law's limits, and its rate limit a_max h as tracking_command forms it
+    C[K.VMIN], C[K.VMAX] = _row(prop.v_min, n), _row(prop.v_max, n)
+    C[K.ASTEP] = _row(prop.a_max, n) * F32(prop.h)
     C64 = np.empty((3, n))
     # the reference compares a_v |dv| (float32) with np.where(dv < 0, a_max, d_max): float64
     # when the limits are Python floats, float32 when they differ between vehicles
@@ -99,9 +107,17 @@ def constants(prop, profile_ds_m: float) -> Constants:
     cfg = KernelConfig(F32(prop.h), float(prop.h), F32(0.5 * prop.h), F32(g.gain), F32(g.k_path),
                        F32(1.0 / profile_ds_m), F32(AIRSPEED_FLOOR_MPS), F32(CRAB_RATIO_MAX),
                        F32(MIN_STEP_ALONG_M), g.calm, g.crab_clip, g.flat, lag.limited, False,
-                       prop.table is not None)
+                       prop.table is not None, *_law(prop.tracking))
     table = prop.table if prop.table is not None else np.zeros(1, dtype=F32)
     return Constants(C, C64, T, table, cfg)
+
+
+def _law(gains: TrackingGains | None) -> tuple[bool, np.float32, np.float32]:
+    """KernelConfig's tracking, track_gain, track_dv_max: the gains as tracking_command rounds
+    them (float32), or speed hold (False, 0, 0)."""
+    if gains is None:
+        return False, F32(0.0), F32(0.0)
+    return True, F32(gains.gain_per_s), F32(gains.max_correction_mps)
 
 
 def state(st: ParticleState) -> np.ndarray:
@@ -159,9 +175,9 @@ def unpack(S: np.ndarray, st: ParticleState) -> None:
 def run_compiled(prop, st: ParticleState, n_steps: int, plan, rec, sample_every, s_plan) -> None:
     """FleetPropagator.run's propagation by the compiled kernel: advances st in place (its
     leg, v_cmd and gust too) and fills the records rec (None, or the (T, N) east, north, up
-    and s arrays of `run`). plan: `wind.gust_plan`'s; s_plan: None (speed hold: the whole run
-    is one compiled call) or `s_plan_table`'s (n_steps, V) (schedule tracking: each step's
-    command is `prop.speed_command`, between the compiled guidance and model steps)."""
+    and s arrays of `run`). plan: `wind.gust_plan`'s; s_plan: None (speed hold) or
+    `s_plan_table`'s (n_steps, V) float32 (schedule tracking: the kernel's `track_law`, equal to
+    `tracking_command`). Either way the steps are one compiled call."""
     kc = prop.kernel_constants()
     g, cfg, n = prop.guid, kc.cfg, len(st)
     cfg = cfg._replace(gust_on=plan is not None)
@@ -178,15 +194,10 @@ def run_compiled(prop, st: ParticleState, n_steps: int, plan, rec, sample_every,
     every = 0 if rec is None else int(sample_every)
     recs = rec if rec is not None else (np.empty((1, 1), dtype=F32),) * 4
     args = (S, L, gleg, kc.T, kc.C, kc.C64, W, Fl, kc.table)
-    if s_plan is None:
-        K.run_hold(*args, gd, cfg, n_steps, every, *recs)
-    else:
-        for k in range(n_steps):
-            if every and k % every == 0:
-                K.record(0, n, k // every, S, L, *recs, not cfg.flat)
-            K.guide_step(0, n, S, L, gleg, kc.T, kc.C, W, Fl, kc.table, cfg)
-            W[K.VCMD] = prop.speed_command(W[K.SLEAD], s_plan[k], S[K.VC])
-            K.move_step(0, n, k, S, L, kc.C, kc.C64, W, Fl, gd, cfg)
+    if cfg.tracking != (s_plan is not None):
+        raise InternalError("the planned distances s_plan are given exactly under schedule tracking")
+    s_plan = np.zeros((1, 1), dtype=F32) if s_plan is None else np.ascontiguousarray(s_plan, dtype=F32)
+    K.run_steps(*args, gd, s_plan, cfg, n_steps, every, *recs)
     if cfg.flat:
         rows, final = vertical(prop.vehicles, prop.counts, prop.h, n_steps,
                                recs[0].shape[0] if rec is not None else 0, every or 1)

@@ -9,10 +9,10 @@ there numpy's): by float32 rounding, which tests/test_predict_kernel.py bounds. 
 packed by `testbed.predict.compiled` (rows of 2-D float32 arrays, named by the constants
 below); every array is indexed [row, particle].
 
-Structure of one model step for the particles b0..b1 (`guide_step`, then the speed command,
-then `move_step`): loops without calls or rare branches, which LLVM vectorises, and for the
-few particles that switch legs, saturate the heading rate or the speed channel's limits,
-scalar loops with the exact solutions of testbed.predict.model and speed_channel. Loops over a
+Structure of one model step for the particles b0..b1 (`guide_step`, then under schedule
+tracking `track`, the speed law, then `move_step`): loops without calls or rare branches,
+which LLVM vectorises, and for the few particles that switch legs, saturate the heading rate
+or the speed channel's limits, scalar loops with the exact solutions of testbed.predict.model and speed_channel. Loops over a
 block run over unsigned indices (`range(np.uint64(b0), np.uint64(b1))`): with a signed start
 numba tests each index for wraparound and LLVM does not vectorise the loop (6x slower here).
 """
@@ -29,7 +29,7 @@ from testbed.predict.trig32 import asin32, atan32, sincos32
 F32 = np.float32
 JIT = dict(cache=True, error_model="numpy", nogil=True)
 BLOCK = 512
-"""Particles advanced together through all steps under speed hold (their rows fit the cache)."""
+"""Particles advanced together through all steps (their rows fit the cache)."""
 
 # rows of the state S (float32)
 E, NO, UP, CL, PSI, V, VC, DE, DN, SN, CS, GE, GN, GIE, GIN, DBE, DBN, HWE, HWN, WE, WN = range(21)
@@ -39,8 +39,8 @@ SE, SNN, UE, UN, LEN, LSW, CHI, S0, Z0, DZ = range(10)
 N_LEG = 10
 # rows of the per-particle constants C (float32): as the reference's operations use them
 (LEAD_H, OMLH, LHR, LIN, THR, NEG_A, RATE, INV_C, CH, WMAG, WPHI, KAP, DEC, AV, VCONST, TOFF,
- P11, P12, P21, P22) = range(20)
-N_CONST = 20
+ P11, P12, P21, P22, VMIN, VMAX, ASTEP) = range(23)
+N_CONST = 23
 # rows of the float64 constants C64: the speed channel's limits and lag in float64
 AV64, ACC64, DEC64 = range(3)
 # rows of the per-step scratch W (float32)
@@ -174,6 +174,30 @@ def _switch(i, S, L, gleg, T, C, W, cfg):
     _advance(i, east + de * C[OMLH, i], north + dn * C[OMLH, i], L, gleg, T)
 
 
+@nb.njit(inline="always", **JIT)
+def track_law(v_prof, s_plan, s, gain, dv_max, v_min, v_max, v_prev, a_step):
+    """schedule_tracking.tracking_command for one particle, in float32 and in its order:
+    corr = clip(gain (s_plan - s), -dv_max, dv_max), v = clip(v_prof + corr, v_min, v_max),
+    then clip(v, v_prev - a_step, v_prev + a_step), a_step = a_max h (inf: no rate limit).
+    Every argument is float32 as tracking_command rounds it (gain, dv_max and the limits as
+    numpy rounds a Python float combined with float32 arrays). tests/test_predict_kernel.py
+    checks it bit for bit against tracking_command."""
+    corr = min(max(gain * (s_plan - s), -dv_max), dv_max)
+    v = min(max(v_prof + corr, v_min), v_max)
+    return min(max(v, v_prev - a_step), v_prev + a_step)
+
+
+@nb.njit(**JIT)
+def track(b0, b1, k, s_plan, vid, S, C, W, cfg):
+    """The schedule-tracking command of step k: W[VCMD] (the profile's speed at the lead point,
+    from `guide_step`) becomes `track_law` of it, the vehicle's planned distance s_plan[k, vid]
+    ((n_steps, V) float32, FleetPropagator.s_plan_table), W[SLEAD] and the last command S[VC]."""
+    gain, dv_max = cfg.track_gain, cfg.track_dv_max
+    for i in range(np.uint64(b0), np.uint64(b1)):
+        W[VCMD, i] = track_law(W[VCMD, i], s_plan[k, vid[i]], W[SLEAD, i], gain, dv_max,
+                               C[VMIN, i], C[VMAX, i], S[VC, i], C[ASTEP, i])
+
+
 @nb.njit(**JIT)
 def move_step(b0, b1, k, S, L, C, C64, W, Fl, gust, cfg):
     """One model step with the commands of `guide_step` and the speed command W[VCMD]: heading
@@ -299,10 +323,11 @@ def start(S, L, gleg, T, h):
 
 
 @nb.njit(**JIT)
-def run_hold(S, L, gleg, T, C, C64, W, Fl, table, gust, cfg, n_steps, every,
-             rec_e, rec_n, rec_u, rec_s):
-    """All n_steps model steps under speed hold (the command is the profile's speed), block by
-    block; every > 0 records every every-th step (before its guidance) into rec_* (T, N)."""
+def run_steps(S, L, gleg, T, C, C64, W, Fl, table, gust, s_plan, cfg, n_steps, every,
+              rec_e, rec_n, rec_u, rec_s):
+    """All n_steps model steps, block by block: the command is the profile's speed (speed
+    hold) or, when cfg.tracking, the schedule law on s_plan (n_steps, V) float32 (`track`);
+    every > 0 records every every-th step (before its guidance) into rec_* (T, N)."""
     n = S.shape[1]
     for b0 in range(0, n, BLOCK):
         b1 = min(b0 + BLOCK, n)
@@ -310,6 +335,8 @@ def run_hold(S, L, gleg, T, C, C64, W, Fl, table, gust, cfg, n_steps, every,
             if every > 0 and k % every == 0:
                 record(b0, b1, k // every, S, L, rec_e, rec_n, rec_u, rec_s, not cfg.flat)
             guide_step(b0, b1, S, L, gleg, T, C, W, Fl, table, cfg)
+            if cfg.tracking:
+                track(b0, b1, k, s_plan, gust.vid, S, C, W, cfg)
             move_step(b0, b1, k, S, L, C, C64, W, Fl, gust, cfg)
 
 

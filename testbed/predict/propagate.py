@@ -9,7 +9,8 @@ crossing (see `StackedGuidance.__call__` and `FleetPropagator._heading_change`).
 The speed command is the profile's speed at the particle (the draft's speed hold) or, when the
 propagator is given `TrackingGains`, the schedule-tracking law of the truth's autopilot,
 `testbed.schedule_tracking.tracking_command`, on the particle's own state: see
-`FleetPropagator.speed_command`.
+`FleetPropagator.speed_command` (the numpy engine's; the compiled engine's is the kernel's
+`track_law`, the same float32 operations, tested bit for bit equal to tracking_command).
 
 Two engines compute the steps: "compiled" (the default; testbed/predict/kernel.py, numba, run by
 `testbed.predict.compiled.run_compiled`) and "numpy" (`FleetPropagator._integrate`, the
