@@ -62,10 +62,12 @@ def test_float32_trigonometry_is_accurate_to_a_few_ulps():
     assert np.all(a[xd >= 1.0] == F32(np.pi / 2)) and np.all(a[xd <= -1.0] == -F32(np.pi / 2))
 
 
-def _fleet(tracking: bool):
+def _fleet(tracking: bool, cross_factor: float = 1.0):
     """Four vehicles on dog-legs with climbs and sharp turns (leg switches inside steps,
     saturated heading rates), two airframes (per-particle constants), non-constant profiles,
-    gusts, a strong wind (the crab clip) and, under tracking, the acceleration limits."""
+    gusts, a strong wind (the crab clip) and, under tracking, the acceleration limits.
+    cross_factor != 1: the even vehicles' gust is anisotropic (that std across the heading
+    over the std along it), the odd ones' isotropic."""
     limited = dataclasses.replace(ModelParams(), a_v=2.4, accel_max=0.8, decel_max=0.6)
     paths = [[(-400, 0, 100), (0, 0, 100), (0, 300, 115), (-200, 500, 115)],
              [(0, -400, 100), (0, 0, 100), (350, 50, 100)],
@@ -80,9 +82,12 @@ def _fleet(tracking: bool):
         if tracking:
             law = dict(tracking=TrackingGains(0.15, 3.0), max_accel_mps2=1.5,
                        schedule=PlannedSchedule.issue(prof, 0.0, 0.0, 0.0))
+        noise = ProcessNoise.for_turbulence("moderate")
+        if i % 2 == 0:
+            noise = dataclasses.replace(noise, gust_cross_factor=cross_factor)
         f = ParticleFilter(geom, np.random.default_rng([7, i]), n_particles=300,
                            params=limited if i % 2 else ModelParams(),
-                           noise=ProcessNoise.for_turbulence("moderate"), v_min=15.0, v_max=32.0,
+                           noise=noise, v_min=15.0, v_max=32.0,
                            wind_mean=(9.0, -6.0) if i == 3 else (2.0, 1.0), profile=prof, **law)
         d = geom.unit_h[0]
         f.initialize(geom.start[0], np.array([20.0 * d[0] + 2.0, 20.0 * d[1] + 1.0, 0.0]))
@@ -102,9 +107,10 @@ def _run(filters, engine: str, n_steps=60, every=2):
     return st, rec
 
 
-@pytest.mark.parametrize("tracking", [False, True], ids=["speed-hold", "schedule-tracking"])
-def test_compiled_engine_equals_the_numpy_reference_to_rounding(tracking):
-    fs = _fleet(tracking)
+@pytest.mark.parametrize("tracking,cross_factor", [(False, 1.0), (True, 1.0), (False, 0.6)],
+                         ids=["speed-hold", "schedule-tracking", "anisotropic-gust"])
+def test_compiled_engine_equals_the_numpy_reference_to_rounding(tracking, cross_factor):
+    fs = _fleet(tracking, cross_factor)
     (ref, rec_ref), (fast, rec_fast) = _run(fs, "numpy"), _run(fs, "compiled")
     diff = lambda a, b: float(np.max(np.abs(np.asarray(a, float) - b)))  # noqa: E731
     for name in ("east", "north", "up"):
@@ -113,7 +119,11 @@ def test_compiled_engine_equals_the_numpy_reference_to_rounding(tracking):
         assert diff(getattr(ref, name), getattr(fast, name)) < SPEED_TOL_MPS, name
     assert diff(ref.climb, fast.climb) < SPEED_TOL_MPS
     assert diff(np.angle(np.exp(1j * (ref.psi.astype(float) - fast.psi))), 0.0) < HEADING_TOL_RAD
-    assert np.array_equal(ref.gust_e, fast.gust_e) and np.array_equal(ref.gust_n, fast.gust_n)
+    if cross_factor == 1.0:  # east and north normals: the gust is independent of the heading
+        assert np.array_equal(ref.gust_e, fast.gust_e) and np.array_equal(ref.gust_n, fast.gust_n)
+    else:  # turned by the heading at each knot, which differs by rounding
+        assert diff(ref.gust_e, fast.gust_e) < SPEED_TOL_MPS and diff(ref.gust_n, fast.gust_n) < SPEED_TOL_MPS
+        assert diff(ref.gust_e, ref.gust_e * 0.0) > 0.1  # there is a gust to compare
     assert np.array_equal(ref.leg, fast.leg) and ref.leg.max() >= 1  # turns were flown
     for a, b in zip(rec_ref, rec_fast):
         assert diff(a, b) < POSITION_TOL_M

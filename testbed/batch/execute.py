@@ -13,8 +13,10 @@ from typing import Any
 from testbed.batch.spec import RunSpec
 from testbed.run.metrics import failed_record
 
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-"""One BLAS/OpenMP thread per worker: the batch parallelises over runs, not inside them."""
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "NUMBA_NUM_THREADS": "1"}
+"""One BLAS/OpenMP/numba thread per worker: the batch parallelises over runs, not inside them
+(the compiled predictor shares its particles between threads in a single run)."""
 
 
 def failed_metrics(spec: RunSpec, error: str, wall_time_s: float | None = None) -> dict[str, Any]:

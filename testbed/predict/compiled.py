@@ -50,7 +50,10 @@ class GustData(NamedTuple):
     """The gust of one run (`wind.GustWind`'s data): start (n_steps,) int64 the knot interval
     that starts at each step or -1; dec, q (K, V) float64 the OU transition's decay and noise
     std per interval and vehicle; xi (K, 2, N) float32 its normals (`wind.gust_plan`); h_span
-    (K,) float32 h / span; h float32 the step (s); vid (N,) int64 each particle's vehicle."""
+    (K,) float32 h / span; h float32 the step (s); vid (N,) int64 each particle's vehicle;
+    aniso: whether the normals are along and across the heading (an anisotropic gust) rather
+    than east and north; cross (N,) float32 each particle's cross-heading std over its
+    along-heading one (read only when aniso)."""
 
     start: np.ndarray
     dec: np.ndarray
@@ -59,6 +62,8 @@ class GustData(NamedTuple):
     h_span: np.ndarray
     h: np.float32
     vid: np.ndarray
+    aniso: bool
+    cross: np.ndarray
 
 
 class Constants(NamedTuple):
@@ -137,8 +142,8 @@ def gust(noises: list[ProcessNoise], counts: np.ndarray, h: float, n_steps: int,
     if plan is None:
         empty = np.zeros((0, len(noises)))
         return GustData(start, empty, empty, np.zeros((0, 2, 1), dtype=F32),
-                        np.zeros(0, dtype=F32), F32(h), vid)
-    knots, xi = plan[0], plan[1]
+                        np.zeros(0, dtype=F32), F32(h), vid, False, np.zeros(1, dtype=F32))
+    knots, xi, cross = plan[0], plan[1], plan[4]
     span = np.diff(knots).astype(float)[:, None]
     sig = np.asarray([nz.gust_sigma if nz.gust_on else 0.0 for nz in noises])
     tau = np.asarray([nz.gust_tau for nz in noises])
@@ -146,7 +151,9 @@ def gust(noises: list[ProcessNoise], counts: np.ndarray, h: float, n_steps: int,
     q = sig * np.sqrt(1.0 - dec * dec)
     start[knots[:-1]] = np.arange(len(knots) - 1)
     h_span = np.asarray([F32(h / s) for s in np.diff(knots)], dtype=F32)
-    return GustData(start, dec, q, np.ascontiguousarray(xi), h_span, F32(h), vid)
+    aniso = cross is not None
+    cross = np.ascontiguousarray(cross, dtype=F32) if aniso else np.zeros(1, dtype=F32)
+    return GustData(start, dec, q, np.ascontiguousarray(xi), h_span, F32(h), vid, aniso, cross)
 
 
 def vertical(vehicles, counts, h: float, n_steps: int, n_rec: int, every: int):

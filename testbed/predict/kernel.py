@@ -24,6 +24,7 @@ import math
 import numba as nb
 import numpy as np
 
+from testbed.predict import threads  # noqa: F401  (the threading layer, before any parallel loop)
 from testbed.predict.trig32 import asin32, atan32, sincos32
 
 F32 = np.float32
@@ -287,12 +288,18 @@ def _fix(i, S, C, C64, W, Fl, cfg):
 @nb.njit(**JIT)
 def _gust_knot(i, knot, S, gust):
     """GustWind._next_knot for particle i: the gust at the next knot (exact OU transition, in
-    float64 as the reference) and the wind-plus-gust displacement per step until the next."""
+    float64 as the reference; an anisotropic gust's normals turned from the heading's axes to
+    east and north in float32 as `wind.heading_to_enu`) and the wind-plus-gust displacement
+    per step until the next."""
     vi = gust.vid[i]
     ge, gn = S[GE, i], S[GN, i]
     dec, q = gust.dec[knot, vi], gust.q[knot, vi]
-    gb_e = F32(dec * np.float64(ge) + q * np.float64(gust.xi[knot, 0, i]))
-    gb_n = F32(dec * np.float64(gn) + q * np.float64(gust.xi[knot, 1, i]))
+    x_e, x_n = gust.xi[knot, 0, i], gust.xi[knot, 1, i]
+    if gust.aniso:  # along and across the heading at the step's start (wind.heading_to_enu)
+        across = gust.cross[i] * x_n
+        x_e, x_n = x_e * S[SN, i] + across * S[CS, i], x_e * S[CS, i] - across * S[SN, i]
+    gb_e = F32(dec * np.float64(ge) + q * np.float64(x_e))
+    gb_n = F32(dec * np.float64(gn) + q * np.float64(x_n))
     hs = gust.h_span[knot]
     db_e = (gb_e - ge) * hs
     db_n = (gb_n - gn) * hs
@@ -322,14 +329,15 @@ def start(S, L, gleg, T, h):
         S[DN, i] = (S[V, i] * cs + S[WN, i] + S[GN, i]) * h
 
 
-@nb.njit(**JIT)
+@nb.njit(parallel=True, **JIT)
 def run_steps(S, L, gleg, T, C, C64, W, Fl, table, gust, s_plan, cfg, n_steps, every,
               rec_e, rec_n, rec_u, rec_s):
     """All n_steps model steps, block by block: the command is the profile's speed (speed
     hold) or, when cfg.tracking, the schedule law on s_plan (n_steps, V) float32 (`track`);
     every > 0 records every every-th step (before its guidance) into rec_* (T, N)."""
     n = S.shape[1]
-    for b0 in range(0, n, BLOCK):
+    for b in nb.prange((n + BLOCK - 1) // BLOCK):
+        b0 = b * BLOCK
         b1 = min(b0 + BLOCK, n)
         for k in range(n_steps):
             if every > 0 and k % every == 0:
