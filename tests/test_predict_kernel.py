@@ -225,3 +225,18 @@ def test_unknown_engine_is_refused():
     f = _fleet(False)[0]
     with pytest.raises(ValueError, match="engine"):
         FleetPropagator([f.particle_vehicle], [f.m], 0.5, [f.profile], engine="fortran")
+
+
+def test_the_compiled_engine_gives_the_same_bits_on_one_thread_and_on_all():
+    fs = _fleet(True)
+    threads = nb.get_num_threads()
+    try:
+        nb.set_num_threads(1)
+        one, rec_one = _run(fs, "compiled")
+    finally:
+        nb.set_num_threads(threads)
+    every, rec_every = _run(fs, "compiled")
+    for name in ("east", "north", "up", "psi", "v", "v_cmd", "gust_e", "gust_n", "leg"):
+        assert np.array_equal(getattr(one, name), getattr(every, name)), name
+    for a, b in zip(rec_one, rec_every):
+        assert np.array_equal(a, b)

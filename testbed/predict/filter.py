@@ -325,7 +325,9 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
         quantile: order of the spread_q quantile and of the directional spreads.
         cache: propagators to reuse (the caller's, e.g. the run's `FleetTracker.propagators`:
             repeated predictions of the same vehicles and profiles then skip building the
-            propagator and its buffers); None builds a new one. The result is the same.
+            propagator and its buffers); None builds a new one. The result is the same. The
+            cache's engine is the prediction's: "numpy" (`PropagatorCache(engine="numpy")`)
+            runs the readable reference of the propagation and of the order statistics.
         schedules: under schedule tracking, one schedule per filter to track (default: each
             filter's own, the schedule of its own profile).
         rngs: one Generator per filter for the resampling and the gust noise (default: each
@@ -374,7 +376,7 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
                        vert_q_m=np.hypot(st.vert_q, z * f.noise.alt_sigma_m),
                        quantile=float(quantile), s_mean=st.s_mean, s_particles=st.s,
                        path_m=f.geom.length_m, along_pair_m=st.along_pair)
-            for f, st in zip(filters, _statistics(filters, recs, quantile, n_keep))]
+            for f, st in zip(filters, _statistics(filters, recs, quantile, n_keep, prop.engine == "compiled"))]
 
 
 def _two_sided_z(quantile: float) -> float:
@@ -383,18 +385,19 @@ def _two_sided_z(quantile: float) -> float:
 
 
 def _statistics(filters: list[ParticleFilter], recs: tuple[np.ndarray, ...], quantile: float,
-                n_keep: int) -> list[SetStatistics]:
+                n_keep: int, compiled: bool) -> list[SetStatistics]:
     """Each filter's `SetStatistics` from the (T, N) east, north, up and s records of the
-    stacked propagation: in one call over (T, V, M) when the sets are equally large."""
+    stacked propagation: in one call over (T, V, M) when the sets are equally large. compiled:
+    the order statistics compiled (the propagator's engine is; else numpy's, the same values)."""
     counts = [f.m for f in filters]
     geoms = [f.geom for f in filters]
     if len(set(counts)) == 1:
         shape = (recs[0].shape[0], len(filters), counts[0])
-        stats = set_statistics(*(r.reshape(shape) for r in recs), geoms, quantile, n_keep)
+        stats = set_statistics(*(r.reshape(shape) for r in recs), geoms, quantile, n_keep, compiled)
         return [stats.vehicle(i) for i in range(len(filters))]
     out, k0 = [], 0
     for m, g in zip(counts, geoms):
         sl = slice(k0, k0 + m)
         k0 += m
-        out.append(set_statistics(*(r[:, None, sl] for r in recs), [g], quantile, n_keep).vehicle(0))
+        out.append(set_statistics(*(r[:, None, sl] for r in recs), [g], quantile, n_keep, compiled).vehicle(0))
     return out

@@ -21,6 +21,7 @@ import numpy as np
 
 from testbed.contracts import Trajectory
 from testbed.guidance import PathGeometry
+from testbed.predict import order_stats
 
 PATH_END_TOL_M = 1e-6
 """An along-path query further than this beyond the path's end has no arrival time (m)."""
@@ -280,22 +281,39 @@ def direction_quantiles(e, n, u, s, mean, s_mean, ue, un, quantile: float) -> np
     return out
 
 
+def reference_order_statistics(e, n, u, s, mean, s_mean, ue, un, quantile: float) -> np.ndarray:
+    """(6, T, V) the order statistics of `order_stats.deviation_order_statistics` (its rows),
+    computed by numpy: the readable reference of the compiled one, equal to it bit for bit.
+    Arguments as `direction_quantiles`'."""
+    kq = order_index(quantile, e.shape[2])
+    out = np.empty((order_stats.N_ROWS,) + e.shape[:2])
+    d2 = (e - mean[..., 0:1]) ** 2 + (n - mean[..., 1:2]) ** 2 + (u - mean[..., 2:3]) ** 2
+    out[order_stats.D2] = np.partition(d2, kq, axis=2)[..., kq]
+    out[order_stats.D2_MAX] = d2.max(axis=2)
+    del d2
+    rows = (order_stats.ALONG, order_stats.CROSS, order_stats.VERT, order_stats.ALONG_PAIR)
+    out[list(rows)] = direction_quantiles(e, n, u, s, mean, s_mean, ue, un, quantile)
+    return out
+
+
 def set_statistics(e, n, u, s, geoms: list[PathGeometry], quantile: float,
-                   n_keep: int) -> SetStatistics:
+                   n_keep: int, compiled: bool = True) -> SetStatistics:
     """Statistics of particle sets given as (T, V, M) float32 arrays (V sets of M particles;
     east, north, up and along-path distance, m), each set on its vehicle's path geoms[i]; about
-    n_keep particles are kept in the subsample."""
+    n_keep particles are kept in the subsample. compiled: the order statistics by
+    `order_stats.deviation_order_statistics` (else by `reference_order_statistics`, the same
+    values)."""
     m = e.shape[2]
     mf = np.stack([e.mean(axis=2), n.mean(axis=2), u.mean(axis=2)], axis=2)  # float32, pairwise
-    d2 = (e - mf[..., 0:1]) ** 2 + (n - mf[..., 1:2]) ** 2 + (u - mf[..., 2:3]) ** 2
-    kq = order_index(quantile, m)
-    spread_q = np.sqrt(np.partition(d2, kq, axis=2)[..., kq].astype(float))
-    spread_max = np.sqrt(d2.max(axis=2).astype(float))
-    del d2
     s_mean = s.mean(axis=2)
     ue, un = leg_normals(geoms, s_mean)
-    along_q, cross_q, vert_q, along_pair = direction_quantiles(e, n, u, s, mf, s_mean, ue, un, quantile)
+    if compiled:
+        kq, kp = order_index(quantile, m), order_index(pair_share_quantile(quantile), m)
+        o = order_stats.deviation_order_statistics(e, n, u, s, mf, s_mean, ue, un, kq, kp).astype(float)
+    else:
+        o = reference_order_statistics(e, n, u, s, mf, s_mean, ue, un, quantile)
     stride = max(1, m // max(1, n_keep))
     parts = np.stack([e[..., ::stride], n[..., ::stride], u[..., ::stride]], axis=3)
-    return SetStatistics(mf.astype(float), spread_max, spread_q, along_q, cross_q, vert_q, along_pair,
-                         s_mean.astype(float), parts, s, stride)
+    return SetStatistics(mf.astype(float), np.sqrt(o[order_stats.D2_MAX]), np.sqrt(o[order_stats.D2]),
+                         o[order_stats.ALONG], o[order_stats.CROSS], o[order_stats.VERT],
+                         o[order_stats.ALONG_PAIR], s_mean.astype(float), parts, s, stride)
