@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 from testbed.guidance import path_geometry
-from testbed.predict import compiled
 from testbed.predict import kernel as K
 from testbed.predict.filter import ParticleFilter
 from testbed.predict.model import ModelParams, ParticleState, ProcessNoise

@@ -12,6 +12,8 @@ Plain functions over numpy arrays: no JSBSim, no Rerun.
 - wind.py: each particle's wind and Gauss-Markov gust per model step;
 - filter.py: ParticleFilter, predict_horizon_batch (under speed hold or the schedule law);
 - prediction.py: Prediction (3-D, along-, cross-track and vertical spreads), set_statistics;
+  its numpy order statistics are the reference of order_stats.py (compiled, the same bits);
+- threads.py: numba's threading layer for the parallel loops (fork-safe);
 - resample.py: systematic / stratified / residual resampling from a Generator;
 - identify.py: least-squares fit of ModelParams to step responses, model.toml writer.
 
