@@ -32,7 +32,8 @@ import tempfile
 import time
 
 import testbed.run.record  # noqa: F401  (import Rerun once, outside the measured runs)
-from testbed.run.loop import PHASES, simulate
+from testbed.run.loop import simulate
+from testbed.run.loop_log import PHASES
 from testbed.scenario import load_scenario
 from testbed.guidance import path_geometry
 from testbed.sim.fdm import UavFdm

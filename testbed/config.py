@@ -145,6 +145,11 @@ class PlannerConfig:
             tracking, the loop plans once more in each UAV's whole speed range, the law's
             reserve used, and flies an "ok" answer there (testbed/run/reserve.py); False: never
             (the draft).
+        improve: in a period with conflict zones but no collision, while a UAV of a zone flies
+            off its nominal speed, the `paper` resolver plans again on the current (narrower)
+            spreads and the loop flies a clearly cheaper plan, once confirmed on its own
+            prediction (testbed/run/improve.py); False: the plan chosen at the first detection
+            is flown to the end (the draft).
         tracking: "schedule" or "speed" (Tracking).
         tracking_gain_per_s: the schedule law's gain K (1/s): lag corrected with time constant 1/K.
         tracking_max_correction_mps: the limit of the law's correction |K (s_plan - s)| (m/s).
@@ -168,6 +173,7 @@ class PlannerConfig:
     best_effort: bool = True
     confirm: bool = True
     whole_range: bool = True
+    improve: bool = True
     tracking: Tracking = "schedule"
     tracking_gain_per_s: float = 0.3
     tracking_max_correction_mps: float = 5.0

@@ -27,5 +27,5 @@ def as_draft(scenario: Scenario) -> Scenario:
     return replace(scenario,
                    planner=replace(scenario.planner, resolver="draft", tracking="speed", stay_model="chord_tangent",
                                    pieces=False, commit=False, best_effort=False, confirm=False,
-                                   whole_range=False),
+                                   whole_range=False, improve=False),
                    separation=replace(scenario.separation, spread="paper", carry_s=0.0))

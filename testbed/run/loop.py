@@ -8,7 +8,8 @@ Once per planning period (`[predictor] period_s`):
    being flown (one batched call);
 3. the detector finds the conflict zones and collisions of the predicted trajectories;
 4. if a collision is predicted (a new one, or the current plan no longer holds) and avoidance is
-   on, the planner replans; otherwise the plan is kept. An "infeasible" answer is planned again
+   on, the planner replans; otherwise the plan is kept, or tightened on the narrower spreads of
+   a nearer encounter (run/improve.py). An "infeasible" answer is planned again
    in the UAVs' whole speed ranges (run/reserve.py), a new "ok" plan is confirmed on the
    prediction made under it (run/confirm.py), an "infeasible" one gets a best effort on narrower
    spreads (run/best_effort.py);
@@ -32,6 +33,8 @@ from testbed.errors import InputError
 from testbed.run.best_effort import best_effort, narrowed
 from testbed.run.confirm import changed_profiles, confirmed
 from testbed.run.draft import as_draft
+from testbed.run.improve import improved, worth_tightening
+from testbed.run.loop_log import LoopLog
 from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.run.reserve import in_whole_range
 from testbed.run.results import LoopStats, PlanEvent, RunSettings
@@ -41,16 +44,14 @@ from testbed.plan.detect import detect
 from testbed.plan.planner import plan
 from testbed.plan.qp import QPSolver
 from testbed.plan.types import Detection, PlanResult, VehicleState
-from testbed.predict.filter import ParticleFilter, predict_horizon_batch
+from testbed.predict.filter import predict_horizon_batch
 from testbed.predict.prediction import Prediction
 from testbed.profile import SpeedProfile
 from testbed.schedule_tracking import PlannedSchedule
 from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet
 from testbed.run.tracking import FleetTracker
-
-PHASES = ("truth", "filter", "prediction", "detection", "planning", "recording")
-"""The parts of a run whose wall time is measured (metrics["phase_wall_s"])."""
+from testbed.run.vehicle_states import vehicle_states
 
 IMMINENT_S = 2.0
 """An infeasible answer marks the run "infeasible" when the collision it could not resolve is
@@ -63,33 +64,6 @@ RESOLVERS = choices(ResolverName)
 
 PARTICLES_LOGGED = 100
 """About how many particles per UAV the recording keeps per period (the stride is logged)."""
-
-
-@dataclass
-class LoopLog:
-    """What the loop learnt, for the metrics and the report."""
-
-    predictor_ms: list[float] = field(default_factory=list)
-    planner_ms: list[float] = field(default_factory=list)
-    planner_calls: int = 0
-    planner_budget_reached: int = 0
-    replans: int = 0
-    infeasible: bool = False
-    infeasible_periods: int = 0
-    best_effort_periods: int = 0
-    confirm_replans: int = 0
-    reserve_periods: int = 0
-    first_collision_s: float | None = None
-    events: list[tuple[float, str, str]] = field(default_factory=list)
-    plan_statuses: list[tuple[float, str]] = field(default_factory=list)
-    profile_changes: list[tuple[float, str]] = field(default_factory=list)
-    """(t (s), UAV id) of every new profile sent to a UAV (its schedule restarts there)."""
-    required_sep_m: dict[tuple[str, str], list[tuple[float, float]]] = field(default_factory=dict)
-    phase_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
-    zone_snapshots: list[tuple[float, Detection]] = field(default_factory=list)
-
-    def event(self, t: float, text: str, level: str = "INFO") -> None:
-        self.events.append((t, text, level))
 
 
 @dataclass(frozen=True)
@@ -106,36 +80,6 @@ class RunOutcome:
     metrics: dict[str, Any]
     tracks: dict[str, dict[str, np.ndarray]]
     log: LoopLog
-
-
-def planning_band(scenario: Scenario, uid: str, whole: bool = False) -> tuple[float, float]:
-    """The airspeed range (m/s) the planner may use for UAV `uid`: its limits, less the schedule
-    law's reserve at each end under schedule tracking (`PlannerConfig.tracking_reserve_mps`, at
-    most a quarter of the range), so that a plan leaves the law room to absorb gusts; whole: the
-    limits themselves (run/reserve.py)."""
-    u, pl = scenario.uav(uid), scenario.planner
-    if pl.tracking != "schedule" or whole:
-        return u.min_speed_mps, u.max_speed_mps
-    r = min(pl.tracking_reserve_mps, 0.25 * (u.max_speed_mps - u.min_speed_mps))
-    return u.min_speed_mps + r, u.max_speed_mps - r
-
-
-def _vehicle_states(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter],
-                    predictions: dict, ids: list[str], whole: bool = False) -> dict[str, VehicleState]:
-    wind = np.asarray(scenario.environment.wind_mps[:2], dtype=float)
-    out = {}
-    for uid in ids:
-        u = scenario.uav(uid)
-        lo, hi = planning_band(scenario, uid, whole)
-        f = filters[uid]
-        w = f.weights
-        v_now = float(np.clip(w @ f.state.v.astype(float), lo, hi))
-        geom = fleet.geoms[uid]
-        leg = min(fleet.leg_of(uid), geom.n_legs - 1)
-        along = float(wind @ geom.unit_h[leg])
-        out[uid] = VehicleState(uid, float(predictions[uid].s_mean[0]), v_now, lo, hi, u.max_accel_mps2,
-                                float(np.clip(u.nominal_speed_mps, lo, hi)), geom.length_m, u.cooperative, along)
-    return out
 
 
 def _required_separation_m(pred_a, pred_b, scenario: Scenario) -> float:
@@ -286,6 +230,8 @@ def _planning_period(state: _Run, t: float) -> None:
     result = None
     if state.avoidance and detection.has_collision:
         result = _replan(state, by_id, trajectories, detection, tracked, t)
+    elif state.avoidance:
+        result = _tighten(state, by_id, detection, tracked, t)
     for i, a in enumerate(tracked):
         for b in tracked[i + 1:]:
             key = tuple(sorted((a, b)))
@@ -413,6 +359,7 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
     None: the run failed before its truth was built)."""
     loop = LoopStats(infeasible_periods=log.infeasible_periods, best_effort_periods=log.best_effort_periods,
                      confirm_replans=log.confirm_replans, reserve_periods=log.reserve_periods,
+                     tightened_periods=log.tightened_periods, tightening_calls=log.tightening_calls,
                      first_collision_predicted_s=log.first_collision_s,
                      plan_events=tuple(PlanEvent(round(t, 3), s) for t, s in log.plan_statuses),
                      phase_wall_s=tuple((k, round(v, 4)) for k, v in log.phase_s.items()))
@@ -430,19 +377,18 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
     and apply its profiles to the truth and to the filters."""
     scenario, fleet, log = state.scenario, state.fleet, state.log
     filters, resolver = state.tracker.filters, state.resolver
-    states = _vehicle_states(scenario, fleet, filters, by_id, tracked)
+    states = vehicle_states(scenario, fleet, filters, by_id, tracked)
     current = {uid: fleet.profiles[uid] for uid in tracked if scenario.uav(uid).cooperative}
-    c0 = time.perf_counter()
+    elapsed = log.planning_clock()
     config = replace(scenario.planner, resolver=resolver)
     result = plan(detection, states, t, config, current=current, qp_solver=state.qp_solver)
     soonest = min((c.t_start for c in detection.collisions), default=float("inf"))
     imminent = soonest - t <= scenario.predictor.period_s + IMMINENT_S
     if config.whole_range and imminent:
         band = result
-        result, states = in_whole_range(result, states, lambda: _vehicle_states(scenario, fleet, filters, by_id, tracked, True),
+        result, states = in_whole_range(result, states, lambda: vehicle_states(scenario, fleet, filters, by_id, tracked, True),
                                         lambda st: plan(detection, st, t, config, current=current, qp_solver=state.qp_solver))
         log.reserve_periods += result is not band
-    others_s = log.phase_s["detection"] + log.phase_s["prediction"]
     if result.status == "ok" and config.confirm:
         first = result
         result = confirmed(first, current, lambda flown: _plan_on_own_prediction(state, flown, states, tracked, t,
@@ -453,8 +399,7 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
                             current, state.qp_solver)
         log.best_effort_periods += flown is not result
         result = flown
-    # re-detections and what-if predictions count in their own phases
-    planning_s = time.perf_counter() - c0 - (log.phase_s["detection"] + log.phase_s["prediction"] - others_s)
+    planning_s = elapsed()
     log.planner_ms.append(planning_s * 1e3)
     log.phase_s["planning"] += planning_s
     log.planner_calls += 1
@@ -472,16 +417,43 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
         elif log.infeasible_periods == 1:
             log.event(t, f"planner: no solution yet (collision predicted at {soonest:.1f} s, flying the "
                          f"fallback): {result.message}", "WARN")
+    if result.status in ("ok", "infeasible"):
+        _fly_profiles(state, result, states, t)
+    return result
+
+
+def _fly_profiles(state: _Run, result: PlanResult, states: dict[str, VehicleState], t: float) -> None:
+    """Send the answer's new profiles to the autopilots (the truth) and to the filters."""
+    fleet, log = state.fleet, state.log
     changed = list(changed_profiles(result, fleet.profiles))
-    if changed and result.status in ("ok", "infeasible"):
-        log.replans += 1
-        orders = "; ".join(f"zone {z}: {' > '.join(o)}" for z, o in sorted(result.orders.items()))
-        log.event(t, f"plan {result.status} ({resolver}): new profiles for {', '.join(changed)}"
-                     + (f"; orders {orders}" if orders else ""))
-        for uid in changed:
-            fleet.set_profile(uid, result.profiles[uid], t, states[uid].s_m)
-            log.profile_changes.append((t, uid))
-            filters[uid].set_profile(result.profiles[uid], fleet.schedules[uid])
+    if not changed:
+        return
+    log.replans += 1
+    orders = "; ".join(f"zone {z}: {' > '.join(o)}" for z, o in sorted(result.orders.items()))
+    log.event(t, f"plan {result.status} ({state.resolver}): new profiles for {', '.join(changed)}"
+                 + (f"; orders {orders}" if orders else ""))
+    for uid in changed:
+        fleet.set_profile(uid, result.profiles[uid], t, states[uid].s_m)
+        log.profile_changes.append((t, uid))
+        state.tracker.filters[uid].set_profile(result.profiles[uid], fleet.schedules[uid])
+
+
+def _tighten(state: _Run, by_id: dict, detection: Detection, tracked: list[str], t: float) -> PlanResult | None:
+    """In a period without a collision, fly a confirmed plan that costs clearly less than the one
+    being flown (run/improve.py); None when the flown plan stays."""
+    config, fleet, log = replace(state.scenario.planner, resolver=state.resolver), state.fleet, state.log
+    states = vehicle_states(state.scenario, fleet, state.tracker.filters, by_id, tracked)
+    current = {uid: fleet.profiles[uid] for uid in tracked if state.scenario.uav(uid).cooperative}
+    if not worth_tightening(config, detection, states, current):
+        return None
+    elapsed = log.planning_clock()
+    result = improved(detection, states, t, config, current, state.qp_solver,
+                      lambda flown: _plan_on_own_prediction(state, flown, states, tracked, t, config))
+    log.phase_s["planning"] += elapsed()
+    log.tightening_calls += 1
+    if result is not None:
+        log.tightened_periods += 1
+        _fly_profiles(state, result, states, t)
     return result
 
 

@@ -107,6 +107,10 @@ class LoopStats:
         reserve_periods: periods that flew a plan found in the UAVs' whole speed ranges after
             an "infeasible" answer in the planning band for an imminent collision
             (testbed/run/reserve.py).
+        tightened_periods: periods without a predicted collision that flew a tighter plan made
+            on the current spreads (testbed/run/improve.py); tightening_calls: the planner
+            calls made for that (not counted in plan_events or planner.calls, which are the
+            periods with a predicted collision).
     """
 
     infeasible_periods: int
@@ -116,12 +120,16 @@ class LoopStats:
     best_effort_periods: int = 0
     confirm_replans: int = 0
     reserve_periods: int = 0
+    tightened_periods: int = 0
+    tightening_calls: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"infeasible_periods": self.infeasible_periods,
                 "best_effort_periods": self.best_effort_periods,
                 "confirm_replans": self.confirm_replans,
                 "reserve_periods": self.reserve_periods,
+                "tightened_periods": self.tightened_periods,
+                "tightening_calls": self.tightening_calls,
                 "first_collision_predicted_s": self.first_collision_predicted_s,
                 "plan_events": [e.to_dict() for e in self.plan_events],
                 "phase_wall_s": dict(self.phase_wall_s)}
