@@ -2,9 +2,9 @@
 UAVs' whole speed ranges.
 
 Under schedule tracking the planner plans each UAV inside its speed limits less the law's
-reserve (loop.planning_band, PlannerConfig.tracking_reserve_mps, 1.5 m/s at each end), so that a
-plan leaves the law room to pull the UAV back onto its schedule. An encounter that needs a little
-more than the band is then answered "infeasible" although the UAV could fly it: crossing_two seed
+reserve (vehicle_states.planning_band, PlannerConfig.tracking_reserve_mps, 1.5 m/s at each
+end), so that a plan leaves the law room to pull the UAV back onto its schedule. An encounter
+that needs a little more than the band is then answered "infeasible" although the UAV could fly it: crossing_two seed
 8 at t = 22 s, where B, already at the band's 16.5 m/s floor, had to reach its range 0.11 s later
 than it could, and the run was marked "infeasible" for it two seconds later. So after an
 "infeasible" answer for a collision predicted to start within the next period plus
