@@ -56,10 +56,22 @@ def confirmed(first: PlanResult, current: dict[str, SpeedProfile],
     changed = changed_profiles(first, current)
     if first.status != "ok" or not changed:
         return first
+    flown, second = on_own_prediction(first, changed, current, plan_on_own_prediction)
+    if flown is not None:
+        return flown
+    return replace(first, message=f"{first.message}; not confirmed on its own prediction "
+                                  f"({second.status}: {second.message})")
+
+
+def on_own_prediction(first: PlanResult, changed: dict[str, SpeedProfile], current: dict[str, SpeedProfile],
+                      plan_on_own_prediction: Callable[[dict[str, SpeedProfile]], PlanResult]
+                      ) -> tuple[PlanResult | None, PlanResult]:
+    """The second call of the module docstring on `first`, whose new profiles are `changed`:
+    (the answer to fly when the prediction under it confirms it, else None; the second answer).
+    "clear" flies `first`, "ok" the second answer completed by `first`'s new profiles."""
     second = plan_on_own_prediction({**current, **changed})
     if second.status == "clear":
-        return first
-    if second.status != "ok":
-        return replace(first, message=f"{first.message}; not confirmed on its own prediction "
-                                      f"({second.status}: {second.message})")
-    return replace(second, profiles={**changed, **second.profiles})
+        return first, second
+    if second.status == "ok":
+        return replace(second, profiles={**changed, **second.profiles}), second
+    return None, second

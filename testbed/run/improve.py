@@ -13,7 +13,8 @@ margin grows with the time to the encounter, since the windows of a far encounte
 one prediction to the next). The new plan replaces the flown one only when its cost J (the
 squared deviation from the nominal stay times, on the same problem) is below TIGHTEN_GAIN_REL
 of the flown plan's, and only once it is confirmed on its own prediction (run/confirm.py's
-second call: "clear" or "ok"). Any other answer leaves the plan being flown, which resolves every
+second call, `on_own_prediction`: "clear" or "ok"). Any other answer leaves the plan being
+flown, which resolves every
 zone, as it is. The planner calls this makes are counted in metrics["tightening_calls"], the
 periods that flew a tighter plan in metrics["tightened_periods"]; neither counts as a planning
 period answered (planner.calls, plan_events), which are the periods with a predicted collision.
@@ -37,7 +38,7 @@ from testbed.plan.qp import QPSolver
 from testbed.plan.types import Detection, PlanResult, VehicleState
 from testbed.plan.verify import exact_cost
 from testbed.profile import SpeedProfile
-from testbed.run.confirm import changed_profiles
+from testbed.run.confirm import changed_profiles, on_own_prediction
 
 TIGHTEN_GAIN_REL = 0.8
 """A tighter plan replaces the flown one when its cost J is below this share of the flown plan's
@@ -80,9 +81,5 @@ def improved(detection: Detection, states: dict[str, VehicleState], t_now: float
         return None
     if not first.cost < TIGHTEN_GAIN_REL * flown_cost:
         return None
-    second = plan_on_own_prediction({**current, **changed})
-    if second.status == "clear":
-        return replace(first, message=f"tightened: {first.message}")
-    if second.status != "ok":
-        return None
-    return replace(second, profiles={**changed, **second.profiles}, message=f"tightened: {second.message}")
+    flown, _ = on_own_prediction(first, changed, current, plan_on_own_prediction)
+    return None if flown is None else replace(flown, message=f"tightened: {flown.message}")
