@@ -14,10 +14,10 @@ one prediction to the next). The new plan replaces the flown one only when its c
 squared deviation from the nominal stay times, on the same problem) is below TIGHTEN_GAIN_REL
 of the flown plan's, and only once it is confirmed on its own prediction (run/confirm.py's
 second call, `on_own_prediction`: "clear" or "ok"). Any other answer leaves the plan being
-flown, which resolves every
-zone, as it is. The planner calls this makes are counted in metrics["tightening_calls"], the
-periods that flew a tighter plan in metrics["tightened_periods"]; neither counts as a planning
-period answered (planner.calls, plan_events), which are the periods with a predicted collision.
+flown, which resolves every zone, as it is. The planner calls this makes are counted in
+metrics["tightening_calls"], the periods that flew a tighter plan in
+metrics["tightened_periods"]; neither counts as a planning period answered (planner.calls,
+plan_events), which are the periods with a predicted collision.
 
 Measured on the calibration seeds (docs/planner.md, "Tightening"): without the larger slack,
 ring_4 seed 4 ended "infeasible" (a plan tightened at t = 10 s, 20 s before the encounter, left
