@@ -14,7 +14,8 @@ one prediction to the next). The new plan replaces the flown one only when its c
 squared deviation from the nominal stay times, on the same problem) is below TIGHTEN_GAIN_REL
 of the flown plan's, and only once it is confirmed on its own prediction (run/confirm.py's
 second call, `on_own_prediction`: "clear" or "ok"). Any other answer leaves the plan being
-flown, which resolves every zone, as it is. The planner calls this makes are counted in
+flown, which resolves every zone, as it is. A call has a quarter of the planner's budget
+(TIGHTEN_BUDGET_SHARE). The planner calls this makes are counted in
 metrics["tightening_calls"], the periods that flew a tighter plan in
 metrics["tightened_periods"]; neither counts as a planning period answered (planner.calls,
 plan_events), which are the periods with a predicted collision.
@@ -47,6 +48,12 @@ TIGHTEN_SLACK_RATE = 0.05
 """The tighter plan keeps an extra margin of this much per second to the encounter (s/s; the
 problem's slack_rate, 0.02 by default): room for the next predictions to move the windows,
 which move more the farther the encounter is."""
+TIGHTEN_BUDGET_SHARE = 0.25
+"""A tightening call has this share of `max_time_s` (a call that reaches it flies nothing new).
+The tightening is optional work repeated every period an encounter is in view: lanes_8 (6-16
+zones) spent 0.4-1.6 s per call on 26 calls in its first 40 s, none of which beat the flown
+plan, which doubled the run's wall time; crossing_two's and paper_three_uav's calls take
+0.02-0.3 s."""
 
 
 def worth_tightening(config: PlannerConfig, detection: Detection, states: dict[str, VehicleState],
@@ -67,7 +74,7 @@ def improved(detection: Detection, states: dict[str, VehicleState], t_now: float
     flown, or None (module docstring). current: the cooperative UAVs' profiles being flown, by id;
     plan_on_own_prediction: as for run/confirm.py's `confirmed`."""
     config = replace(config, keep=False, slack_rate=max(config.slack_rate, TIGHTEN_SLACK_RATE))
-    deadline = Deadline.after(config.max_time_s)
+    deadline = Deadline.after(TIGHTEN_BUDGET_SHARE * config.max_time_s)
     try:
         problem = build_problem(detection, states, t_now, config, deadline.for_phase("problem"))
     except BudgetReached:
