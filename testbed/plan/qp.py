@@ -35,8 +35,9 @@ a later problem of the same shape only updates the vectors and the matrix values
 warm-started from the previous solution of that shape (primal and dual); a new shape starts from
 the tree's schedule. OSQP runs with eps_abs = eps_rel = 1e-6 and polishing. "solved", and the
 last iterate of "solved inaccurate" and "maximum iterations reached" (USABLE_STATUSES: a
-candidate the exact check accepts or rejects), are returned as solved; any other x is never used (garbage after "infeasible"), and
-"interrupted" (OSQP traps SIGINT) raises KeyboardInterrupt, so Ctrl-C stops the run.
+candidate the exact check accepts or rejects), are returned as solved; any other x is never
+used (garbage after "infeasible"), and "interrupted" (OSQP traps SIGINT) raises
+KeyboardInterrupt, so Ctrl-C stops the run.
 
 The exact model's QP is built in plan/qp_exact.py, where knots closer than 1 m share one
 variable (its docstring says why). The two stay models share their ordering rows

@@ -2,13 +2,15 @@
 
 Knots closer than TIE_M share one variable (`Layout`): the vehicle flies a constant speed over
 such a segment. Zone entries and exits of different zones put knots millimetres apart (lanes_8:
-segments from 2 mm to 270 m, a fifth of them under 1 m), and the stay time's weight and the
-acceleration row of a segment scale with its length and its inverse, so the unmerged QP was
-conditioned about 1e9 and OSQP needed 7 000-20 000 iterations (0.3-2.8 s) per solve there,
-with 1 000-3 500 once tied. Tying is a restriction (a constant speed on a segment meets any
-acceleration limit), so every tied answer is one of the untied problem's; it costs at most
-the tree's speed change over the segment, a few 1e-5 s of stay time (J within 1e-3 s^2 on
-lanes_8's solves).
+segments from 2 mm to 270 m, a fifth of them under 1 m); a segment's cost weight grows with
+its length squared and its acceleration row with the inverse of its length, so the untied QP
+was conditioned very badly and OSQP needed 7 000-20 000 iterations (0.3-2.8 s) per solve there;
+tied, most of those solves take 1 300-7 000 (a few still 10 000-20 000, where close knots
+straddle a change of the tree's speed and stay untied). Tying is a restriction (a constant
+speed on a segment meets any acceleration limit), so every tied answer is one of the untied
+problem's, and J moved by at most 1e-4 s^2 on lanes_8's solves. Only segments over which the
+tree's schedule keeps its speed are tied, so the tree's schedule stays a point of the QP
+(`Layout`).
 """
 
 from __future__ import annotations
