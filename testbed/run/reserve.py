@@ -6,7 +6,9 @@ reserve (vehicle_states.planning_band, PlannerConfig.tracking_reserve_mps, 1.5 m
 end), so that a plan leaves the law room to pull the UAV back onto its schedule. An encounter
 that needs a little more than the band is then answered "infeasible" although the UAV could fly it: crossing_two seed
 8 at t = 22 s, where B, already at the band's 16.5 m/s floor, had to reach its range 0.11 s later
-than it could, and the run was marked "infeasible" for it two seconds later. So after an
+than it could, and the run was marked "infeasible" for it two seconds later (seed 8 no longer
+meets it since the QP's close knots were tied, plan/qp_exact.py; tests/test_reserve.py flies
+seed 84). So after an
 "infeasible" answer for a collision predicted to start within the next period plus
 loop.IMMINENT_S (one that would mark the run "infeasible"), the loop plans once more with each
 UAV's whole range (`in_whole_range`), and flies an "ok" answer there. Only then: tried after
