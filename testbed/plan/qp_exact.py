@@ -98,9 +98,9 @@ def _exact_vehicle_rows(rows: Rows, m: SegmentModel, col: np.ndarray, ph: np.nda
     lo[0] = m.p0 / P_SCALE
     hi = np.full(m.K + 1, m.p_hi / P_SCALE)
     hi[0] = m.p0 / P_SCALE
-    for v in np.unique(col):
-        at = col == v
-        rows.add([int(v)], [1.0], float(lo[at].max()), float(hi[at].min()))
+    first = np.flatnonzero(np.r_[True, col[1:] != col[:-1]])  # a variable's knots are contiguous
+    for v, lo_v, hi_v in zip(col[first], np.maximum.reduceat(lo, first), np.minimum.reduceat(hi, first)):
+        rows.add([int(v)], [1.0], float(lo_v), float(hi_v))
     # acceleration: sigma (p_a - p_b) - 3 c P^2 p_j <= -2 c P^3, j in {a, b}; none on a tied segment
     for k in range(m.K):
         if col[k] == col[k + 1]:
@@ -119,8 +119,8 @@ def _exact_vehicle_rows(rows: Rows, m: SegmentModel, col: np.ndarray, ph: np.nda
 def build(problem: Problem, orders: dict[int, tuple[str, ...]], p_tree: dict[str, np.ndarray],
           deadline: Deadline) -> ExactQP:
     """The exact model's QP in the scaled variables y = p / P_SCALE (all vehicles' variables,
-    sorted ids), starting from the tree's schedule;
-    BudgetReached once the deadline (read per vehicle) passes."""
+    sorted ids), starting from the tree's schedule; BudgetReached once the deadline (read per
+    vehicle) passes."""
     lay = Layout(problem, p_tree)
     rows = Rows()
     for vid in lay.ids:
