@@ -371,16 +371,23 @@ def _metrics(scenario: Scenario, seed: int, avoidance: bool, fleet: Fleet | None
         particles=settings.particles, loop=loop, settings=settings).to_dict()
 
 
+def _planning_inputs(state: _Run, by_id: dict, tracked: list[str]
+                     ) -> tuple[PlannerConfig, dict[str, VehicleState], dict[str, SpeedProfile]]:
+    """The planner's settings with the run's resolver, the tracked UAVs' states (inside the
+    planning band) and the cooperative ones' profiles being flown, by id."""
+    scenario, fleet = state.scenario, state.fleet
+    current = {uid: fleet.profiles[uid] for uid in tracked if scenario.uav(uid).cooperative}
+    return (replace(scenario.planner, resolver=state.resolver),
+            vehicle_states(scenario, fleet, state.tracker.filters, by_id, tracked), current)
+
+
 def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection: Detection, tracked: list[str],
             t: float) -> PlanResult:
     """Call the planner (and after an "infeasible" answer its best effort, run/best_effort.py)
     and apply its profiles to the truth and to the filters."""
-    scenario, fleet, log = state.scenario, state.fleet, state.log
-    filters, resolver = state.tracker.filters, state.resolver
-    states = vehicle_states(scenario, fleet, filters, by_id, tracked)
-    current = {uid: fleet.profiles[uid] for uid in tracked if scenario.uav(uid).cooperative}
+    scenario, fleet, log, filters = state.scenario, state.fleet, state.log, state.tracker.filters
+    config, states, current = _planning_inputs(state, by_id, tracked)
     elapsed = log.planning_clock()
-    config = replace(scenario.planner, resolver=resolver)
     result = plan(detection, states, t, config, current=current, qp_solver=state.qp_solver)
     soonest = min((c.t_start for c in detection.collisions), default=float("inf"))
     imminent = soonest - t <= scenario.predictor.period_s + IMMINENT_S
@@ -441,9 +448,8 @@ def _fly_profiles(state: _Run, result: PlanResult, states: dict[str, VehicleStat
 def _tighten(state: _Run, by_id: dict, detection: Detection, tracked: list[str], t: float) -> PlanResult | None:
     """In a period without a collision, fly a confirmed plan that costs clearly less than the one
     being flown (run/improve.py); None when the flown plan stays."""
-    config, fleet, log = replace(state.scenario.planner, resolver=state.resolver), state.fleet, state.log
-    states = vehicle_states(state.scenario, fleet, state.tracker.filters, by_id, tracked)
-    current = {uid: fleet.profiles[uid] for uid in tracked if state.scenario.uav(uid).cooperative}
+    log = state.log
+    config, states, current = _planning_inputs(state, by_id, tracked)
     if not worth_tightening(config, detection, states, current):
         return None
     elapsed = log.planning_clock()
