@@ -48,7 +48,8 @@ def coverage_se(samples, horizon: float, p: float = 0.95, direction: str = "3d")
     `effective_count` windows and the cluster-robust std over UAV flights (each flight's hits
     minus coverage times its count; flights are independent: every UAV has its own turbulence
     stream, every seed its own run), which includes any correlation within a flight."""
-    hz, err, spr, grp = samples.arrays()
+    hz, grp = np.asarray(samples.horizon), np.asarray(samples.group)
+    err, spr = samples.direction(direction)
     sel = hz == horizon
     cov = float(np.mean(err[sel] <= spr[sel]))
     resid, total = [], 0
@@ -113,14 +114,18 @@ def test_predicted_95_radius_covers_the_truth(flights):
 
 
 def test_cross_track_quantile_covers_the_truth(flights):
-    """The cross-track 95 % quantile (`Prediction.cross_q_m`), same flights and bound as the 3-D
-    radius above: coverage at least 0.95 - 3 standard errors at each horizon. This is the side
-    that costs separation (the detector's neighbourhood is the spread across the path): a gust
-    scaled down across the path by `GustCalibration(cross_factor=0.3)` covers 0.73-0.76 here and
-    fails. The default isotropic gust covers 1.000 at every horizon, wider than the truth needs
-    (median |cross error| / cross_q 0.177 against 0.344 for an honest Gaussian quantile); the
-    factor the fitting set asks for (0.6-0.7) is too narrow on held-out scenarios
-    (docs/predictor.md, Calibration), so it is not the default."""
+    """The cross-track 95 % quantile (`Prediction.cross_q_m`), same flights and bounds as the 3-D
+    radius above.
+
+    Too narrow (the side that costs separation: the detector's neighbourhood is the spread
+    across the path): coverage at least 0.95 - 3 standard errors at each horizon. A gust scaled
+    down across the path with no cross-track hold (`GustCalibration(cross_factor=0.3)` before the
+    hold existed) covered 0.73-0.76 here and failed.
+
+    Too wide: the median of |cross error| / cross_q at least 0.344 - 3 std (0.22 here), as for
+    the radius. The isotropic gust the quantile was built on before the airframe's cross-track
+    hold (`ModelParams.cross_hold_m`) covered 1.000 at every horizon with a median of 0.177, and
+    fails. Measured with the hold and no cross gust: 0.994 / 0.995 / 0.990, median 0.269."""
     samples = flights
     hz = np.asarray(samples.horizon)
     err, q = samples.direction("cross")
@@ -128,6 +133,9 @@ def test_cross_track_quantile_covers_the_truth(flights):
         sel = hz == h
         se = coverage_se(samples, h, direction="cross")
         assert float(np.mean(err[sel] <= q[sel])) >= 0.95 - 3.0 * se, (h, se)
+    sd = 1.0 / (2.0 * 0.636 * math.sqrt(effective_count(samples, 10.0))) / 1.96
+    ratio = float(np.median(err / q))
+    assert ratio >= 0.6745 / 1.96 - 3.0 * sd, (ratio, sd)
 
 
 def test_the_pairs_joint_buffer_covers_the_flown_pairs(flights):
@@ -203,8 +211,9 @@ def test_gust_factors_reach_the_filters_as_a_parameter():
         assert tracker.measure()
         for uid, f in tracker.filters.items():
             u = sc.uav(uid)
-            alt_hold = load_params(aircraft_dir() / u.aircraft).alt_hold_s
-            assert alt_hold > 0
+            params = load_params(aircraft_dir() / u.aircraft)
+            assert params.alt_hold_s > 0 and params.cross_hold_m > 0
             assert f.noise == ProcessNoise.for_turbulence("light", u.altitude_m, u.nominal_speed_mps,
-                                                          gust, alt_hold_s=alt_hold)
+                                                          gust, alt_hold_s=params.alt_hold_s,
+                                                          cross_hold_m=params.cross_hold_m)
     assert ProcessNoise.for_turbulence("light") != ProcessNoise.for_turbulence("light", gust=milspec)

@@ -81,9 +81,9 @@ def _fleet(tracking: bool, cross_factor: float = 1.0):
         if tracking:
             law = dict(tracking=TrackingGains(0.15, 3.0), max_accel_mps2=1.5,
                        schedule=PlannedSchedule.issue(prof, 0.0, 0.0, 0.0))
-        noise = ProcessNoise.for_turbulence("moderate")
-        if i % 2 == 0:
-            noise = dataclasses.replace(noise, gust_cross_factor=cross_factor)
+        # the even vehicles' gust has the given cross factor, the odd ones' is isotropic
+        noise = dataclasses.replace(ProcessNoise.for_turbulence("moderate"),
+                                    gust_cross_factor=cross_factor if i % 2 == 0 else 1.0)
         f = ParticleFilter(geom, np.random.default_rng([7, i]), n_particles=300,
                            params=limited if i % 2 else ModelParams(),
                            noise=noise, v_min=15.0, v_max=32.0,
@@ -106,8 +106,8 @@ def _run(filters, engine: str, n_steps=60, every=2):
     return st, rec
 
 
-@pytest.mark.parametrize("tracking,cross_factor", [(False, 1.0), (True, 1.0), (False, 0.6)],
-                         ids=["speed-hold", "schedule-tracking", "anisotropic-gust"])
+@pytest.mark.parametrize("tracking,cross_factor", [(False, 1.0), (True, 1.0), (False, 0.6), (True, 0.0)],
+                         ids=["speed-hold", "schedule-tracking", "anisotropic-gust", "no-cross-gust"])
 def test_compiled_engine_equals_the_numpy_reference_to_rounding(tracking, cross_factor):
     fs = _fleet(tracking, cross_factor)
     (ref, rec_ref), (fast, rec_fast) = _run(fs, "numpy"), _run(fs, "compiled")

@@ -22,6 +22,7 @@ from testbed.predict.model import (
     heading_error_step,
     load_params,
 )
+from testbed.turbulence import horizontal_intensity_mps, horizontal_scale_m
 from testbed.predict.stacked_guidance import StackedGuidance
 from testbed.profile import SpeedProfile
 
@@ -497,3 +498,51 @@ def test_predicted_vertical_spread_adds_the_altitude_hold_error_in_quadrature():
     np.testing.assert_allclose(held.vert_q_m, np.hypot(bare.vert_q_m, z95 * 0.8), rtol=1e-12)
     assert held.vert_q_m[-1] == pytest.approx(z95 * 0.8, abs=0.05)
     np.testing.assert_array_equal(held.along_q_m, bare.along_q_m)
+
+
+def test_cross_track_hold_scales_with_the_lateral_intensity_and_is_read_from_model_toml(tmp_path):
+    """cross_sigma_m2ps = cross_hold_m sigma_v, sigma_v = 0.1 W20 / (0.177 + 0.000823 h)^0.4 at
+    low altitude (h in feet): 2.13 m/s in moderate turbulence at 100 m; 0 without turbulence or
+    without a measured cross_hold_m (the draft). model.toml may say 0, not < 0."""
+    assert horizontal_intensity_mps("moderate", 100.0) == pytest.approx(
+        0.1 * 30.0 * 0.5144 / (0.177 + 0.000823 * 100.0 / 0.3048) ** 0.4, rel=1e-3)
+    assert horizontal_scale_m(100.0) == pytest.approx(263.0, rel=1e-3)  # L_u = L_v at 100 m
+    assert horizontal_scale_m(1000.0) == horizontal_scale_m(400.0)  # the low-altitude ceiling
+    sig = {lv: ProcessNoise.for_turbulence(lv, altitude_m=100.0, cross_hold_m=30.0).cross_sigma_m2ps
+           for lv in ("none", "light", "moderate", "severe")}
+    assert sig["none"] == 0.0
+    assert sig["moderate"] == pytest.approx(30.0 * horizontal_intensity_mps("moderate", 100.0), rel=1e-12)
+    assert sig["light"] == pytest.approx(sig["moderate"] / 2) and sig["severe"] == pytest.approx(1.5 * sig["moderate"])
+    assert ProcessNoise.for_turbulence("severe").cross_sigma_m2ps == 0.0
+    (tmp_path / "model.toml").write_text("[model]\ncross_hold_m = 0\n")
+    assert load_params(tmp_path).cross_hold_m == 0.0
+    (tmp_path / "model.toml").write_text("[model]\ncross_hold_m = 37.5\n")
+    assert load_params(tmp_path).cross_hold_m == 37.5
+    (tmp_path / "model.toml").write_text("[model]\ncross_hold_m = -1\n")
+    with pytest.raises(InputError, match="cross_hold_m.*>= 0"):
+        load_params(tmp_path)
+    with pytest.raises(ValueError):
+        ProcessNoise(cross_sigma_m2ps=-1.0)
+
+
+def test_predicted_cross_track_spread_adds_the_cross_track_hold_at_the_profile_speed():
+    """The predicted cross-track 95 % quantile is the particles' combined, as independent
+    Gaussians, with 1.96 cross_sigma_m2ps / V, V the profile's speed at the predicted mean's
+    along-path distance: halving the speed doubles the added std. Nothing else moves."""
+    wp = np.array([[0.0, 0.0, 100.0], [0.0, 3000.0, 100.0]])
+    profile = SpeedProfile(np.array([0.0, 300.0, 400.0]), np.array([20.0, 20.0, 30.0]))
+    preds = []
+    for c in (0.0, 60.0):
+        f = ParticleFilter(path_geometry(wp), np.random.default_rng(4), n_particles=400,
+                           noise=ProcessNoise(cross_sigma_m2ps=c), v_min=15.0, v_max=40.0, profile=profile)
+        f.initialize([0.0, 0.0, 100.0], [0.0, 20.0, 0.0])
+        preds.append(f.predict_horizon(30.0, 1.0))
+    bare, held = preds
+    z95 = 1.959963984540054
+    v = profile.speed_at(bare.s_mean)
+    assert v[0] == 20.0 and v[-1] == 30.0
+    np.testing.assert_allclose(held.cross_q_m, np.hypot(bare.cross_q_m, z95 * 60.0 / v), rtol=1e-6)
+    assert held.cross_q_m[0] > z95 * 3.0 - 1e-6 and held.cross_q_m[-1] < z95 * 2.0 + bare.cross_q_m[-1]
+    np.testing.assert_array_equal(held.along_q_m, bare.along_q_m)
+    np.testing.assert_array_equal(held.vert_q_m, bare.vert_q_m)
+    np.testing.assert_array_equal(held.mean, bare.mean)

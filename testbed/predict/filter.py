@@ -372,11 +372,22 @@ def predict_horizon_batch(filters: list[ParticleFilter], horizon_s: float = 30.0
     z = _two_sided_z(quantile)
     return [Prediction(vehicle=f.vehicle, t=f.t + t_rel, mean=st.mean, particles=st.particles,
                        stride=st.stride, spread_max=st.spread_max, spread_q=st.spread_q,
-                       along_q_m=st.along_q, cross_q_m=st.cross_q,
+                       along_q_m=st.along_q, cross_q_m=_with_cross_hold(st, f, profile, z),
                        vert_q_m=np.hypot(st.vert_q, z * f.noise.alt_sigma_m),
                        quantile=float(quantile), s_mean=st.s_mean, s_particles=st.s,
                        path_m=f.geom.length_m, along_pair_m=st.along_pair)
-            for f, st in zip(filters, _statistics(filters, recs, quantile, n_keep, prop.engine == "compiled"))]
+            for f, st, profile in zip(filters, _statistics(filters, recs, quantile, n_keep,
+                                                           prop.engine == "compiled"), profiles)]
+
+
+def _with_cross_hold(st: SetStatistics, f: ParticleFilter, profile: SpeedProfile, z: float) -> np.ndarray:
+    """The cross-track quantile (T,) m: the particles' with the truth's stationary cross-track
+    error added as an independent Gaussian of std cross_sigma_m2ps / V, V the profile's speed
+    (m/s) at the predicted mean's along-path distance, within the UAV's limits."""
+    if f.noise.cross_sigma_m2ps == 0.0:
+        return st.cross_q
+    v = np.clip(profile.speed_at(st.s_mean), f.v_min, f.v_max)
+    return np.hypot(st.cross_q, z * f.noise.cross_sigma_m2ps / v).astype(st.cross_q.dtype)
 
 
 def _two_sided_z(quantile: float) -> float:

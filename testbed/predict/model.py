@@ -42,8 +42,7 @@ from scipy.linalg import expm
 
 from testbed.errors import InputError
 from testbed.guidance import PathGeometry
-from testbed.turbulence import W20_KT
-from testbed.units import M_PER_FT, MPS_PER_KT_CALIBRATED
+from testbed.turbulence import horizontal_intensity_mps, horizontal_scale_m, vertical_intensity_mps
 
 F32 = np.float32
 
@@ -77,6 +76,12 @@ class ModelParams:
             `testbed identify` in level flight; 0: none (the draft's altitude channel is
             deterministic). The prediction adds it to the vertical spread
             (`ProcessNoise.alt_sigma_m`).
+        cross_hold_m: the autopilot's cross-track error on a straight leg in Dryden turbulence:
+            its RMS is cross_hold_m sigma_v / V (m) at airspeed V (m/s), sigma_v the Milspec
+            lateral intensity (m/s); measured by `testbed identify` (the guidance pulls a
+            lateral drift back with a heading correction proportional to the offset, so the
+            offset a lateral gust holds is proportional to gust / V); 0: none. The prediction
+            adds it to the cross-track spread (`ProcessNoise.cross_sigma_m2ps`).
     """
 
     a_v: float = 1.48
@@ -87,6 +92,7 @@ class ModelParams:
     accel_max: float = math.inf
     decel_max: float = math.inf
     alt_hold_s: float = 0.0
+    cross_hold_m: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -101,7 +107,7 @@ class ModelParams:
 
 UNBOUNDED_FIELDS = frozenset({"accel_max", "decel_max"})
 """The ModelParams fields that may be +inf (no limit)."""
-ZERO_FIELDS = frozenset({"alt_hold_s"})
+ZERO_FIELDS = frozenset({"alt_hold_s", "cross_hold_m"})
 """The ModelParams fields that may be 0."""
 
 
@@ -141,17 +147,6 @@ def load_params(aircraft_folder: str | Path) -> ModelParams:
 
 # --- turbulence levels -> gust intensity -----------------------------------------------------
 
-_W20_MPS = {level: kt * MPS_PER_KT_CALIBRATED for level, kt in W20_KT.items()}
-"""Wind speed at 20 ft per turbulence level (MIL-F-8785C low-altitude model: 15/30/45 kt)."""
-
-
-def vertical_intensity_mps(level: str) -> float:
-    """The MIL-F-8785C low-altitude vertical gust intensity sigma_w = 0.1 W20 (m/s) of a level."""
-    if level not in _W20_MPS:
-        raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")
-    return 0.1 * _W20_MPS[level]
-
-
 @dataclass(frozen=True)
 class GustCalibration:
     """The factors that turn the Milspec gust into the particles' (`ProcessNoise.for_turbulence`).
@@ -163,13 +158,17 @@ class GustCalibration:
 
     sigma_factor and tau_factor are the values fitted with benchmarks/calibration.py (see
     `for_turbulence`); `GustCalibration(1.0, 1.0)` is the uncalibrated Milspec gust.
-    cross_factor stays 1: the fitting set asks for 0.6-0.7, which leaves the cross-track
-    quantile too narrow on the held-out scenarios (docs/predictor.md, Calibration).
+    cross_factor is 0: the particles' gust has no component across their heading, because the
+    cross-track error the truth's autopilot holds in turbulence is added to the cross-track
+    spread as measured on the airframe itself (`ModelParams.cross_hold_m`,
+    `ProcessNoise.cross_sigma_m2ps`); with both the lateral gust would be counted twice. An
+    isotropic gust (1) made the cross-track quantile too wide everywhere, and no one factor fitted
+    both the fitting and the held-out scenarios (docs/predictor.md, Calibration).
     """
 
     sigma_factor: float = 1.6
     tau_factor: float = 0.28
-    cross_factor: float = 1.0
+    cross_factor: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.sigma_factor) and self.sigma_factor >= 0):
@@ -203,6 +202,10 @@ class ProcessNoise:
             the simplified model's deterministic altitude channel leaves out: the prediction
             adds it, as an independent Gaussian, to the particles' vertical quantile
             (`predict_horizon_batch`); 0: none (the draft).
+        cross_sigma_m2ps: the truth's stationary cross-track std on a straight leg times its
+            airspeed (m^2/s): at airspeed V the std is cross_sigma_m2ps / V (m), which the
+            prediction adds, as an independent Gaussian, to the particles' cross-track
+            quantile (`predict_horizon_batch`, V the profile's speed); 0: none (the draft).
         mode: "gauss_markov" (wind sample + gust) or "paper" (wind sample fixed per particle).
     """
 
@@ -214,13 +217,14 @@ class ProcessNoise:
     gust_step_s: float = 3.0
     roughen_wind_sigma: float = 0.05
     alt_sigma_m: float = 0.0
+    cross_sigma_m2ps: float = 0.0
     mode: str = "gauss_markov"
 
     def __post_init__(self) -> None:
         if self.mode not in ("gauss_markov", "paper"):
             raise ValueError(f"ProcessNoise.mode must be 'gauss_markov' or 'paper', got {self.mode!r}")
         for name in ("wind_speed_sigma", "wind_dir_sigma", "gust_sigma", "roughen_wind_sigma",
-                     "alt_sigma_m", "gust_cross_factor"):
+                     "alt_sigma_m", "gust_cross_factor", "cross_sigma_m2ps"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0):
                 raise ValueError(f"ProcessNoise.{name} must be finite and >= 0, got {val!r}")
@@ -249,7 +253,7 @@ class ProcessNoise:
     @classmethod
     def for_turbulence(cls, level: str, altitude_m: float = 100.0, airspeed_mps: float = 20.0,
                        gust: GustCalibration = GustCalibration(),
-                       alt_hold_s: float = 0.0) -> "ProcessNoise":
+                       alt_hold_s: float = 0.0, cross_hold_m: float = 0.0) -> "ProcessNoise":
         """Gust intensity and time scale for a turbulence level, calibrated against the truth.
 
         Physics: the truth flies JSBSim's MIL-F-8785C Dryden turbulence, whose low-altitude
@@ -270,25 +274,22 @@ class ProcessNoise:
         the error is the integral of that deviation, whose 30 s spread depends on sigma^2 tau
         only (sigma 1.2 x, tau 0.5 x were the first fit); under schedule tracking the law removes
         the slow part, and what is left is the fast part, which a shorter tau with the same
-        sigma^2 tau (sigma 1.6 x, tau 0.28 x) represents. Across the path the gust's std is
-        gust.cross_factor times that (1 by default: the cross-track spread comes out wide, the
-        truth's guidance damping the lateral gust more than the particles', but the factor
-        fitted for it is too narrow on held-out scenarios). The altitude channel of the model is deterministic,
-        while the truth's altitude hold wanders with the vertical gust: alt_sigma_m =
-        alt_hold_s sigma_w, sigma_w = 0.1 W20 the Milspec low-altitude vertical intensity,
-        alt_hold_s the airframe's (`ModelParams.alt_hold_s`). The other fields keep their
-        defaults (`dataclasses.replace` changes them).
+        sigma^2 tau (sigma 1.6 x, tau 0.28 x) represents. Across the heading the gust's std is
+        gust.cross_factor times that (0 by default): the cross-track error comes from the
+        airframe instead, cross_sigma_m2ps = cross_hold_m sigma_v (sigma_v = sigma_u at low
+        altitude; `ModelParams.cross_hold_m`), the prediction's std being cross_sigma_m2ps / V.
+        The altitude channel of the model is deterministic, while the truth's altitude hold
+        wanders with the vertical gust: alt_sigma_m = alt_hold_s sigma_w, sigma_w = 0.1 W20 the
+        Milspec low-altitude vertical intensity, alt_hold_s the airframe's
+        (`ModelParams.alt_hold_s`). The other fields keep their defaults (`dataclasses.replace`
+        changes them).
         """
-        if level not in _W20_MPS:
-            raise ValueError(f"turbulence level must be one of {sorted(_W20_MPS)}, got {level!r}")
-        h_ft = max(float(altitude_m), 10.0) / M_PER_FT
-        k = 0.177 + 0.000823 * min(h_ft, 1000.0)
-        sigma_u = 0.1 * _W20_MPS[level] / k ** 0.4
-        length_m = min(h_ft, 1000.0) / k ** 1.2 * M_PER_FT
-        tau = gust.tau_factor * length_m / max(airspeed_mps, 1.0)
+        sigma_u = horizontal_intensity_mps(level, altitude_m)
+        tau = gust.tau_factor * horizontal_scale_m(altitude_m) / max(airspeed_mps, 1.0)
         sigma_w = vertical_intensity_mps(level)
         return cls(gust_sigma=gust.sigma_factor * sigma_u, gust_tau=max(tau, 1.0),
-                   gust_cross_factor=gust.cross_factor, alt_sigma_m=alt_hold_s * sigma_w)
+                   gust_cross_factor=gust.cross_factor, alt_sigma_m=alt_hold_s * sigma_w,
+                   cross_sigma_m2ps=cross_hold_m * sigma_u)
 
 
 @dataclass(frozen=True)

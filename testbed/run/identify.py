@@ -17,12 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from testbed.config import GUIDANCE_STEP_S, default_of
+from testbed.guidance import guide, path_geometry, stack_paths
 from testbed.predict.identify import FitResult, StepResponse, fit, write_model_toml
-from testbed.predict.model import vertical_intensity_mps
 from testbed.resources import aircraft_dir
 from testbed.scenario.catalogue import airframe_limits
 from testbed.scenario.schema import Uav
 from testbed.sim.fdm import UavFdm
+from testbed.turbulence import horizontal_intensity_mps, vertical_intensity_mps
 
 ORIGIN = (37.41, -6.00, 0.0)
 ALT_M = 100.0
@@ -189,10 +190,53 @@ def altitude_hold_ratio(aircraft: str, duration_s: float = 60.0, settle_s: float
     return max(ratios)
 
 
+CROSS_HOLD_SEEDS = tuple(range(1, 21))
+"""JSBSim seeds of the cross-track flights (`cross_track_hold`): each flight holds an offset of
+its own for tens of seconds (the slow part of the lateral gust), so the RMS needs many flights."""
+CROSS_LEG_M = 10_000.0
+"""Length of the straight leg the cross-track flights follow (m): longer than any flight."""
+
+
+def cross_track_errors(aircraft: str, v0: float, level: str, seed: int, duration_s: float = 75.0,
+                       settle_s: float = 15.0, dt_s: float = 0.01) -> np.ndarray:
+    """The signed cross-track errors (m, (K,) at the truth's GUIDANCE_STEP_S) of one flight of
+    the airframe under the waypoint guidance (`testbed.guidance.guide`) on a straight leg north
+    at ALT_M, airspeed set-point v0 (m/s), in Milspec Dryden turbulence `level` with JSBSim seed
+    `seed`; the first settle_s (s) are not recorded."""
+    geom, _ = stack_paths([path_geometry(np.array([[0.0, 0.0, ALT_M], [0.0, CROSS_LEG_M, ALT_M]]))])
+    per = max(1, int(round(GUIDANCE_STEP_S / dt_s)))
+    uav = UavFdm(aircraft, ORIGIN, dt_s=dt_s)
+    uav.initialise((0.0, 0.0, ALT_M), 0.0, v0, turbulence=level, seed=seed)
+    leg = np.zeros(1, dtype=np.int64)
+    err = []
+    for k in range(int(round((settle_s + duration_s) / GUIDANCE_STEP_S))):
+        st = uav.state()
+        cmd = guide(geom, st.pos_enu_m[None, :], leg, st.airspeed_mps)
+        if k * GUIDANCE_STEP_S >= settle_s:
+            err.append(float(cmd.cross_track[0]))
+        uav.set_commands(float(cmd.heading[0]), float(cmd.altitude[0]), v0)
+        uav.run(per)
+    return np.asarray(err)
+
+
+def cross_track_hold(aircraft: str) -> float:
+    """The airframe's `ModelParams.cross_hold_m` (m): the RMS cross-track error of its
+    `cross_track_errors` flights times the airspeed (m/s) over the lateral intensity sigma_v
+    (m/s, `horizontal_intensity_mps` at ALT_M); the largest over ALT_HOLD_LEVELS and the three
+    test speeds (rascal110: 34.2-37.1 m), each the RMS over the flights of CROSS_HOLD_SEEDS."""
+    _, _, speeds = _speeds(aircraft)
+    ratios = []
+    for level in ALT_HOLD_LEVELS:
+        for v0 in speeds:
+            err = np.concatenate([cross_track_errors(aircraft, v0, level, seed) for seed in CROSS_HOLD_SEEDS])
+            ratios.append(float(np.sqrt(np.mean(np.square(err)))) * v0 / horizontal_intensity_mps(level, ALT_M))
+    return max(ratios)
+
+
 def identify_aircraft(aircraft: str, out: str | Path | None = None,
                       record_s: float = 0.1) -> tuple[FitResult, Path]:
-    """Fly the training manoeuvres, fit the model, measure the altitude hold in turbulence
-    (`altitude_hold_ratio`) and write the TOML file.
+    """Fly the training manoeuvres, fit the model, measure the altitude and cross-track holds in
+    turbulence (`altitude_hold_ratio`, `cross_track_hold`) and write the TOML file.
 
     Args:
         aircraft: a folder of aircraft/.
@@ -203,9 +247,10 @@ def identify_aircraft(aircraft: str, out: str | Path | None = None,
         The fit and the path written.
     """
     result = fit(training_flights(aircraft, record_s))
-    params = dataclasses.replace(result.params, alt_hold_s=altitude_hold_ratio(aircraft))
+    params = dataclasses.replace(result.params, alt_hold_s=altitude_hold_ratio(aircraft),
+                                 cross_hold_m=cross_track_hold(aircraft))
     result = dataclasses.replace(result, params=params)
     target = Path(out) if out is not None else aircraft_dir() / aircraft / "model.toml"
     path = write_model_toml(target, result, source=f"JSBSim {aircraft} step and ramp responses "
-                            "under its autopilot, altitude hold in turbulence (testbed/run/identify.py)")
+                            "under its autopilot, altitude and cross-track holds in turbulence (testbed/run/identify.py)")
     return result, path

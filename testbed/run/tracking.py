@@ -36,10 +36,10 @@ def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Gener
     `ParticleFilter.set_profile(profile, fleet.schedules[uid])`)."""
     u = scenario.uav(uid)
     folder = aircraft_dir() / u.aircraft
-    params = load_params(folder) if folder.is_dir() else ModelParams()
+    params = load_params(folder)  # the draft's values without a model.toml
     noise = ProcessNoise.for_turbulence(scenario.environment.turbulence, altitude_m=u.altitude_m,
                                         airspeed_mps=u.nominal_speed_mps, gust=gust,
-                                        alt_hold_s=params.alt_hold_s)
+                                        alt_hold_s=params.alt_hold_s, cross_hold_m=params.cross_hold_m)
     sensor = SensorModel(max(scenario.sensors.gps_position_sigma_m, SENSOR_SIGMA_FLOOR),
                          max(scenario.sensors.gps_velocity_sigma_mps, SENSOR_SIGMA_FLOOR))
     pl = scenario.planner
