@@ -40,7 +40,7 @@ scenarios never used in any fit (crossing_two, overtake) and the non-cooperative
 
     python benchmarks/calibration.py [--scenarios ...] [--levels light moderate severe]
         [--modes open closed] [--seeds 100 101 ...] [--particles N] [--jobs N] [--quick]
-        [--factors SIGMA TAU] [--cross-factor C] [--fit]
+        [--factors SIGMA TAU] [--cross-factor C] [--cross-track gust|hold] [--fit]
 
 --fit: FIT_SCENARIOS and FIT_SEEDS instead (what the factors were chosen on). --quick: two
 never-fitted scenarios, three held-out seeds, moderate and severe (a few minutes on 2 cores).
@@ -377,6 +377,8 @@ class Job:
     gust: GustCalibration
     gain_per_s: float | None = None
     max_correction_mps: float | None = None
+    cross_track: str | None = None
+    """predictor.cross_track for the flight ("gust" or "hold"); None: the scenario's own"""
 
 
 def run_job(job: Job) -> Samples:
@@ -386,8 +388,9 @@ def run_job(job: Job) -> Samples:
         pl = dataclasses.replace(pl, tracking_gain_per_s=job.gain_per_s)
     if job.max_correction_mps is not None:
         pl = dataclasses.replace(pl, tracking_max_correction_mps=job.max_correction_mps)
+    pr = sc.predictor if job.cross_track is None else dataclasses.replace(sc.predictor, cross_track=job.cross_track)
     sc = dataclasses.replace(sc, environment=dataclasses.replace(sc.environment, turbulence=job.level),
-                             planner=pl)
+                             planner=pl, predictor=pr)
     return fly(sc, job.seed, job.particles, gust=job.gust, mode=job.mode)
 
 
@@ -447,6 +450,9 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--cross-factor", type=float, default=None, metavar="C",
                     help="the gust's cross-path std over its along-path std (open mode) instead "
                     "of GustCalibration()'s (1: isotropic)")
+    ap.add_argument("--cross-track", choices=("gust", "hold"), default=None,
+                    help="predictor.cross_track of every flight instead of the scenarios' own: "
+                    "the particles' gust (the default) or the airframe's measured cross-track hold")
     args = ap.parse_args(argv)
     sc, seeds, levels = SCORE_SCENARIOS, SCORE_SEEDS, LEVELS
     if args.fit:
@@ -467,14 +473,14 @@ def main(argv: list[str] | None = None) -> dict:
     combos = [(lv, m, "schedule") for lv in args.levels for m in args.modes]
     if "moderate" in args.levels and "open" in args.modes:
         combos.append(("moderate", "open", "speed"))
-    jobs = [Job(name, lv, m, tr, seed, args.particles, gust, args.gain, args.max_correction)
+    jobs = [Job(name, lv, m, tr, seed, args.particles, gust, args.gain, args.max_correction, args.cross_track)
             for lv, m, tr in combos for name in args.scenarios for seed in args.seeds]
     print(f"{len(jobs)} flights: {', '.join(args.scenarios)}; seeds {args.seeds}; "
           f"levels {args.levels}; modes {args.modes}", file=sys.stderr)
     results = run_all(jobs, args.jobs)
     out: dict = {"scenarios": args.scenarios, "seeds": args.seeds, "particles": args.particles,
                  "gust_sigma_factor": gust.sigma_factor, "gust_tau_factor": gust.tau_factor,
-                 "gust_cross_factor": gust.cross_factor,
+                 "gust_cross_factor": gust.cross_factor, "cross_track": args.cross_track or "scenario",
                  "results": {}}
     covs, coop = [], {}
     for lv, m, tr in combos:

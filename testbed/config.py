@@ -18,6 +18,7 @@ StayModel = Literal["exact", "chord_tangent"]
 Truncation = Literal["head_on", "strict", "sequence_end"]
 """How the planner reads a zone visit cut by the prediction horizon (plan/problem.py)."""
 Tracking = Literal["schedule", "speed"]
+CrossTrack = Literal["gust", "hold"]
 """How a UAV flies its profile: "schedule" tracks the plan in time (testbed/schedule_tracking.py),
 "speed" holds the profile's speed (the draft)."""
 PlanStatus = Literal["clear", "ok", "infeasible", "unresolved"]
@@ -76,12 +77,17 @@ class Sensors:
 @dataclass(frozen=True)
 class PredictorConfig:
     """Particle predictor settings: particles per UAV, horizon (s), planning period (s), sample
-    interval of the predicted trajectory (s)."""
+    interval of the predicted trajectory (s), and where the cross-track spread comes from:
+    "gust" (the default: the particles' isotropic gust, wide across the path) or "hold" (the
+    airframe's measured cross-track hold in turbulence, `ModelParams.cross_hold_m`, with no gust
+    across the heading: calibrated, docs/predictor.md; not the default because the planner's
+    plans leaned on the wide spread, docs/monte_carlo.md)."""
 
     particles: int = 1000
     horizon_s: float = 30.0
     period_s: float = 1.0
     sample_s: float = 1.0
+    cross_track: CrossTrack = "gust"
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 import sys
@@ -74,6 +75,17 @@ def flights():
     return out
 
 
+@pytest.fixture(scope="module")
+def hold_flights():
+    """The same flights with the airframes' cross-track hold (`predictor.cross_track = "hold"`)."""
+    sc = load_scenario(SCENARIO)
+    sc = dataclasses.replace(sc, predictor=dataclasses.replace(sc.predictor, cross_track="hold"))
+    out = calibration.Samples()
+    for seed in SEEDS:
+        out.extend(calibration.fly(sc, seed))
+    return out
+
+
 def test_predicted_95_radius_covers_the_truth(flights):
     """Coverage of spread_q at 10, 20 and 30 s: ring_4_wide, moderate turbulence, 2 seeds, 1000 particles.
 
@@ -113,29 +125,41 @@ def test_predicted_95_radius_covers_the_truth(flights):
     assert ratio >= 0.6745 / 1.96 - 3.0 * sd, (ratio, sd)
 
 
-def test_cross_track_quantile_covers_the_truth(flights):
-    """The cross-track 95 % quantile (`Prediction.cross_q_m`), same flights and bounds as the 3-D
-    radius above.
-
-    Too narrow (the side that costs separation: the detector's neighbourhood is the spread
-    across the path): coverage at least 0.95 - 3 standard errors at each horizon. A gust scaled
-    down across the path with no cross-track hold (`GustCalibration(cross_factor=0.3)` before the
-    hold existed) covered 0.73-0.76 here and failed.
-
-    Too wide: the median of |cross error| / cross_q at least 0.344 - 3 std (0.22 here), as for
-    the radius. The isotropic gust the quantile was built on before the airframe's cross-track
-    hold (`ModelParams.cross_hold_m`) covered 1.000 at every horizon with a median of 0.177, and
-    fails. Measured with the hold and no cross gust: 0.994 / 0.995 / 0.990, median 0.269."""
-    samples = flights
+def _cross_coverage_holds(samples) -> None:
     hz = np.asarray(samples.horizon)
     err, q = samples.direction("cross")
     for h in calibration.HORIZONS_S:
         sel = hz == h
         se = coverage_se(samples, h, direction="cross")
         assert float(np.mean(err[sel] <= q[sel])) >= 0.95 - 3.0 * se, (h, se)
-    sd = 1.0 / (2.0 * 0.636 * math.sqrt(effective_count(samples, 10.0))) / 1.96
+
+
+def test_cross_track_quantile_covers_the_truth(flights):
+    """The default cross-track 95 % quantile (`Prediction.cross_q_m`, the particles' isotropic
+    gust), same flights and bound as the 3-D radius above: coverage at least 0.95 - 3 standard
+    errors at each horizon. This is the side that costs separation (the detector's neighbourhood
+    is the spread across the path): a gust scaled by 0.3 across the path covered 0.73-0.76 here
+    and failed. The default covers 1.000 at every horizon, wider than the truth needs (median
+    |cross error| / cross_q 0.181 against 0.344 for an honest Gaussian quantile): the calibrated
+    one is the hold's, below."""
+    _cross_coverage_holds(flights)
+
+
+def test_the_cross_track_hold_gives_an_honest_cross_track_quantile(hold_flights):
+    """With the airframes' cross-track hold (`predictor.cross_track = "hold"`), both sides.
+
+    Too narrow: coverage at least 0.95 - 3 standard errors at each horizon, as above. Without the
+    hold and with no gust across the heading the quantile covers 0.15-0.17 here and fails.
+
+    Too wide: the median of |cross error| / cross_q at least 0.344 - 3 std (0.22 here), as for
+    the 3-D radius. The default isotropic gust gives a median of 0.181 on these flights and
+    fails. Measured with the hold: coverage 0.994 / 0.995 / 0.990, median 0.269."""
+    _cross_coverage_holds(hold_flights)
+    hz = np.asarray(hold_flights.horizon)
+    err, q = hold_flights.direction("cross")
+    sd = 1.0 / (2.0 * 0.636 * math.sqrt(effective_count(hold_flights, 10.0))) / 1.96
     ratio = float(np.median(err / q))
-    assert ratio >= 0.6745 / 1.96 - 3.0 * sd, (ratio, sd)
+    assert hz.size and ratio >= 0.6745 / 1.96 - 3.0 * sd, (ratio, sd)
 
 
 def test_the_pairs_joint_buffer_covers_the_flown_pairs(flights):
@@ -214,6 +238,17 @@ def test_gust_factors_reach_the_filters_as_a_parameter():
             params = load_params(aircraft_dir() / u.aircraft)
             assert params.alt_hold_s > 0 and params.cross_hold_m > 0
             assert f.noise == ProcessNoise.for_turbulence("light", u.altitude_m, u.nominal_speed_mps,
-                                                          gust, alt_hold_s=params.alt_hold_s,
-                                                          cross_hold_m=params.cross_hold_m)
+                                                          gust, alt_hold_s=params.alt_hold_s)
+    # predictor.cross_track = "hold": the airframe's hold, and no gust across the heading
+    held = dataclasses.replace(sc, predictor=dataclasses.replace(sc.predictor, cross_track="hold"))
+    tracker = FleetTracker(held, Fleet(held, 0), 0, 50, GustCalibration())
+    assert tracker.measure()
+    for uid, f in tracker.filters.items():
+        u = held.uav(uid)
+        params = load_params(aircraft_dir() / u.aircraft)
+        assert f.noise == ProcessNoise.for_turbulence("light", u.altitude_m, u.nominal_speed_mps,
+                                                      GustCalibration(cross_factor=0.0),
+                                                      alt_hold_s=params.alt_hold_s,
+                                                      cross_hold_m=params.cross_hold_m)
+        assert f.noise.cross_sigma_m2ps > 0 and f.noise.gust_cross_factor == 0.0
     assert ProcessNoise.for_turbulence("light") != ProcessNoise.for_turbulence("light", gust=milspec)

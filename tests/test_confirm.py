@@ -86,13 +86,12 @@ def test_the_draft_flies_its_plans_as_found():
 
 
 def test_a_plan_made_on_its_own_prediction_holds_where_the_first_one_is_replanned(flown_with_and_without):
-    """crossing_two, seed 4 (planner budget lifted, so the machine's speed does not matter):
+    """crossing_two, seed 0 (planner budget lifted, so the machine's speed does not matter):
     without the confirmation the loop plans again and again, each new plan failing on the next
-    prediction, the one made under it (8 periods); with it, the second answer of the first
-    period (planned on the prediction under the first answer) holds far longer (2 periods).
-    Seed 0 showed this until the cross-track hold narrowed the spreads across the path: its first
-    plan now holds on its own prediction with or without the confirmation (3 periods both)."""
-    on, off, sc = flown_with_and_without("crossing_two", 4, "confirm")
+    prediction, the one made under it (7 periods since the pair's joint spread, 3 before); with
+    it, the second answer of the first period (planned on the prediction under the first answer)
+    holds far longer (2 periods; 1 before)."""
+    on, off, sc = flown_with_and_without("crossing_two", 0, "confirm")
     assert on["status"] == off["status"] == "ok"
     assert on["confirm_replans"] >= 1 and off["confirm_replans"] == 0
     assert 2 * on["planner"]["calls"] < off["planner"]["calls"]

@@ -34,16 +34,15 @@ def test_only_an_infeasible_answer_is_planned_again_and_only_an_ok_one_replaces_
     assert in_whole_range(bad, BAND, lambda: WHOLE, lambda st: _answer("infeasible", "no")) == (bad, BAND)
 
 
-def test_an_imminent_collision_is_resolved_in_the_whole_range_where_the_band_says_infeasible(flown_with_and_without):
-    """paper_three_uav, seed 11 (planner budget lifted): at t = 24 s the UAV1-UAV2 collision
-    predicted at 26.0 s is imminent and no order of their zone fits the planning band (the
-    relaxation finds none), so the run would be marked "infeasible"; planned again in the whole
-    range (15-40 and 15-20 m/s) that period is "ok" and the run keeps its separation. Without it
-    the same run ends "infeasible". This test rests on one closed-loop trajectory: crossing_two
-    seed 8 was this case until the QP's close knots were tied (plan/qp_exact.py), then seed 84
-    until the cross-track hold narrowed the spreads across the path (both now end otherwise;
-    seed 84 "infeasible" with and without the whole range)."""
-    on, off, sc = flown_with_and_without("paper_three_uav", 11, "whole_range")
+def test_crossing_two_seed_84_is_resolved_in_the_whole_range_where_the_band_says_infeasible(flown_with_and_without):
+    """crossing_two, seed 84 (planner budget lifted): from t = 18 s no order of the crossing fits
+    the planning band (A at its 16.5 m/s floor), and at t = 24 s, the collision then imminent,
+    the run would be marked "infeasible"; planned again in the whole range (15-40 m/s) that
+    imminent period is "ok" and the run keeps its separation (the earlier periods, not imminent,
+    stay counted as infeasible). Without it the same run ends "infeasible". (Seed 8 was this
+    case until the QP's close knots were tied, plan/qp_exact.py; it now has no infeasible
+    period. Seed 84 is crossing_two's first seed that uses the whole range.)"""
+    on, off, sc = flown_with_and_without("crossing_two", 84, "whole_range")
     assert on["status"] == "ok" and on["reserve_periods"] >= 1
     assert on["min_separation_m"] >= sc.separation.minimum_m
     assert off["status"] == "infeasible" and off["reserve_periods"] == 0

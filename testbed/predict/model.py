@@ -158,17 +158,16 @@ class GustCalibration:
 
     sigma_factor and tau_factor are the values fitted with benchmarks/calibration.py (see
     `for_turbulence`); `GustCalibration(1.0, 1.0)` is the uncalibrated Milspec gust.
-    cross_factor is 0: the particles' gust has no component across their heading, because the
-    cross-track error the truth's autopilot holds in turbulence is added to the cross-track
-    spread as measured on the airframe itself (`ModelParams.cross_hold_m`,
-    `ProcessNoise.cross_sigma_m2ps`); with both the lateral gust would be counted twice. An
-    isotropic gust (1) made the cross-track quantile too wide everywhere, and no one factor fitted
-    both the fitting and the held-out scenarios (docs/predictor.md, Calibration).
+    cross_factor is 1, the isotropic gust, which makes the cross-track quantile too wide (no one
+    factor fitted both the fitting and the held-out scenarios, docs/predictor.md, Calibration).
+    A scenario's `predictor.cross_track = "hold"` takes the airframe's measured cross-track hold
+    instead (`ModelParams.cross_hold_m`, `ProcessNoise.cross_sigma_m2ps`) and sets cross_factor to
+    0, so that the lateral gust is not counted twice (`testbed.run.tracking.make_filter`).
     """
 
     sigma_factor: float = 1.6
     tau_factor: float = 0.28
-    cross_factor: float = 0.0
+    cross_factor: float = 1.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.sigma_factor) and self.sigma_factor >= 0):
@@ -275,7 +274,8 @@ class ProcessNoise:
         only (sigma 1.2 x, tau 0.5 x were the first fit); under schedule tracking the law removes
         the slow part, and what is left is the fast part, which a shorter tau with the same
         sigma^2 tau (sigma 1.6 x, tau 0.28 x) represents. Across the heading the gust's std is
-        gust.cross_factor times that (0 by default): the cross-track error comes from the
+        gust.cross_factor times that (1 by default). With the airframe's cross-track hold
+        (`predictor.cross_track = "hold"`: cross_factor 0) the cross-track error comes from the
         airframe instead, cross_sigma_m2ps = cross_hold_m sigma_v (sigma_v = sigma_u at low
         altitude; `ModelParams.cross_hold_m`), the prediction's std being cross_sigma_m2ps / V.
         The altitude channel of the model is deterministic, while the truth's altitude hold

@@ -8,7 +8,7 @@ that needs a little more than the band is then answered "infeasible" although th
 8 at t = 22 s, where B, already at the band's 16.5 m/s floor, had to reach its range 0.11 s later
 than it could, and the run was marked "infeasible" for it two seconds later (seed 8 no longer
 meets it since the QP's close knots were tied, plan/qp_exact.py; tests/test_reserve.py flies
-paper_three_uav seed 11). So after an
+seed 84). So after an
 "infeasible" answer for a collision predicted to start within the next period plus
 loop.IMMINENT_S (one that would mark the run "infeasible"), the loop plans once more with each
 UAV's whole range (`in_whole_range`), and flies an "ok" answer there. Only then: tried after

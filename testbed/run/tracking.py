@@ -6,6 +6,8 @@ Shared by the closed loop (`testbed.run.loop`) and the predictor's calibration
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from testbed.predict.filter import ParticleFilter, SensorModel
@@ -29,7 +31,9 @@ def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Gener
                 particles: int, gust: GustCalibration = GustCalibration()) -> ParticleFilter:
     """The particle filter of UAV `uid`: its airframe's identified model (aircraft/<name>/model.toml,
     else the draft's values), process noise for the scenario's turbulence (its gust scaled by
-    `gust`, by default the fitted factors), the scenario's GPS, and the truth's speed law
+    `gust`, by default the fitted factors; across the path the airframe's measured cross-track
+    hold instead of the gust when `scenario.predictor.cross_track` is "hold"), the scenario's
+    GPS, and the truth's speed law
     (`scenario.planner.tracking`): under "schedule" its particles run the schedule-tracking law
     with the planner's gains and the UAV's max_accel_mps2 against the schedule the UAV flies
     (`fleet.schedules[uid]`; after each `Fleet.set_profile` hand the filter the new one with
@@ -37,9 +41,12 @@ def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Gener
     u = scenario.uav(uid)
     folder = aircraft_dir() / u.aircraft
     params = load_params(folder)  # the draft's values without a model.toml
+    hold = scenario.predictor.cross_track == "hold"
     noise = ProcessNoise.for_turbulence(scenario.environment.turbulence, altitude_m=u.altitude_m,
-                                        airspeed_mps=u.nominal_speed_mps, gust=gust,
-                                        alt_hold_s=params.alt_hold_s, cross_hold_m=params.cross_hold_m)
+                                        airspeed_mps=u.nominal_speed_mps,
+                                        gust=dataclasses.replace(gust, cross_factor=0.0) if hold else gust,
+                                        alt_hold_s=params.alt_hold_s,
+                                        cross_hold_m=params.cross_hold_m if hold else 0.0)
     sensor = SensorModel(max(scenario.sensors.gps_position_sigma_m, SENSOR_SIGMA_FLOOR),
                          max(scenario.sensors.gps_velocity_sigma_mps, SENSOR_SIGMA_FLOOR))
     pl = scenario.planner

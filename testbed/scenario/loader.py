@@ -25,7 +25,7 @@ from testbed.scenario.checks import check_heights, check_start_times, check_wind
 from testbed.scenario.limits import (MAX_DESCRIPTION_CHARS, MAX_FILE_BYTES, MAX_HORIZONTAL_M, MAX_UAVS,
                                      MAX_WAYPOINTS, MIN_WAYPOINT_SPACING_M, NAME_PATTERN, NAME_RULE)
 from testbed.scenario.reader import TableReader, describe, is_finite_number, show
-from testbed.scenario.schema import SPREAD_MODES, Scenario, Uav
+from testbed.scenario.schema import CROSS_TRACK_MODES, SPREAD_MODES, Scenario, Uav
 from testbed.turbulence import TURBULENCE_LEVELS
 
 _TOP_KEYS = {"name", "description", "duration_s", "seed", "origin", "environment", "sensors",
@@ -178,7 +178,7 @@ def _sensors(r: TableReader) -> Sensors:
 def _predictor(r: TableReader) -> PredictorConfig:
     """Particles and times; the horizon a whole multiple of sample_s (the predictor samples it so)
     and at least one period; the period a whole multiple of the guidance step."""
-    r.check_known({"particles", "horizon_s", "period_s", "sample_s"})
+    r.check_known({"particles", "horizon_s", "period_s", "sample_s", "cross_track"})
     particles = r.integer("particles", default_of(PredictorConfig, "particles"))
     horizon, period, sample = (r.number(k, default_of(PredictorConfig, k))
                                for k in ("horizon_s", "period_s", "sample_s"))
@@ -192,7 +192,8 @@ def _predictor(r: TableReader) -> PredictorConfig:
     if not _is_multiple(period, GUIDANCE_STEP_S):
         raise r.error("period_s", f"expected a whole multiple of the guidance step {GUIDANCE_STEP_S:g} s (plans "
                                   f"are made at guidance steps), got {show(period)}")
-    return PredictorConfig(particles, horizon, period, sample)
+    cross = r.string("cross_track", default_of(PredictorConfig, "cross_track"), choices=CROSS_TRACK_MODES)
+    return PredictorConfig(particles, horizon, period, sample, cross)  # type: ignore[arg-type]
 
 
 def _is_multiple(x: float, step: float) -> bool:

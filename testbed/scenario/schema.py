@@ -11,13 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from testbed.config import (Environment, Origin, PlannerConfig, PredictorConfig, SeparationConfig, Sensors,
-                            SpreadMode, choices)
+from testbed.config import (CrossTrack, Environment, Origin, PlannerConfig, PredictorConfig, SeparationConfig,
+                            Sensors, SpreadMode, choices)
 
 if TYPE_CHECKING:
     import numpy as np
 
 SPREAD_MODES = choices(SpreadMode)
+CROSS_TRACK_MODES = choices(CrossTrack)
 
 # The names the scenario tables had before the configs moved to testbed/config.py.
 Predictor = PredictorConfig
