@@ -18,9 +18,10 @@ StayModel = Literal["exact", "chord_tangent"]
 Truncation = Literal["head_on", "strict", "sequence_end"]
 """How the planner reads a zone visit cut by the prediction horizon (plan/problem.py)."""
 Tracking = Literal["schedule", "speed"]
-CrossTrack = Literal["gust", "hold"]
 """How a UAV flies its profile: "schedule" tracks the plan in time (testbed/schedule_tracking.py),
 "speed" holds the profile's speed (the draft)."""
+CrossTrack = Literal["gust", "hold"]
+"""Where the predictor's cross-track spread comes from (PredictorConfig.cross_track)."""
 PlanStatus = Literal["clear", "ok", "infeasible", "unresolved"]
 """A planner answer: "clear" (no collision), "ok" (resolved, verified), "infeasible" (no profile
 within the limits and the budget; the fallback is flown), "unresolved" (the "none" resolver saw a
