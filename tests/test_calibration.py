@@ -65,25 +65,26 @@ def coverage_se(samples, horizon: float, p: float = 0.95, direction: str = "3d")
     return max(math.sqrt(p * (1 - p) / effective_count(samples, horizon)), cluster)
 
 
-@pytest.fixture(scope="module")
-def flights():
-    sc = load_scenario(SCENARIO)  # moderate turbulence, calm mean wind, 4 UAVs at 25 m/s
-    assert sc.environment.turbulence == "moderate"
+def fly_seeds(sc):
+    """The scored predictions of `sc` flown (open mode) with each of SEEDS."""
     out = calibration.Samples()
     for seed in SEEDS:
         out.extend(calibration.fly(sc, seed))
     return out
+
+
+@pytest.fixture(scope="module")
+def flights():
+    sc = load_scenario(SCENARIO)  # moderate turbulence, calm mean wind, 4 UAVs at 25 m/s
+    assert sc.environment.turbulence == "moderate"
+    return fly_seeds(sc)
 
 
 @pytest.fixture(scope="module")
 def hold_flights():
     """The same flights with the airframes' cross-track hold (`predictor.cross_track = "hold"`)."""
     sc = load_scenario(SCENARIO)
-    sc = dataclasses.replace(sc, predictor=dataclasses.replace(sc.predictor, cross_track="hold"))
-    out = calibration.Samples()
-    for seed in SEEDS:
-        out.extend(calibration.fly(sc, seed))
-    return out
+    return fly_seeds(dataclasses.replace(sc, predictor=dataclasses.replace(sc.predictor, cross_track="hold")))
 
 
 def test_predicted_95_radius_covers_the_truth(flights):
@@ -188,14 +189,8 @@ def test_the_pairs_joint_buffer_covers_the_flown_pairs(flights):
 @pytest.fixture(scope="module")
 def speed_hold_flights():
     """The same flights as `flights` under the draft's speed hold."""
-    import dataclasses
-
     sc = load_scenario(SCENARIO)
-    sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, tracking="speed"))
-    out = calibration.Samples()
-    for seed in SEEDS:
-        out.extend(calibration.fly(sc, seed))
-    return out
+    return fly_seeds(dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, tracking="speed")))
 
 
 def test_errors_grow_under_speed_hold_stay_along_track_and_schedule_tracking_bounds_them(
