@@ -215,7 +215,6 @@ def test_errors_grow_under_speed_hold_stay_along_track_and_schedule_tracking_bou
 def test_gust_factors_reach_the_filters_as_a_parameter():
     """`--factors` travels as a GustCalibration through FleetTracker to each filter's noise;
     nothing module-level changes."""
-    import dataclasses
 
     from testbed.predict.model import GustCalibration, ProcessNoise, load_params
     from testbed.resources import aircraft_dir
