@@ -13,6 +13,8 @@ from typing import Any, Literal, get_args
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
 SpreadMode = Literal["paper", "encounter", "time"]
+BoxMode = Literal["path", "cells"]
+"""What box the detector measures a cell by (SeparationConfig.boxes)."""
 ResolverName = Literal["paper", "draft", "fcfs", "none"]
 StayModel = Literal["exact", "chord_tangent"]
 Truncation = Literal["head_on", "strict", "sequence_end"]
@@ -108,6 +110,10 @@ class SeparationConfig:
         carry_s: each predicted trajectory is carried this far past the horizon along its plan
             (s), its along-track spread growing at its last rate (plan/carry.py), so that a zone
             just beyond the horizon is ordered now; 0 turns it off (the draft).
+        boxes: what the neighbour test measures a cell by: "path" (the default: the bounding box
+            of the predicted mean's path inside the cell, grid.traverse) or "cells" (the whole
+            cube, the draft's). Both keep the detector's guarantee (docs/detector.md section 3);
+            whole cubes add up to two cell diagonals to every pair's neighbourhood.
     """
 
     cell_m: float = 10.0
@@ -115,6 +121,7 @@ class SeparationConfig:
     minimum_m: float = 20.0
     spread: SpreadMode = "time"
     carry_s: float = 15.0
+    boxes: BoxMode = "path"
 
 
 @dataclass(frozen=True)

@@ -25,14 +25,17 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 @pytest.fixture
 def flown_with_and_without():
-    """fly(scenario name, seed, flag) -> (metrics with the PlannerConfig flag on, with it off, the
-    scenario): one library scenario flown twice, the planner budget lifted to 60 s so that the
-    machine's speed does not matter."""
+    """fly(scenario name, seed, flag, boxes=None) -> (metrics with the PlannerConfig flag on, with
+    it off, the scenario): one library scenario flown twice, the planner budget lifted to 60 s so
+    that the machine's speed does not matter; boxes: the detector's `[separation] boxes` (None:
+    the scenario's)."""
     from testbed.run.loop import simulate
     from testbed.scenario import load_scenario
 
-    def fly(name: str, seed: int, flag: str):
+    def fly(name: str, seed: int, flag: str, boxes: str | None = None):
         sc = load_scenario(name)
+        if boxes is not None:
+            sc = dataclasses.replace(sc, separation=dataclasses.replace(sc.separation, boxes=boxes))
         out = []
         for on in (True, False):
             pl = dataclasses.replace(sc.planner, **{flag: on}, max_time_s=60.0)

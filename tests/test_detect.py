@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from testbed.config import SpreadMode, choices
 from testbed.geometry import closest_approach
 from testbed.plan.detect import detect
-from testbed.plan.grid import cell_gap
+from testbed.plan.grid import box_gap2
 from testbed.plan.types import Trajectory
 
 CELL = 10.0
@@ -94,16 +94,21 @@ def collides(det, a, b):
 
 # ---------------------------------------------------------------------------- known answers
 
-@pytest.mark.parametrize("y_b, conflict", [(29.9, True), (30.1, False)])
-def test_parallel_tracks_at_the_cell_threshold(y_b, conflict):
-    # sigma_req = 2 cells: from cell row 0, rows 1 and 2 are neighbours (gap 0, 1), row 3 is not
+@pytest.mark.parametrize("boxes, y_b, conflict", [("cells", 29.9, True), ("cells", 30.1, False),
+                                                   ("path", 24.9, True), ("path", 25.1, False)])
+def test_parallel_tracks_at_the_threshold(boxes, y_b, conflict):
+    # sigma_req = 2 cells. Whole cubes: from cell row 0, rows 1 and 2 are neighbours (gap 0, 1),
+    # row 3 is not. The path's boxes: the tracks' own distance against 20 m, wherever the cell
+    # planes fall (whole cubes flag both of these: rows 0 and 2)
     a = straight("A", (-300, 5, 105), 90, v=20)
     b = straight("B", (-300, y_b, 105), 90, v=20)
-    det = detect([a, b], CELL, SAFE)
+    det = detect([a, b], CELL, SAFE, boxes=boxes)
     assert det.has_collision is conflict
     assert (len(det.zones) == 1) is conflict
-    if not conflict:
-        assert true_min(a, b) >= SAFE * CELL
+    if not conflict or boxes == "path":
+        assert (true_min(a, b) < SAFE * CELL) is conflict
+    if boxes == "path":
+        assert detect([a, b], CELL, SAFE, boxes="cells").has_collision
 
 
 @pytest.mark.parametrize("y_a, y_b, conflict", [(0.1, 19.9, True), (9.9, 30.1, False)])
@@ -155,13 +160,14 @@ def test_crossing_90_degrees_apart_in_time_is_a_zone_without_collision():
 
 
 def test_time_margin_turns_a_near_miss_into_a_collision():
+    # whole cubes
     a = straight("A", (-295, 5, 105), 90, v=30)  # leaves the zone (x = 30) at 325/30 s
     b = straight("B", (5, -405, 105), 0, v=30)   # enters it (y = -20) 2 s later
-    z = detect([a, b], CELL, SAFE).zones[0]
+    z = detect([a, b], CELL, SAFE, boxes="cells").zones[0]
     assert not z.collision
     assert z.visit("B").t_in - z.visit("A").t_out == pytest.approx(2.0)
-    assert not detect([a, b], CELL, SAFE, time_margin_s=1.9).has_collision
-    det = detect([a, b], CELL, SAFE, time_margin_s=2.1)
+    assert not detect([a, b], CELL, SAFE, time_margin_s=1.9, boxes="cells").has_collision
+    det = detect([a, b], CELL, SAFE, time_margin_s=2.1, boxes="cells")
     (c,) = det.collisions
     assert c.t_start == pytest.approx(325 / 30) and c.t_end == pytest.approx(325 / 30 + 2)
 
@@ -277,6 +283,8 @@ def test_bad_arguments():
         detect([a], CELL, SAFE, mode="fast")
     with pytest.raises(ValueError):
         detect([a], CELL, -1.0)
+    with pytest.raises(ValueError, match=r"unknown boxes 'cube': expected one of 'path', 'cells'"):
+        detect([a], CELL, SAFE, boxes="cube")
     assert detect([], CELL, SAFE).zones == ()
 
 
@@ -379,14 +387,15 @@ def test_table_one_at_maximum_speeds():
 # ---------------------------------------------------------------------------- coverage
 
 def brute_conflicts(det, trs, mode):
-    """{(a, b): set of (ka, kb)} from an all-pairs cell gap test (paper mode spreads only)."""
+    """{(a, b): set of (ka, kb)} from an all-pairs test on the cells' boxes (paper mode spreads
+    only)."""
     assert mode == "paper"
     sp = {tr.vehicle: float(np.max(tr.spread_m)) / CELL for tr in trs}
     out = {}
     ids = sorted(det.sequences)
     for a, b in itertools.combinations(ids, 2):
-        ca, cb = det.sequences[a].cells, det.sequences[b].cells
-        g = cell_gap(ca[:, None, :] - cb[None, :, :])
+        (la, ha), (lb, hb) = det.sequences[a].boxes, det.sequences[b].boxes
+        g = np.sqrt(box_gap2(la[:, None, :], ha[:, None, :], lb[None, :, :], hb[None, :, :]))
         ka, kb = np.nonzero(g < sp[a] + sp[b] + SAFE)
         out[(a, b)] = set(zip(ka.tolist(), kb.tolist()))
     return out
@@ -427,7 +436,8 @@ def check_zone_coverage(det, trs, mode, exact):
                     assert z.visit(b).k_first in kbs and z.visit(b).k_last in kbs
 
 
-def test_zones_cover_all_conflicts_of_random_fleets():
+@pytest.mark.parametrize("boxes", ["path", "cells"])
+def test_zones_cover_all_conflicts_of_random_fleets(boxes):
     rng = np.random.default_rng(11)
     for _ in range(5):
         trs = []
@@ -435,7 +445,7 @@ def test_zones_cover_all_conflicts_of_random_fleets():
             p0 = rng.uniform(-300, 300, 3) * [1, 1, 0.1] + [0, 0, 100]
             trs.append(straight(f"V{i}", p0, rng.uniform(0, 360), v=rng.uniform(15, 40),
                                 climb=rng.uniform(-0.1, 0.1), spread=rng.uniform(0, 15)))
-        det = detect(trs, CELL, SAFE, mode="paper")
+        det = detect(trs, CELL, SAFE, mode="paper", boxes=boxes)
         check_zone_coverage(det, trs, "paper", exact=False)
         # zones of one vehicle never overlap (they would have been merged)
         for vid in det.sequences:
@@ -466,15 +476,16 @@ pos_st = st.tuples(st.floats(-250, 250), st.floats(-250, 250), st.floats(50, 150
        ca=st.floats(-0.15, 0.15), cb=st.floats(-0.15, 0.15),
        va=st.floats(15, 40), vb=st.floats(15, 40), t0b=st.floats(-5, 5),
        cell=st.sampled_from([5.0, 7.5, 10.0, 20.0]), safe=st.sampled_from([1.0, 2.0, 3.0]),
-       spa=st.floats(0, 20), spb=st.floats(0, 20), mode=st.sampled_from(["paper", "encounter"]))
+       spa=st.floats(0, 20), spb=st.floats(0, 20), mode=st.sampled_from(["paper", "encounter"]),
+       boxes=st.sampled_from(["path", "cells"]))
 def test_no_collision_means_separation(p0a, p0b, ha, hb, ca, cb, va, vb, t0b, cell, safe,
-                                       spa, spb, mode):
+                                       spa, spb, mode, boxes):
     """Whenever no collision is reported, the means are never closer than the spreads plus
     sigma_safe * cell_m (so points within the spreads are never closer than sigma_safe cells);
     with zero spreads this is the true distance >= sigma_req * cell_m."""
     a = straight("A", p0a, ha, v=va, climb=ca, spread=spa)
     b = straight("B", p0b, hb, v=vb, climb=cb, t0=t0b, spread=spb)
-    det = detect([a, b], cell, safe, mode=mode)
+    det = detect([a, b], cell, safe, mode=mode, boxes=boxes)
     if not det.has_collision:
         need = spa + spb + safe * cell
         assert true_min(a, b, n=6001) >= need - 1e-6
@@ -494,8 +505,9 @@ def wandering(vid, rng, horizon=30.0):
     return Trajectory(vid, t, pos, s, spread, 15.0, 40.0)
 
 
-@pytest.mark.parametrize("mode", ["paper", "encounter"])
-def test_separation_guarantee_on_random_turning_fleets(mode):
+@pytest.mark.parametrize("mode, boxes", [("paper", "path"), ("encounter", "path"), ("paper", "cells"),
+                                         ("encounter", "cells")])
+def test_separation_guarantee_on_random_turning_fleets(mode, boxes):
     """For every pair of every fleet without a collision between them, at every time the means
     are at least spread_a(t) + spread_b(t) + sigma_safe * cell_m apart (the spreads interpolated
     linearly, as the detector assumes)."""
@@ -504,7 +516,7 @@ def test_separation_guarantee_on_random_turning_fleets(mode):
     unlinked_in_zone = 0  # pairs that share a merged zone without conflicting: never ordered
     for _ in range(12):
         trs = [wandering(f"V{i}", rng) for i in range(6)]
-        det = detect(trs, CELL, SAFE, mode=mode)
+        det = detect(trs, CELL, SAFE, mode=mode, boxes=boxes)
         colliding = {frozenset((c.a, c.b)) for c in det.collisions}
         tf = np.linspace(0.0, 30.0, 3001)
         for z in det.zones:
@@ -538,14 +550,15 @@ def test_continued_trajectories_keep_every_predicted_conflict_and_drop_unpredict
         tr = Trajectory(vid, t, geom.point_at(s), s, np.full(t.size, 10.0), 15.0, 40.0)
         return tr, extend_trajectory(tr, geom.point_at, geom.length_m)
 
-    # A and B cross at (0, 0) at 25 s: cut by the 27 s horizon; C crosses A's path at (500, 0),
-    # where A arrives only at 55 s, long after its prediction ends
-    a, ax = on_path("A", (-500, 0), (900, 0), 20.0, 27.0)
-    b, bx = on_path("B", (0, -500), (0, 900), 20.0, 27.0)
-    c, cx = on_path("C", (500, -100), (500, 900), 20.0, 27.0)
+    # A and B cross at (0, 0) at 25 s: cut by the 26 s horizon (their zone reaches 40 m past the
+    # crossing); C crosses A's path at (500, 0), where A arrives only at 50 s, long after its
+    # prediction ends
+    a, ax = on_path("A", (-500, 0), (900, 0), 20.0, 26.0)
+    b, bx = on_path("B", (0, -500), (0, 900), 20.0, 26.0)
+    c, cx = on_path("C", (500, -100), (500, 900), 20.0, 26.0)
     plain = detect([a, b, c], CELL, SAFE, mode="paper")
     ext = detect([ax, bx, cx], CELL, SAFE, mode="paper")
-    assert ax.predicted_until_s == 27.0 and ax.t[-1] > 27.0
+    assert ax.predicted_until_s == 26.0 and ax.t[-1] > 26.0
     pairs_plain = {(cl.a, cl.b) for cl in plain.collisions}
     assert pairs_plain == {("A", "B")}
     assert {(cl.a, cl.b) for cl in ext.collisions} == pairs_plain

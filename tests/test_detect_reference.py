@@ -96,10 +96,10 @@ def library_fleet(name: str, t0: float, horizon: float) -> list[Trajectory]:
     return out
 
 
-def both(trs, cell_m, safety, mode, margin):
+def both(trs, cell_m, safety, mode, margin, boxes="path"):
     """The fast and the reference detection of the same input."""
-    return (detect(trs, cell_m, safety, mode=mode, time_margin_s=margin),
-            reference_detect(trs, cell_m, safety, mode=mode, time_margin_s=margin))
+    return (detect(trs, cell_m, safety, mode=mode, time_margin_s=margin, boxes=boxes),
+            reference_detect(trs, cell_m, safety, mode=mode, time_margin_s=margin, boxes=boxes))
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -110,8 +110,8 @@ def test_fast_path_matches_the_reference_on_random_fleets(seed):
         trs = [wandering(f"V{i:02d}", rng) for i in range(int(rng.integers(2, 12)))]
         cell_m = float(rng.choice([4.0, 10.0, 25.0]))
         safety = float(rng.choice([0.0, 1.0, 2.0, 3.5]))
-        for mode in ("paper", "encounter"):
-            fast, ref = both(trs, cell_m, safety, mode, float(rng.choice([0.0, 2.0])))
+        for mode, boxes in (("paper", "path"), ("encounter", "path"), ("encounter", "cells")):
+            fast, ref = both(trs, cell_m, safety, mode, float(rng.choice([0.0, 2.0])), boxes)
             assert_identical(fast, ref)
             zones += len(fast.zones)
     assert zones > 0
@@ -141,34 +141,34 @@ def test_fast_path_matches_the_reference_on_library_scenarios(name):
     cell_m, safety = sc.separation.cell_m, sc.separation.safety_cells
     for t0 in (0.0, 20.0, 40.0):
         trs = library_fleet(name, t0, 30.0)
-        for mode in ("paper", "encounter"):
-            fast, ref = both(trs, cell_m, safety, mode, sc.planner.margin_s)
+        for mode, boxes in (("paper", "cells"), ("encounter", "path")):
+            fast, ref = both(trs, cell_m, safety, mode, sc.planner.margin_s, boxes)
             assert_identical(fast, ref)
 
 
-def fleet_of(trs, cell_m, mode="encounter"):
+def fleet_of(trs, cell_m, mode="encounter", boxes="path"):
     """The fleet arrays of detect (trajectories sorted by id)."""
     trs = sorted(trs, key=lambda tr: tr.vehicle)
-    trav = traverse(trs, cell_m)
+    trav = traverse(trs, cell_m, boxes)
     return _fleet_cells([sq for sq, _ in trav],
                         [cell_sigma(mode, tr, w, cell_m) for tr, (_, w) in zip(trs, trav)])
 
 
-@pytest.mark.parametrize("run_cap", [1, 2, 3, 6])
-def test_conflict_rectangles_hold_every_conflict_and_only_conflicting_cells(run_cap, monkeypatch):
+@pytest.mark.parametrize("run_cap, boxes", [(1, "path"), (2, "cells"), (3, "path"), (6, "path"), (6, "cells")])
+def test_conflict_rectangles_hold_every_conflict_and_only_conflicting_cells(run_cap, boxes, monkeypatch):
     """Every conflicting cell pair lies in a rectangle; every cell of a rectangle conflicts with
     a cell of its other side; a rectangle's sreq is the largest sigma_req of its conflicts."""
     monkeypatch.setattr(conflicts, "RUN_CAP", run_cap)
     rng = np.random.default_rng(run_cap)
     for k in range(4):
         trs = ring(8, rng) if k == 0 else [wandering(f"V{i}", rng) for i in range(8)]
-        fleet = fleet_of(trs, 10.0)
+        fleet = fleet_of(trs, 10.0, boxes=boxes)
         ref = conflicting_cell_pairs(fleet, 2.0)
         conflict = np.zeros((fleet.veh.size, fleet.veh.size), dtype=bool)
         sreq = np.zeros(conflict.shape)
         conflict[ref.a0, ref.b0] = True
         sreq[ref.a0, ref.b0] = ref.sreq
-        r = conflict_rects(fleet.cells, fleet.veh, fleet.sig, 2.0)
+        r = conflict_rects(fleet.cells, fleet.veh, fleet.sig, 2.0, (fleet.lo, fleet.hi))
         covered = np.zeros(conflict.shape, dtype=bool)
         for a0, a1, b0, b1, s in zip(r.a0, r.a1, r.b0, r.b1, r.sreq):
             block = conflict[a0:a1 + 1, b0:b1 + 1]

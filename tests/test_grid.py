@@ -221,3 +221,24 @@ def test_centre_distance_is_not_conservative():
     dd = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
     missed = (centre_distance(dd) >= sigma) & (cell_gap(dd) < sigma)
     assert missed.sum() > 0
+
+
+def test_path_boxes_hold_the_mean_inside_each_cell_and_stay_in_the_cube():
+    """boxes="path": every point of the piecewise-linear mean inside a cell lies in that cell's
+    box, the box lies in the cube, and a straight east-west line has a flat box (its own
+    north and up); "cells" leaves the whole cubes."""
+    tr = make_traj([[-31.0, 4.0, 103.0], [12.0, 4.0, 103.0], [40.0, 29.0, 96.0]], t=[0.0, 2.0, 4.0])
+    seq = cell_sequence(tr, 10.0, boxes="path")
+    lo, hi = seq.boxes
+    assert np.all(lo >= seq.cells) and np.all(hi <= seq.cells + 1) and np.all(lo <= hi)
+    tf = np.linspace(0.0, 4.0, 4001)
+    pts = np.stack([np.interp(tf, tr.t, tr.pos[:, k]) for k in range(3)], axis=1) / 10.0
+    k = np.searchsorted(seq.t_in, tf, side="right") - 1
+    inside = np.all(np.floor(pts) == seq.cells[k], axis=1)  # skip instants on a cell face
+    assert inside.mean() > 0.95
+    assert np.all(pts[inside] >= lo[k[inside]] - 1e-9) and np.all(pts[inside] <= hi[k[inside]] + 1e-9)
+    first = seq.cells[:, 0] < 1  # the first leg, east along y = 4, z = 103
+    assert np.allclose(lo[first, 1:], [0.4, 10.3]) and np.allclose(hi[first, 1:], [0.4, 10.3])
+    whole = cell_sequence(tr, 10.0)
+    assert whole.box_lo is None
+    np.testing.assert_array_equal(whole.boxes[1], whole.cells + 1.0)

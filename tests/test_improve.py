@@ -35,12 +35,23 @@ def test_only_a_period_with_zones_no_collision_and_a_uav_off_its_nominal_speed_i
 
 
 def test_crossing_two_passes_closer_with_the_tightening_and_keeps_its_separation(flown_with_and_without):
-    """crossing_two, seed 0 (calibration seed, planner budget lifted): the gap planned at t = 0 s on
-    the spreads of 30 s ahead is flown to the end without it (101 m apart against a 20 m
-    minimum); with it the gap closes as the spreads shrink (76 m), every tighter plan confirmed
-    on its own prediction, and no period is answered "infeasible"."""
-    on, off, sc = flown_with_and_without("crossing_two", 0, "improve")
+    """crossing_two, seed 0 (calibration seed, planner budget lifted), the detector on whole cubes
+    (`boxes = "cells"`): the gap planned at t = 0 s on the spreads of 30 s ahead is flown to the
+    end without it (101 m apart against a 20 m minimum); with it the gap closes as the spreads
+    shrink (76 m), every tighter plan confirmed on its own prediction, and no period is answered
+    "infeasible". With the path's boxes (the default) the first plan wastes less (88.8 m) and the
+    tightening gains less (83.9 m): `test_the_tightening_still_passes_closer_with_the_path_boxes`."""
+    on, off, sc = flown_with_and_without("crossing_two", 0, "improve", boxes="cells")
     assert on["status"] == "ok" and on["infeasible_periods"] == 0
     assert on["tightened_periods"] >= 1 and on["tightening_calls"] >= on["tightened_periods"]
     assert off["tightened_periods"] == 0 and off["tightening_calls"] == 0
     assert sc.separation.minimum_m <= on["min_separation_m"] < 0.85 * off["min_separation_m"]
+
+
+def test_the_tightening_still_passes_closer_with_the_path_boxes(flown_with_and_without):
+    """crossing_two, seed 0, the default detector (the path's boxes): the tightening still closes
+    the gap (83.9 m against 88.8 m without it) and no period is answered "infeasible"."""
+    on, off, sc = flown_with_and_without("crossing_two", 0, "improve")
+    assert sc.separation.boxes == "path"
+    assert on["status"] == "ok" and on["infeasible_periods"] == 0 and on["tightened_periods"] >= 1
+    assert sc.separation.minimum_m <= on["min_separation_m"] < off["min_separation_m"]

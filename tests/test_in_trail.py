@@ -92,7 +92,7 @@ def test_piece_parts_hold_every_neighbour_and_nothing_outside_the_hull():
     z = det.zones[0]
     va, vb = z.pair_visits[0]
     sa, sb = det.sequences[va.vehicle], det.sequences[vb.vehicle]
-    g = pair_geometry(sa.cells, (va.k_first, va.k_last), sb.cells, (vb.k_first, vb.k_last), z.sigma_req_cells)
+    g = pair_geometry(sa, (va.k_first, va.k_last), sb, (vb.k_first, vb.k_last), z.sigma_req_cells)
     assert g.direction == "same" and g.shared_cells >= SHARED_MIN_CELLS
     n = max(PIECE_CELLS, math.ceil((va.k_last - va.k_first + 1) / MAX_PIECES))
     covered = set()

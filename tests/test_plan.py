@@ -10,7 +10,7 @@ import pytest
 
 from testbed.config import PlannerConfig, ResolverName, choices
 from testbed.errors import InputError, InternalError
-from testbed.plan.grid import are_neighbours
+from testbed.plan.grid import boxes_near
 from testbed.plan.detect import detect
 from testbed.plan.kinematics import (
     accel_step,
@@ -63,7 +63,7 @@ def hand_detection(zones):
 
 
 def straight_encounter(specs, t_now=0.0, horizon_s=40.0, cell_m=10.0, safety_cells=2, spread_m=10.0,
-                       wind=(0.0, 0.0), margin_s=1.0, altitude_m=100.0):
+                       wind=(0.0, 0.0), margin_s=1.0, altitude_m=100.0, boxes="path"):
     """Constant-speed predictions of straight paths through the real detector.
 
     specs: dicts with id, start (x, y), goal (x, y), and optional s (current along-path
@@ -90,7 +90,7 @@ def straight_encounter(specs, t_now=0.0, horizon_s=40.0, cell_m=10.0, safety_cel
             sp["id"], s0, v, sp.get("v_min", 15.0), sp.get("v_max", 40.0), sp.get("a_max", 2.0),
             sp.get("v_ref", v), L, coop, w_along,
         )
-    return detect(trajs, cell_m, safety_cells, mode="paper", time_margin_s=margin_s), states
+    return detect(trajs, cell_m, safety_cells, mode="paper", time_margin_s=margin_s, boxes=boxes), states
 
 
 def exact_order_violations(detection, states, res, margin_s, t_now=0.0):
@@ -100,7 +100,8 @@ def exact_order_violations(detection, states, res, margin_s, t_now=0.0):
     whole ranges or pieces): for every directly conflicting pair of every ordered zone (all pairs
     and whole visits for a zone without pairs), every cell of the earlier vehicle's range is left,
     plus the margin, before the later one enters any cell of its range that neighbours it (box gap
-    below the zone's sigma_req). Cells already behind a vehicle are skipped.
+    below the zone's sigma_req, on the cells' boxes as the detector measures them). Cells
+    already behind a vehicle are skipped.
     """
     bad = []
     zones = {z.zone_id: z for z in detection.zones}
@@ -137,7 +138,7 @@ def exact_order_violations(detection, states, res, margin_s, t_now=0.0):
             ka, ta, live_a = cell_times(va, True)
             kb, tb, live_b = cell_times(vb, False)
             sa, sb = detection.sequences[va.vehicle], detection.sequences[vb.vehicle]
-            near = are_neighbours(sa.cells[ka][:, None, :] - sb.cells[kb][None, :, :], z.sigma_req_cells)
+            near = boxes_near(sa, ka, sb, kb, z.sigma_req_cells)
             near &= live_a[:, None] & live_b[None, :]
             late = near & (ta[:, None] + margin_s > tb[None, :] + 1e-9)
             if late.any():
@@ -611,13 +612,15 @@ def test_a_crossing_cut_by_the_horizon_is_ordered_now():
 def intruder_across_parallel_lanes(v=25.0, spread_m=35.0):
     """scenarios/noncoop_intruder.toml: A and B on parallel paths 150 m apart, a non-cooperative
     intruder at 22 m/s crossing both. With 35 m spreads the intruder's two conflicts overlap, so
-    the detector merges them into one zone of three vehicles; A and B never conflict."""
+    the detector merges them into one zone of three vehicles; A and B never conflict. The cells
+    are whole cubes (the geometry was laid out for them; with the path's boxes the intruder's
+    zones with A and B are shorter and B passes it without a collision)."""
     specs = [
         dict(id="A", start=(-600, 0), goal=(600, 0), v=v, v_ref=v, v_max=35.0),
         dict(id="B", start=(-736, 150), goal=(600, 150), v=v, v_ref=v, v_max=35.0),
         dict(id="INTRUDER", start=(0, -660), goal=(0, 900), v=22.0, v_min=22.0, v_max=22.0, coop=False),
     ]
-    det, st = straight_encounter(specs, horizon_s=70.0, spread_m=spread_m)
+    det, st = straight_encounter(specs, horizon_s=70.0, spread_m=spread_m, boxes="cells")
     return specs, det, st
 
 

@@ -27,8 +27,8 @@ def _line(vid: str, start: tuple[float, float], heading: tuple[float, float], sp
     return Trajectory(vid, t, pos, s, np.full(n, lateral_m), 15.0, 30.0, True, along_m=along_m)
 
 
-def _seq(tr: Trajectory):
-    return with_along(cell_sequence(tr, CELL_M), tr)
+def _seq(tr: Trajectory, boxes: str = "cells"):
+    return with_along(cell_sequence(tr, CELL_M, boxes), tr)
 
 
 def _cell_at(seq, s_m: float) -> int:
@@ -140,8 +140,8 @@ def test_carry_stops_at_the_path_end_with_a_sample_there():
     assert carry_along_plan(out, path, 700.0, _profile_speed(20.0), 0.0, 15.0, 1.0) is out
 
 
-@pytest.mark.parametrize("margin_s", [0.0, 1.0])
-def test_the_compiled_pair_test_answers_as_cells_collide(margin_s):
+@pytest.mark.parametrize("margin_s, boxes", [(0.0, "cells"), (1.0, "cells"), (0.0, "path"), (1.0, "path")])
+def test_the_compiled_pair_test_answers_as_cells_collide(margin_s, boxes):
     """windows.cells_collide_pairs (the detector's, compiled) against cells_collide (the readable
     reference) on 400 random range pairs of crossing and in-trail lines with along-track spreads,
     both time-margin branches; both answers occur, and they agree on every pair."""
@@ -149,9 +149,9 @@ def test_the_compiled_pair_test_answers_as_cells_collide(margin_s):
 
     rng = np.random.default_rng(5)
     grow = np.linspace(2.0, 30.0, 61)
-    seqs = [_seq(_line("A", (-300.0, 0.0), (1.0, 0.0), 20.0, 0.0, 5.0, grow)),
-            _seq(_line("B", (0.0, -300.0), (0.0, 1.0), 20.0, 0.5, 8.0, grow)),
-            _seq(_line("C", (-420.0, 0.0), (1.0, 0.0), 20.0, 0.0, 5.0, 0.5 * grow))]
+    seqs = [_seq(_line("A", (-300.0, 3.0), (1.0, 0.0), 20.0, 0.0, 5.0, grow), boxes),
+            _seq(_line("B", (4.0, -300.0), (0.0, 1.0), 20.0, 0.5, 8.0, grow), boxes),
+            _seq(_line("C", (-420.0, 3.0), (1.0, 0.0), 20.0, 0.0, 5.0, 0.5 * grow), boxes)]
     va, vb = rng.integers(0, 3, 400), rng.integers(0, 3, 400)
     keep = va != vb
     va, vb = va[keep], vb[keep]

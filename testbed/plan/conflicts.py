@@ -1,10 +1,11 @@
 """Conflicting cells of pairs of vehicles, as rectangles of consecutive cells (step 2 of detect).
 
-Input: the cell sequences of every vehicle concatenated (N cells), with the spread sigma of each
-cell in cells (plan/spread.py). A conflict is a pair of cells (x, y) of two different vehicles
-whose box-to-box gap (grid.cell_gap) is < sigma_req = sigma[x] + sigma[y] + sigma_safe, the
-definition in detect.py's docstring; it is decided on the integer squared gap:
-gap2 < sigma_req * sigma_req, both in float64.
+Input: the cell sequences of every vehicle concatenated (N cells), with each cell's box (the whole
+cube or the bounding box of the mean's path inside it, CellSequence.boxes) and the spread sigma of
+each cell in cells (plan/spread.py). A conflict is a pair of cells (x, y) of two different vehicles
+whose box-to-box gap (grid.box_gap2) is < sigma_req = sigma[x] + sigma[y] + sigma_safe, the
+definition in detect.py's docstring; it is decided on the squared gap:
+gap2 < sigma_req * sigma_req, both in float64 (integers for whole cubes).
 
 Output (ConflictRects): the conflicts grouped into rectangles, a run of consecutive cells
 a0..a1 of one vehicle against a run b0..b1 of another, such that every conflict lies in a
@@ -79,7 +80,9 @@ class _Runs(NamedTuple):
         length: (R,) number of cells of the run, 1..RUN_CAP.
         key: (R,) bucket key of the run.
         veh: (R,) vehicle number of the run.
-        lo, hi: (3, R) inclusive bounding box of the run's cells (cell indices); ext: hi - lo.
+        lo_min, hi_max: (3, R) the hull of the run's cell boxes (cells); lo_max, hi_min: the
+            largest lower and smallest upper corner of its boxes, which bound how far apart two
+            of its boxes and another run's can be.
         sig_min, sig_max: (R,) smallest and largest sigma of the run's cells (cells).
     """
 
@@ -87,9 +90,10 @@ class _Runs(NamedTuple):
     length: np.ndarray
     key: np.ndarray
     veh: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    ext: np.ndarray
+    lo_min: np.ndarray
+    hi_max: np.ndarray
+    lo_max: np.ndarray
+    hi_min: np.ndarray
     sig_min: np.ndarray
     sig_max: np.ndarray
 
@@ -121,13 +125,13 @@ def _bucket_keys(cells: np.ndarray, edge: int) -> tuple[np.ndarray, np.ndarray]:
     return key, dims
 
 
-def _runs(cells_t: np.ndarray, veh: np.ndarray, sig: np.ndarray, key: np.ndarray) -> _Runs:
+def _runs(lo_t: np.ndarray, hi_t: np.ndarray, veh: np.ndarray, sig: np.ndarray, key: np.ndarray) -> _Runs:
     """Cut the cells into runs: a new run starts at a new vehicle, a new bucket, or after RUN_CAP
     cells, so that run pairs can be expanded as fixed (RUN_CAP x RUN_CAP) blocks.
 
     Args:
-        cells_t: (3, N) cell indices, one row per axis; veh: (N,) vehicle numbers; sig: (N,)
-        sigma (cells); key: (N,) bucket keys (_bucket_keys).
+        lo_t, hi_t: (3, N) float corners of the cells' boxes (cells), one row per axis; veh: (N,)
+        vehicle numbers; sig: (N,) sigma (cells); key: (N,) bucket keys (_bucket_keys).
     """
     n = veh.size
     new = np.ones(n, dtype=bool)
@@ -136,11 +140,10 @@ def _runs(cells_t: np.ndarray, veh: np.ndarray, sig: np.ndarray, key: np.ndarray
     inrun = np.arange(n) - np.repeat(rs, np.diff(np.append(rs, n)))
     new |= inrun % RUN_CAP == 0
     rs = np.flatnonzero(new)
-    lo = np.minimum.reduceat(cells_t, rs, axis=1)
-    hi = np.maximum.reduceat(cells_t, rs, axis=1)
-    return _Runs(start=rs, length=np.diff(np.append(rs, n)), key=key[rs], veh=veh[rs], lo=lo,
-                 hi=hi, ext=hi - lo, sig_min=np.minimum.reduceat(sig, rs),
-                 sig_max=np.maximum.reduceat(sig, rs))
+    return _Runs(start=rs, length=np.diff(np.append(rs, n)), key=key[rs], veh=veh[rs],
+                 lo_min=np.minimum.reduceat(lo_t, rs, axis=1), hi_max=np.maximum.reduceat(hi_t, rs, axis=1),
+                 lo_max=np.maximum.reduceat(lo_t, rs, axis=1), hi_min=np.minimum.reduceat(hi_t, rs, axis=1),
+                 sig_min=np.minimum.reduceat(sig, rs), sig_max=np.maximum.reduceat(sig, rs))
 
 
 def _neighbour_run_pairs(runs: _Runs, dims: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -171,11 +174,13 @@ def _neighbour_run_pairs(runs: _Runs, dims: np.ndarray) -> tuple[np.ndarray, np.
     return ra[keep], rb[keep]
 
 
-def _box_gap2(d: np.ndarray) -> np.ndarray:
-    """(R,) squared box-to-box gap sum(max(0, |d| - 1)^2) of (3, R) int index differences (>= 0
-    where the boxes are apart), as float64 (exact integers)."""
-    g = np.maximum(d - 1, 0)
-    return (g * g).sum(axis=0).astype(float)
+def _axis_gaps(runs: _Runs, ra: np.ndarray, rb: np.ndarray, lo: str, hi: str) -> np.ndarray:
+    """(3, R) max(0, lo_b - hi_a, lo_a - hi_b) per axis of the run pairs, with the runs' corner
+    fields named lo and hi."""
+    lo_r, hi_r = getattr(runs, lo), getattr(runs, hi)
+    d = np.maximum(np.take(lo_r, rb, axis=1) - np.take(hi_r, ra, axis=1),
+                   np.take(lo_r, ra, axis=1) - np.take(hi_r, rb, axis=1))
+    return np.maximum(d, 0.0)
 
 
 def _decided_by_boxes(runs: _Runs, ra: np.ndarray, rb: np.ndarray, safety_cells: float
@@ -183,32 +188,31 @@ def _decided_by_boxes(runs: _Runs, ra: np.ndarray, rb: np.ndarray, safety_cells:
     """Which run pairs the bounding boxes decide.
 
     Returns:
-        (maybe, full, far): (R,) bool maybe: the boxes' gap (a lower bound of every cell gap
+        (maybe, full, far): (R,) bool maybe: the hulls' gap (a lower bound of every cell gap
         between the runs) is < the largest sigma_req of their cells, so they may conflict;
-        (R,) bool full: the boxes' farthest gap (an upper bound of every cell gap) is < the
-        smallest sigma_req, so every cell pair conflicts; (3, R) far: the largest |index
-        difference| per axis between cells of the two runs. Both sigma_req bounds are exact:
-        float addition is monotone.
+        (R,) bool full: the largest gap any two of their boxes can have (an upper bound of
+        every cell gap) is < the smallest sigma_req, so every cell pair conflicts; (3, R) far:
+        that upper bound per axis (cells). Both sigma_req bounds are exact: float addition is
+        monotone.
     """
-    lo_a, hi_a = np.take(runs.lo, ra, axis=1), np.take(runs.hi, ra, axis=1)
-    lo_b, hi_b = np.take(runs.lo, rb, axis=1), np.take(runs.hi, rb, axis=1)
-    near = np.maximum(lo_b - hi_a, lo_a - hi_b)
-    far = near + np.take(runs.ext, ra, axis=1) + np.take(runs.ext, rb, axis=1)
+    near = _axis_gaps(runs, ra, rb, "lo_min", "hi_max")
+    far = _axis_gaps(runs, ra, rb, "lo_max", "hi_min")
     hi_req = runs.sig_max[ra] + runs.sig_max[rb] + safety_cells
     lo_req = runs.sig_min[ra] + runs.sig_min[rb] + safety_cells
-    maybe = _box_gap2(near) < hi_req * hi_req
-    full = _box_gap2(far) < lo_req * lo_req
+    maybe = (near * near).sum(axis=0) < hi_req * hi_req
+    full = (far * far).sum(axis=0) < lo_req * lo_req
     return maybe, full & maybe, far
 
 
-def _block_mask(cells_f: np.ndarray, sig: np.ndarray, safety_cells: float, runs: _Runs,
+def _block_mask(boxes: tuple[np.ndarray, np.ndarray], sig: np.ndarray, safety_cells: float, runs: _Runs,
                 ra: np.ndarray, rb: np.ndarray, far: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Every cell of run a against every cell of run b, as (RUN_CAP, RUN_CAP, R) blocks (cell of
     a, cell of b, run pair; the long axis last).
 
     Args:
-        cells_f: (3, N) float64 cell indices; sig: (N,) sigma (cells); safety_cells: cells.
-        runs, ra, rb: the run pairs; far: (3, R) their largest |index difference| per axis.
+        boxes: (lo, hi) (3, N) float64 corners of the cells' boxes (cells); sig: (N,) sigma
+            (cells); safety_cells: cells.
+        runs, ra, rb: the run pairs; far: (3, R) the largest gap per axis their boxes can have.
 
     Returns:
         (hit, sr): (RUN_CAP, RUN_CAP, R) bool conflict of each cell pair (False in the slots
@@ -219,14 +223,14 @@ def _block_mask(cells_f: np.ndarray, sig: np.ndarray, safety_cells: float, runs:
     ia = runs.start[ra] + np.minimum(j, la - 1)  # (RUN_CAP, R); past the end: the last cell
     ib = runs.start[rb] + np.minimum(j, lb - 1)
     shape = (RUN_CAP, RUN_CAP, ra.size)
-    gap2, d = np.zeros(shape), np.empty(shape)  # one scratch buffer: fewer fresh pages
+    gap2, d, e = np.zeros(shape), np.empty(shape), np.empty(shape)  # scratch: fewer fresh pages
+    lo, hi = boxes
     for k in range(3):
-        if np.all(far[k] <= 1):  # no gap along this axis for any cell pair
+        if np.all(far[k] <= 0.0):  # no gap along this axis for any cell pair
             continue
-        np.subtract(np.take(cells_f[k], ia)[:, None, :], np.take(cells_f[k], ib)[None, :, :],
-                    out=d)
-        np.abs(d, out=d)
-        d -= 1.0
+        np.subtract(np.take(lo[k], ib)[None, :, :], np.take(hi[k], ia)[:, None, :], out=d)
+        np.subtract(np.take(lo[k], ia)[:, None, :], np.take(hi[k], ib)[None, :, :], out=e)
+        np.maximum(d, e, out=d)
         np.maximum(d, 0.0, out=d)
         d *= d
         gap2 += d
@@ -250,13 +254,13 @@ def _span(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.argmax(flags, axis=0), flags.shape[0] - 1 - np.argmax(flags[::-1], axis=0)
 
 
-def _partial_rects(cells_f: np.ndarray, sig: np.ndarray, safety_cells: float, runs: _Runs,
+def _partial_rects(boxes: tuple[np.ndarray, np.ndarray], sig: np.ndarray, safety_cells: float, runs: _Runs,
                    ra: np.ndarray, rb: np.ndarray, far: np.ndarray) -> ConflictRects:
     """The rectangles of the run pairs the boxes do not decide: a block whose conflicting cells
     are consecutive on both sides is one rectangle, their span on each side (every cell of either
     span conflicts with one of the other); any other block gives each conflicting cell pair
     alone."""
-    hit, sr = _block_mask(cells_f, sig, safety_cells, runs, ra, rb, far)
+    hit, sr = _block_mask(boxes, sig, safety_cells, runs, ra, rb, far)
     rows = hit.any(axis=1)
     cols = hit.any(axis=0)
     one = _one_run(rows) & _one_run(cols)
@@ -275,12 +279,14 @@ def _partial_rects(cells_f: np.ndarray, sig: np.ndarray, safety_cells: float, ru
 
 
 def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
-                   safety_cells: float) -> ConflictRects:
+                   safety_cells: float, boxes: tuple[np.ndarray, np.ndarray] | None = None) -> ConflictRects:
     """Every conflict between cells of different vehicles, as rectangles (ConflictRects).
 
     Args:
         cells: (N, 3) cell indices of every vehicle's sequence, concatenated by vehicle, each in
             sequence order (N >= 1).
+        boxes: (lo, hi) (N, 3) float corners of each cell's box (cells, inside its cube:
+            CellSequence.boxes); None: the whole cubes.
         veh: (N,) vehicle number of each cell (non-decreasing).
         sig: (N,) the vehicle's spread at that cell (cells), >= 0.
         safety_cells: sigma_safe (cells).
@@ -290,11 +296,16 @@ def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
     """
     reach = float(2.0 * sig.max() + safety_cells)
     # gap < sigma_req needs |di| - 1 < sigma_req on every axis, i.e. |di| <= ceil(sigma_req):
-    # with buckets of that edge, every partner is in the same or an adjacent bucket.
+    # with buckets of that edge, every partner is in the same or an adjacent bucket (a box
+    # inside its cube only widens the gap).
     edge = max(int(np.ceil(reach)), 1)
     key, dims = _bucket_keys(cells, edge)
-    cells_t = np.ascontiguousarray(cells.T)
-    runs = _runs(cells_t, veh, sig, key)
+    if boxes is None:
+        lo_t = np.ascontiguousarray(cells.T, dtype=float)
+        hi_t = lo_t + 1.0
+    else:
+        lo_t, hi_t = (np.ascontiguousarray(np.asarray(x, dtype=float).T) for x in boxes)
+    runs = _runs(lo_t, hi_t, veh, sig, key)
     ra, rb = _neighbour_run_pairs(runs, dims)
     maybe, full, far = _decided_by_boxes(runs, ra, rb, safety_cells)
     fa, fb = ra[full], rb[full]
@@ -302,5 +313,5 @@ def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
                           runs.start[fb] + runs.length[fb] - 1,
                           runs.sig_max[fa] + runs.sig_max[fb] + safety_cells)
     part = np.flatnonzero(maybe & ~full)
-    return ConflictRects.concat([whole, _partial_rects(cells_t.astype(float), sig, safety_cells,
+    return ConflictRects.concat([whole, _partial_rects((lo_t, hi_t), sig, safety_cells,
                                                        runs, ra[part], rb[part], far[:, part])])

@@ -70,7 +70,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from testbed.config import SeparationConfig, SpreadMode, default_of
+from testbed.config import BoxMode, SeparationConfig, SpreadMode, choices, default_of
 from testbed.plan.conflicts import conflict_rects, expand_ranges
 from testbed.plan.grid import traverse
 from testbed.plan.spread import cell_sigma, check_spread_mode
@@ -106,6 +106,7 @@ class _FleetCells(NamedTuple):
         kidx: (N,) index of the cell in its vehicle's sequence.
         counts: (V,) number of cells of each vehicle; first: (V,) index of its first cell.
         t_in, t_out, s_in, s_out: (N,) the sequences' times (s) and distances (m).
+        lo, hi: (N, 3) float corners of the cells' boxes (cells, CellSequence.boxes).
     """
 
     cells: np.ndarray
@@ -118,6 +119,8 @@ class _FleetCells(NamedTuple):
     t_out: np.ndarray
     s_in: np.ndarray
     s_out: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
 
 
 class _Visits(NamedTuple):
@@ -135,9 +138,11 @@ class _Visits(NamedTuple):
 
 
 def _check_arguments(trajectories: Sequence[Trajectory], cell_m: float, safety_cells: float,
-                     mode: str, time_margin_s: float) -> None:
-    """Raise ValueError for an unknown mode, a bad number or duplicate vehicle ids."""
+                     mode: str, time_margin_s: float, boxes: str = "cells") -> None:
+    """Raise ValueError for an unknown mode or box, a bad number or duplicate vehicle ids."""
     check_spread_mode(mode)
+    if boxes not in choices(BoxMode):
+        raise ValueError(f"unknown boxes {boxes!r}: expected one of {', '.join(map(repr, choices(BoxMode)))}")
     if not cell_m > 0:
         raise ValueError(f"cell_m must be > 0, got {cell_m}")
     if not safety_cells >= 0:
@@ -159,7 +164,9 @@ def _fleet_cells(seqs: list[CellSequence], sig_v: list[np.ndarray]) -> _FleetCel
     kidx = np.arange(cells.shape[0]) - np.repeat(first, counts)
     return _FleetCells(cells, veh, sig, kidx, counts, first,
                        *(np.concatenate([getattr(sq, f) for sq in seqs])
-                         for f in ("t_in", "t_out", "s_in", "s_out")))
+                         for f in ("t_in", "t_out", "s_in", "s_out")),
+                       np.concatenate([sq.boxes[0] for sq in seqs]),
+                       np.concatenate([sq.boxes[1] for sq in seqs]))
 
 
 def _drop_unpredicted(pz: PairZones, fleet: _FleetCells, trajs: list[Trajectory]) -> PairZones:
@@ -329,6 +336,7 @@ def detect(
     safety_cells: float,
     mode: SpreadMode = default_of(SeparationConfig, "spread"),
     time_margin_s: float = 0.0,
+    boxes: BoxMode = default_of(SeparationConfig, "boxes"),
 ) -> Detection:
     """Conflicts, conflict zones, collisions and roles of a set of predicted trajectories.
 
@@ -344,15 +352,18 @@ def detect(
             max over the horizon) or "encounter" (the spread while the vehicle is in the cell
             concerned). Default: SeparationConfig's. An unknown mode raises ValueError.
         time_margin_s: occupancy intervals closer than this also collide (s), >= 0.
+        boxes: what a cell is measured by (`testbed.config.BoxMode`): "path", the bounding box
+            of the mean's path inside it, or "cells", the whole cube (the draft's). Default:
+            SeparationConfig's.
 
     Returns:
         Detection: sequences keyed by vehicle id; zones sorted by earliest entry time, then
         vehicle ids (zone_id = position); visits sorted by vehicle id; collisions sorted by
         (zone_id, a, b) with a < b; roles for every vehicle.
     """
-    _check_arguments(trajectories, cell_m, safety_cells, mode, time_margin_s)
+    _check_arguments(trajectories, cell_m, safety_cells, mode, time_margin_s, boxes)
     trajs = sorted(trajectories, key=lambda tr: tr.vehicle)
-    trav = traverse(trajs, cell_m)
+    trav = traverse(trajs, cell_m, boxes)
     seqs: list[CellSequence] = [with_along(sq, tr) for (sq, _), tr in zip(trav, trajs)]
     sequences = {sq.vehicle: sq for sq in seqs}
     roles = {tr.vehicle: ("free" if tr.cooperative else "noncooperative") for tr in trajs}
@@ -360,7 +371,7 @@ def detect(
         return Detection(sequences, (), (), roles)
 
     fleet = _fleet_cells(seqs, [cell_sigma(mode, tr, w, cell_m) for tr, (_, w) in zip(trajs, trav)])
-    rects = conflict_rects(fleet.cells, fleet.veh, fleet.sig, float(safety_cells))
+    rects = conflict_rects(fleet.cells, fleet.veh, fleet.sig, float(safety_cells), (fleet.lo, fleet.hi))
     if rects.a0.size == 0:
         return Detection(sequences, (), (), roles)
     pz = pair_zones(rects, fleet.veh, fleet.kidx, len(trajs), int(fleet.counts.max()))

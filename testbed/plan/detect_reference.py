@@ -19,10 +19,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from testbed.config import SeparationConfig, SpreadMode, default_of
+from testbed.config import BoxMode, SeparationConfig, SpreadMode, default_of
 from testbed.plan.conflicts import ConflictRects
 from testbed.plan.detect import _assign_roles, _check_arguments, _fleet_cells, _FleetCells
-from testbed.plan.grid import traverse
+from testbed.plan.grid import box_gap2, traverse
 from testbed.plan.spread import cell_sigma
 from testbed.plan.types import (
     CellSequence,
@@ -42,8 +42,8 @@ Group = tuple[list[int], dict[int, list[int]]]
 def conflicting_cell_pairs(fleet: _FleetCells, safety_cells: float) -> ConflictRects:
     """Every conflicting cell pair of every pair of vehicles, each as a one-cell rectangle.
 
-    Cells x (vehicle i) and y (vehicle j > i) conflict when their squared box-to-box gap (an
-    integer) is < sigma_req^2, sigma_req = sig[x] + sig[y] + safety_cells (float64).
+    Cells x (vehicle i) and y (vehicle j > i) conflict when the squared gap of their boxes
+    (grid.box_gap2) is < sigma_req^2, sigma_req = sig[x] + sig[y] + safety_cells (float64).
     """
     first = np.cumsum(fleet.counts) - fleet.counts
     a_all, b_all, s_all = [], [], []
@@ -51,8 +51,8 @@ def conflicting_cell_pairs(fleet: _FleetCells, safety_cells: float) -> ConflictR
         for j in range(i + 1, fleet.counts.size):
             xa = np.arange(first[i], first[i] + fleet.counts[i])
             xb = np.arange(first[j], first[j] + fleet.counts[j])
-            g = np.maximum(np.abs(fleet.cells[xa][:, None, :] - fleet.cells[xb][None, :, :]) - 1, 0)
-            gap2 = np.sum(g * g, axis=2).astype(float)
+            gap2 = box_gap2(fleet.lo[xa][:, None, :], fleet.hi[xa][:, None, :],
+                            fleet.lo[xb][None, :, :], fleet.hi[xb][None, :, :])
             sr = fleet.sig[xa][:, None] + fleet.sig[xb][None, :] + safety_cells
             x, y = np.nonzero(gap2 < sr * sr)
             a_all.append(xa[x]); b_all.append(xb[y]); s_all.append(sr[x, y])
@@ -226,11 +226,12 @@ def reference_detect(
     safety_cells: float,
     mode: SpreadMode = default_of(SeparationConfig, "spread"),
     time_margin_s: float = 0.0,
+    boxes: BoxMode = default_of(SeparationConfig, "boxes"),
 ) -> Detection:
     """detect.detect computed plainly (module docstring); same arguments, same result."""
-    _check_arguments(trajectories, cell_m, safety_cells, mode, time_margin_s)
+    _check_arguments(trajectories, cell_m, safety_cells, mode, time_margin_s, boxes)
     trajs = sorted(trajectories, key=lambda tr: tr.vehicle)
-    trav = traverse(trajs, cell_m)
+    trav = traverse(trajs, cell_m, boxes)
     seqs = [with_along(sq, tr) for (sq, _), tr in zip(trav, trajs)]
     sequences = {sq.vehicle: sq for sq in seqs}
     roles = {tr.vehicle: ("free" if tr.cooperative else "noncooperative") for tr in trajs}

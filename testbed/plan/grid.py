@@ -9,8 +9,10 @@ segment is computed, the crossings split the segments into pieces that each lie 
 and consecutive pieces in the same cell are merged. No cell the path passes through is skipped,
 whatever the sample spacing or speed.
 
-Distances between cells are measured between the closed cubes (the box-to-box gap, `cell_gap`),
-which makes the neighbourhood test conservative in metres; see docs/detector.md for the proof.
+Distances between cells are measured between boxes (the box-to-box gap, `box_gap2`): the closed
+cubes (`cell_gap`, the draft's) or, with boxes="path", the bounding box of the mean's path inside
+each cell, which holds the mean whenever it is in that cell; either makes the neighbourhood test
+conservative in metres; see docs/detector.md for the proof.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from testbed.config import BoxMode
 from testbed.plan.types import CellSequence, Trajectory
 
 PIECE_EPS = 1e-9
@@ -59,6 +62,29 @@ def cell_gap(di: np.ndarray) -> np.ndarray:
     """
     g = np.maximum(np.abs(np.asarray(di)) - 1, 0).astype(float)
     return np.sqrt(np.sum(g * g, axis=-1))
+
+
+def box_gap2(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
+    """Squared minimum Euclidean distance between axis-aligned boxes, in cells^2.
+
+    Args:
+        lo_a, hi_a, lo_b, hi_b: (..., 3) float corners of the boxes (cells), broadcastable.
+
+    Returns:
+        (...,) sum over the axes of max(0, lo_b - hi_a, lo_a - hi_b)^2. For whole cubes (hi = lo +
+        1 at integer lo) it is exactly cell_gap(lo_a - lo_b)^2.
+    """
+    g = np.maximum(np.maximum(lo_b - hi_a, lo_a - hi_b), 0.0)
+    return np.sum(g * g, axis=-1)
+
+
+def boxes_near(seq_a: CellSequence, ia: np.ndarray, seq_b: CellSequence, ib: np.ndarray,
+               sigma_req: np.ndarray | float) -> np.ndarray:
+    """(A, B) bool neighbourhood test of cells ia of seq_a against cells ib of seq_b on their
+    boxes (CellSequence.boxes): gap < sigma_req (cells), as `are_neighbours` on whole cubes."""
+    lo_a, hi_a = (x[ia][:, None, :] for x in seq_a.boxes)
+    lo_b, hi_b = (x[ib][None, :, :] for x in seq_b.boxes)
+    return np.sqrt(box_gap2(lo_a, hi_a, lo_b, hi_b)) < np.asarray(sigma_req, dtype=float)
 
 
 def centre_distance(di: np.ndarray) -> np.ndarray:
@@ -144,6 +170,7 @@ class _Pieces(NamedTuple):
         w_max: (Q,) the larger spread at the piece's two ends (m).
         length: (Q,) 3-D length of the piece (m).
         owner: (Q,) int64 number of the trajectory.
+        lo, hi: (Q, 3) the bounding box of the piece, its two ends (m).
     """
 
     cell: np.ndarray
@@ -154,6 +181,8 @@ class _Pieces(NamedTuple):
     w_max: np.ndarray
     length: np.ndarray
     owner: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
 
 
 class _Samples(NamedTuple):
@@ -308,14 +337,27 @@ def _pieces(sg: _Segments, d: np.ndarray, seg_b: np.ndarray, u_b: np.ndarray,
     sb = sg.s0[seg_p] + ub * ds
     wmax = np.maximum(sg.w0[seg_p] + ua * dw, sg.w0[seg_p] + ub * dw)
     length = (ub - ua) * np.linalg.norm(d[seg_p], axis=1)
-    return _Pieces(cell_p, ta, tb, sa, sb, wmax, length, sg.owner[seg_p])
+    pa = sg.p0[seg_p] + ua[:, None] * d[seg_p]
+    pb = sg.p0[seg_p] + ub[:, None] * d[seg_p]
+    return _Pieces(cell_p, ta, tb, sa, sb, wmax, length, sg.owner[seg_p], np.minimum(pa, pb),
+                   np.maximum(pa, pb))
 
 
-def _cells_of_pieces(pc: _Pieces, trajectories: Sequence[Trajectory]
-                     ) -> list[tuple[CellSequence, np.ndarray]]:
+def _path_boxes(pc: _Pieces, starts: np.ndarray, cells: np.ndarray, cell_m: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 3) lo and hi (cells) of the bounding box of each cell's pieces, clipped to the cube
+    (the pieces' ends lie on its faces up to rounding)."""
+    cube = cells.astype(float)
+    lo = np.clip(np.minimum.reduceat(pc.lo, starts, axis=0) / cell_m, cube, cube + 1.0)
+    hi = np.clip(np.maximum.reduceat(pc.hi, starts, axis=0) / cell_m, lo, cube + 1.0)
+    return lo, hi
+
+
+def _cells_of_pieces(pc: _Pieces, trajectories: Sequence[Trajectory], cell_m: float,
+                     boxes: BoxMode) -> list[tuple[CellSequence, np.ndarray]]:
     """Merge consecutive pieces in the same cell of the same trajectory into one cell entry and
     cut the result per trajectory: (CellSequence, (K,) largest spread in each cell, m) for each
-    trajectory, in the given order."""
+    trajectory, in the given order; boxes="path" gives each cell the box of its pieces."""
     new = np.ones(pc.owner.size, dtype=bool)
     new[1:] = np.any(pc.cell[1:] != pc.cell[:-1], axis=1) | (pc.owner[1:] != pc.owner[:-1])
     starts = np.flatnonzero(new)
@@ -327,6 +369,9 @@ def _cells_of_pieces(pc: _Pieces, trajectories: Sequence[Trajectory]
     c_w = np.maximum.reduceat(pc.w_max, starts)
     c_own = pc.owner[starts]
     bounds = np.searchsorted(c_own, np.arange(len(trajectories) + 1))
+    box_lo = box_hi = None
+    if boxes == "path":
+        box_lo, box_hi = _path_boxes(pc, starts, cells, cell_m)
 
     out = []
     for n, tr in enumerate(trajectories):
@@ -342,13 +387,15 @@ def _cells_of_pieces(pc: _Pieces, trajectories: Sequence[Trajectory]
             length_m=ln,
             stay_min=ln / tr.v_max,
             stay_max=ln / tr.v_min,
+            box_lo=None if box_lo is None else box_lo[sl],
+            box_hi=None if box_hi is None else box_hi[sl],
         )
         out.append((seq, c_w[sl]))
     return out
 
 
 def traverse(
-    trajectories: Sequence[Trajectory], cell_m: float
+    trajectories: Sequence[Trajectory], cell_m: float, boxes: BoxMode = "cells"
 ) -> list[tuple[CellSequence, np.ndarray]]:
     """Cell sequences of several trajectories in one vectorised pass.
 
@@ -358,6 +405,9 @@ def traverse(
     Args:
         trajectories: the trajectories (any order; each is traversed on its own).
         cell_m: cell edge (m), > 0.
+        boxes: "cells" (each cell is measured as its whole cube: CellSequence.box_lo None) or
+            "path" (by the bounding box of the mean's path inside it, exact for the
+            piecewise-linear model).
 
     Returns:
         For each trajectory, in the given order, its CellSequence and a (K,) array with the
@@ -373,10 +423,10 @@ def traverse(
     d = sg.p1 - sg.p0
     seg_c, u_c = _plane_crossings(sg.p0, sg.p1, d, cell_m)
     seg_b, u_b = _breakpoints(sg.p0.shape[0], seg_c, u_c)
-    return _cells_of_pieces(_pieces(sg, d, seg_b, u_b, cell_m), trajectories)
+    return _cells_of_pieces(_pieces(sg, d, seg_b, u_b, cell_m), trajectories, cell_m, boxes)
 
 
-def cell_sequence(traj: Trajectory, cell_m: float) -> CellSequence:
+def cell_sequence(traj: Trajectory, cell_m: float, boxes: BoxMode = "cells") -> CellSequence:
     """The exact sequence of grid cells a piecewise-linear trajectory crosses.
 
     Between samples the predicted mean is taken to move on a straight line at constant speed, so
@@ -387,13 +437,14 @@ def cell_sequence(traj: Trajectory, cell_m: float) -> CellSequence:
     Args:
         traj: the trajectory ((T,) t, (T, 3) pos, (T,) s; T >= 1).
         cell_m: cell edge (m), > 0.
+        boxes: as `traverse`.
 
     Returns:
         The CellSequence (K cells). length_m is the 3-D length of the mean trajectory inside
         each cell (m); stay_min = length_m / v_max and stay_max = length_m / v_min (s). The
         along-path length inside a cell, as the speed profile counts it, is s_out - s_in.
     """
-    return traverse([traj], cell_m)[0][0]
+    return traverse([traj], cell_m, boxes)[0][0]
 
 
 def cell_sequences(trajectories: Sequence[Trajectory], cell_m: float) -> dict[str, CellSequence]:

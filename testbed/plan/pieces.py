@@ -19,7 +19,7 @@ its path that neighbours the piece the first is in: at the crossing it keeps abo
 
 Pieces (a partition of a's range [ka0, ka1]): consecutive runs of n cells, n = PIECE_CELLS, or
 more when the range is long (at most MAX_PIECES pieces); b's part of a piece is the hull of b's
-cells in [kb0, kb1] whose box gap (grid.are_neighbours, the detector's rule) to some cell of the
+cells in [kb0, kb1] whose box gap (grid.boxes_near, the detector's rule) to some cell of the
 piece is < sigma_req_cells, the zone's largest required separation (every conflict of the zone
 has a sigma_req no larger, so no neighbour is missed); a piece that no cell of b neighbours is
 dropped. Why the sizes:
@@ -52,7 +52,7 @@ from typing import Literal
 import numpy as np
 
 from testbed.plan.deadline import Deadline
-from testbed.plan.grid import are_neighbours
+from testbed.plan.grid import boxes_near
 from testbed.plan.types import CellSequence, ConflictZone, Detection, ZoneVisit
 from testbed.plan.windows import widened_bounds
 
@@ -84,17 +84,18 @@ class PairGeometry:
     shared_cells: int
 
 
-def pair_geometry(cells_a: np.ndarray, ka: CellRange, cells_b: np.ndarray, kb: CellRange,
+def pair_geometry(seq_a: CellSequence, ka: CellRange, seq_b: CellSequence, kb: CellRange,
                   sigma_req_cells: float) -> PairGeometry:
     """The direction of a pair and, in the same direction, its pieces (module docstring).
 
     Args:
-        cells_a, cells_b: (K_a, 3), (K_b, 3) int cell indices of the two vehicles' sequences.
+        seq_a, seq_b: the two vehicles' cell sequences (the shared segment is read on their
+            cells, the neighbours of a piece on their boxes, CellSequence.boxes).
         ka, kb: each vehicle's inclusive index range of the pair (its pair visit).
         sigma_req_cells: the zone's largest required separation (cells).
     """
-    a = np.asarray(cells_a[ka[0] : ka[1] + 1])
-    b = np.asarray(cells_b[kb[0] : kb[1] + 1])
+    a = np.asarray(seq_a.cells[ka[0] : ka[1] + 1])
+    b = np.asarray(seq_b.cells[kb[0] : kb[1] + 1])
     di = a[:, None, :] - b[None, :, :]
     touch = np.all(np.abs(di) <= 1, axis=-1)  # gap 0: same or touching cells
     rows = np.flatnonzero(touch.any(axis=1))
@@ -107,15 +108,14 @@ def pair_geometry(cells_a: np.ndarray, ka: CellRange, cells_b: np.ndarray, kb: C
     if direction == "opposite" or (direction == "crossing" and a.shape[0] < CROSSING_MIN_CELLS):
         return PairGeometry(direction, (), shared)
     size = PIECE_CELLS if direction == "same" else CROSSING_PIECE_CELLS
-    return PairGeometry(direction, _cut(di, ka, kb, sigma_req_cells, size), shared)
+    near = boxes_near(seq_a, np.arange(ka[0], ka[1] + 1), seq_b, np.arange(kb[0], kb[1] + 1), sigma_req_cells)
+    return PairGeometry(direction, _cut(near, ka, kb, size), shared)
 
 
-def _cut(di: np.ndarray, ka: CellRange, kb: CellRange, sigma_req_cells: float, size: int
-         ) -> tuple[tuple[CellRange, CellRange], ...]:
-    """The pieces of a's range (module docstring) from the (A, B, 3) index differences of the
-    pair's cells, `size` cells each (more when the range is long: at most MAX_PIECES)."""
-    near = are_neighbours(di, sigma_req_cells)
-    n_a = di.shape[0]
+def _cut(near: np.ndarray, ka: CellRange, kb: CellRange, size: int) -> tuple[tuple[CellRange, CellRange], ...]:
+    """The pieces of a's range (module docstring) from the (A, B) neighbourhood of the pair's
+    cells, `size` cells each (more when the range is long: at most MAX_PIECES)."""
+    n_a = near.shape[0]
     n = max(size, math.ceil(n_a / MAX_PIECES))
     pieces = []
     for i0 in range(0, n_a, n):
@@ -156,7 +156,7 @@ def link_geometries(detection: Detection, deadline: Deadline, pieces: bool = Tru
             sa, sb = detection.sequences.get(va.vehicle), detection.sequences.get(vb.vehicle)
             if sa is None or sb is None:
                 continue
-            g = pair_geometry(sa.cells, (va.k_first, va.k_last), sb.cells, (vb.k_first, vb.k_last), z.sigma_req_cells)
+            g = pair_geometry(sa, (va.k_first, va.k_last), sb, (vb.k_first, vb.k_last), z.sigma_req_cells)
             out[(z.zone_id, va.vehicle, vb.vehicle)] = g if pieces else replace(g, pieces=())
     return out
 

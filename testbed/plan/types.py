@@ -36,6 +36,10 @@ class CellSequence:
         along_in, along_out: (K,) the vehicle's along-track spread (m) at each cell's entry and
             exit time (spread mode "time", Trajectory.along_m), or None: ranges of cells are
             then read without widening (plan/windows.py).
+        box_lo, box_hi: (K, 3) float64 corners (in cells: m / cell_m) of the box the neighbour
+            test measures each cell by: the bounding box of the mean's path inside the cell
+            (`[separation] boxes = "path"`, grid.traverse), or None: the whole cube
+            [cells, cells + 1] (the draft's, "cells"). Read them through `boxes`.
     """
 
     vehicle: str
@@ -49,6 +53,17 @@ class CellSequence:
     stay_max: np.ndarray
     along_in: np.ndarray | None = None
     along_out: np.ndarray | None = None
+    box_lo: np.ndarray | None = None
+    box_hi: np.ndarray | None = None
+
+    @cached_property
+    def boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): (K, 3) float64 corners (cells) of each cell's box for the neighbour test
+        (grid.box_gap2): box_lo and box_hi, or the whole cubes when they are None."""
+        if self.box_lo is not None and self.box_hi is not None:
+            return self.box_lo, self.box_hi
+        lo = np.asarray(self.cells, dtype=float)
+        return lo, lo + 1.0
 
     @cached_property
     def time_knots(self) -> tuple[np.ndarray, np.ndarray, float | None]:

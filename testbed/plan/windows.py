@@ -38,7 +38,7 @@ import numpy as np
 from numba import njit, vectorize
 
 from testbed.contracts import Trajectory
-from testbed.plan.grid import are_neighbours
+from testbed.plan.grid import boxes_near
 from testbed.plan.types import CellSequence
 
 
@@ -146,8 +146,8 @@ def cells_collide(seq_a: CellSequence, ka: tuple[int, int], seq_b: CellSequence,
                   sigma_req_cells: float, margin_s: float) -> bool:
     """Whether two vehicles occupy neighbouring cells of their ranges at overlapping times.
 
-    ka, kb: each one's inclusive cell range of the pair; two cells are neighbours when their box
-    gap is below sigma_req_cells (grid.are_neighbours); each cell's occupancy is its own range
+    ka, kb: each one's inclusive cell range of the pair; two cells are neighbours when the gap of
+    their boxes is below sigma_req_cells (grid.boxes_near); each cell's occupancy is its own range
     widened by the along-track spread (`widened_bounds`), and two occupancies collide as zone
     visits do (overlap, or closer than margin_s > 0; touching ones do not). This is the detector's
     collision test cell by cell: the whole ranges' occupancies may overlap while no two
@@ -156,7 +156,7 @@ def cells_collide(seq_a: CellSequence, ka: tuple[int, int], seq_b: CellSequence,
     """
     ia = np.arange(ka[0], ka[1] + 1)
     ib = np.arange(kb[0], kb[1] + 1)
-    near = are_neighbours(seq_a.cells[ia][:, None, :] - seq_b.cells[ib][None, :, :], sigma_req_cells)
+    near = boxes_near(seq_a, ia, seq_b, ib, sigma_req_cells)
     _, _, a_in, a_out = widened_bounds(seq_a, ia, ia)
     _, _, b_in, b_out = widened_bounds(seq_b, ib, ib)
     wa_in, wa_out = time_widths(seq_a, ia, ia)
@@ -173,12 +173,13 @@ def cells_collide(seq_a: CellSequence, ka: tuple[int, int], seq_b: CellSequence,
     return bool(np.any(near & hit))
 
 
-Occupancy = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-"""`cell_occupancy`: (cells, t_in, t_out, w_in, w_out, offsets)."""
+Occupancy = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""`cell_occupancy`: (lo, hi, t_in, t_out, w_in, w_out, offsets)."""
 
 
 def cell_occupancy(seqs: Sequence[CellSequence]) -> Occupancy:
-    """Every cell of every sequence, stacked: (cells (C, 3) int64, t_in (C,), t_out (C,) float64 s,
+    """Every cell of every sequence, stacked: (lo, hi (C, 3) float64 corners of its box (cells,
+    CellSequence.boxes), t_in (C,), t_out (C,) float64 s,
     each cell's own range widened by the along-track spread as `cells_collide` reads it, w_in,
     w_out (C,) float64 s its `time_widths`, and offsets (V + 1,) int64 of each sequence's first
     row)."""
@@ -186,12 +187,12 @@ def cell_occupancy(seqs: Sequence[CellSequence]) -> Occupancy:
     parts = [widened_bounds(sq, k, k) for sq, k in zip(seqs, ks)]
     widths = [time_widths(sq, k, k) for sq, k in zip(seqs, ks)]
     offsets = np.concatenate([[0], np.cumsum([len(sq.t_in) for sq in seqs])]).astype(np.int64)
-    cells = np.ascontiguousarray(np.concatenate([sq.cells for sq in seqs]), dtype=np.int64)
 
     def stack(arrays):
         return np.ascontiguousarray(np.concatenate(arrays), dtype=np.float64)
 
-    return (cells, stack([p[2] for p in parts]), stack([p[3] for p in parts]),
+    return (stack([sq.boxes[0] for sq in seqs]), stack([sq.boxes[1] for sq in seqs]),
+            stack([p[2] for p in parts]), stack([p[3] for p in parts]),
             stack([w[0] for w in widths]), stack([w[1] for w in widths]), offsets)
 
 
@@ -209,20 +210,20 @@ def cells_collide_pairs(occupancy: Occupancy,
     detect_reference.py uses) on every cell pair of every range pair, stopping at the first
     collision: the same answers bit for bit (tests/test_detect_reference.py).
     """
-    cells, t_in, t_out, w_in, w_out, off = occupancy
+    lo, hi, t_in, t_out, w_in, w_out, off = occupancy
     a0 = (off[va] + ka[:, 0]).astype(np.int64)
     a1 = (off[va] + ka[:, 1]).astype(np.int64)
     b0 = (off[vb] + kb[:, 0]).astype(np.int64)
     b1 = (off[vb] + kb[:, 1]).astype(np.int64)
-    return _collide_pairs(cells, t_in, t_out, w_in, w_out, a0, a1, b0, b1,
+    return _collide_pairs(lo, hi, t_in, t_out, w_in, w_out, a0, a1, b0, b1,
                           np.ascontiguousarray(sigma_req_cells, dtype=np.float64), float(margin_s))
 
 
-@njit("boolean[:](int64[:, :], float64[:], float64[:], float64[:], float64[:], int64[:], int64[:], int64[:], "
-      "int64[:], float64[:], float64)", cache=True)
-def _collide_pairs(cells, t_in, t_out, w_in, w_out, a0, a1, b0, b1, sig, margin_s):  # pragma: no cover (compiled)
+@njit("boolean[:](float64[:, :], float64[:, :], float64[:], float64[:], float64[:], float64[:], int64[:], "
+      "int64[:], int64[:], int64[:], float64[:], float64)", cache=True)
+def _collide_pairs(box_lo, box_hi, t_in, t_out, w_in, w_out, a0, a1, b0, b1, sig, margin_s):  # pragma: no cover (compiled)
     """Compiled body of `cells_collide_pairs`: rows a0..a1 against rows b0..b1 (inclusive) of
-    the stacked cells, per pair; the box gap as grid.cell_gap sums it (axes in order)."""
+    the stacked cells, per pair; the box gap as grid.box_gap2 sums it (axes in order)."""
     out = np.zeros(a0.shape[0], dtype=np.bool_)
     for p in range(a0.shape[0]):
         found = False
@@ -230,7 +231,7 @@ def _collide_pairs(cells, t_in, t_out, w_in, w_out, a0, a1, b0, b1, sig, margin_
             for k in range(b0[p], b1[p] + 1):
                 g = 0.0
                 for ax in range(3):
-                    d = float(max(abs(cells[i, ax] - cells[k, ax]) - 1, 0))
+                    d = max(max(box_lo[k, ax] - box_hi[i, ax], box_lo[i, ax] - box_hi[k, ax]), 0.0)
                     g = g + d * d
                 if not np.sqrt(g) < sig[p]:
                     continue

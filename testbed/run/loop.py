@@ -303,7 +303,7 @@ def _detection(state: _Run, trajectories: list[Trajectory], scale: float = 1.0) 
         trajectories = [narrowed(tr, scale) for tr in trajectories]
     c0 = time.perf_counter()
     detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
-                       time_margin_s=scenario.planner.margin_s)
+                       time_margin_s=scenario.planner.margin_s, boxes=sep.boxes)
     state.log.phase_s["detection"] += time.perf_counter() - c0
     return detection
 

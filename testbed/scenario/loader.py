@@ -25,7 +25,7 @@ from testbed.scenario.checks import check_heights, check_start_times, check_wind
 from testbed.scenario.limits import (MAX_DESCRIPTION_CHARS, MAX_FILE_BYTES, MAX_HORIZONTAL_M, MAX_UAVS,
                                      MAX_WAYPOINTS, MIN_WAYPOINT_SPACING_M, NAME_PATTERN, NAME_RULE)
 from testbed.scenario.reader import TableReader, describe, is_finite_number, show
-from testbed.scenario.schema import CROSS_TRACK_MODES, SPREAD_MODES, Scenario, Uav
+from testbed.scenario.schema import BOX_MODES, CROSS_TRACK_MODES, SPREAD_MODES, Scenario, Uav
 from testbed.turbulence import TURBULENCE_LEVELS
 
 _TOP_KEYS = {"name", "description", "duration_s", "seed", "origin", "environment", "sensors",
@@ -204,7 +204,7 @@ def _is_multiple(x: float, step: float) -> bool:
 def _separation(r: TableReader) -> SeparationConfig:
     """Cells and thresholds; minimum_m defaults to safety_cells x cell_m (so a file that sets
     cell_m without minimum_m moves the threshold with it)."""
-    r.check_known({"cell_m", "safety_cells", "minimum_m", "spread", "carry_s"})
+    r.check_known({"cell_m", "safety_cells", "minimum_m", "spread", "carry_s", "boxes"})
     cell = r.number("cell_m", default_of(SeparationConfig, "cell_m"))
     safety = r.number("safety_cells", default_of(SeparationConfig, "safety_cells"))
     if "minimum_m" in r.table:
@@ -217,7 +217,8 @@ def _separation(r: TableReader) -> SeparationConfig:
                                        f"cell_m = {safety:g} x {cell:g} = {minimum:g} m: set minimum_m")
     spread = r.string("spread", default_of(SeparationConfig, "spread"), choices=SPREAD_MODES)
     carry = r.number("carry_s", default_of(SeparationConfig, "carry_s"))
-    return SeparationConfig(cell, safety, minimum, spread, carry)  # type: ignore[arg-type]
+    boxes = r.string("boxes", default_of(SeparationConfig, "boxes"), choices=BOX_MODES)
+    return SeparationConfig(cell, safety, minimum, spread, carry, boxes)  # type: ignore[arg-type]
 
 
 def _planner(r: TableReader) -> PlannerConfig:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from testbed.config import (CrossTrack, Environment, Origin, PlannerConfig, PredictorConfig, SeparationConfig,
+from testbed.config import (BoxMode, CrossTrack, Environment, Origin, PlannerConfig, PredictorConfig, SeparationConfig,
                             Sensors, SpreadMode, choices)
 
 if TYPE_CHECKING:
@@ -19,6 +19,7 @@ if TYPE_CHECKING:
 
 SPREAD_MODES = choices(SpreadMode)
 CROSS_TRACK_MODES = choices(CrossTrack)
+BOX_MODES = choices(BoxMode)
 
 # The names the scenario tables had before the configs moved to testbed/config.py.
 Predictor = PredictorConfig
