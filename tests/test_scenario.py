@@ -213,6 +213,7 @@ FULL = textwrap.dedent("""\
     minimum_m = 20.0
     spread = "paper"
     carry_s = 15.0
+    boxes = "cells"
     [planner]
     resolver = "fcfs"
     margin_s = 1.0
@@ -254,6 +255,7 @@ def test_every_key_of_the_format_loads_and_every_number_has_a_documented_limit(t
     sc = load_scenario(write(tmp_path, FULL))
     assert (sc.planner.resolver, sc.separation.spread, sc.predictor.particles) == ("fcfs", "paper", 100)
     assert sc.predictor.cross_track == "hold" and load_scenario(write(tmp_path, GOOD)).predictor.cross_track == "gust"
+    assert sc.separation.boxes == "cells" and load_scenario(write(tmp_path, GOOD)).separation.boxes == "path"
     assert sc.uavs[0].waypoints == ((0.0, 0.0, 120.0), (500.0, 0.0, 150.0))
     numeric = _numeric_keys(tomllib.loads(FULL))
     assert len(numeric) == 26
@@ -296,10 +298,11 @@ def test_the_choices_are_the_literal_types():
 
 
 @pytest.mark.parametrize("table,key", [("planner", "resolver"), ("separation", "spread"),
-                                       ("environment", "turbulence"), ("predictor", "cross_track")])
+                                       ("environment", "turbulence"), ("predictor", "cross_track"),
+                                       ("separation", "boxes")])
 def test_check_refuses_an_unknown_choice_naming_file_and_full_key(tmp_path, table, key):
     path = write(tmp_path, GOOD.replace("[separation]", f'[{table}]\n{key} = "bogus"\n[separation]')
-                 if table != "separation" else GOOD.replace("[separation]", '[separation]\nspread = "bogus"'),
+                 if table != "separation" else GOOD.replace("[separation]", f'[separation]\n{key} = "bogus"'),
                  f"{key}.toml")
     res = _cli("check", str(path))
     assert res.returncode == 2, res.stdout + res.stderr
