@@ -39,6 +39,7 @@ from testbed.run.metrics import all_pairs, build_metrics, write_json_atomic
 from testbed.run.reserve import in_whole_range
 from testbed.run.results import LoopStats, PlanEvent, RunSettings
 from testbed.contracts import Trajectory
+from testbed.plan.arrival import cut_at_arrival
 from testbed.plan.carry import carry_along_plan
 from testbed.plan.detect import detect
 from testbed.plan.planner import plan
@@ -286,13 +287,16 @@ def _detect(state: _Run, t: float, trajectories: list[Trajectory]) -> Detection:
 def _trajectories(state: _Run, by_id: dict, profiles: dict[str, SpeedProfile] | None = None
                   ) -> list[Trajectory]:
     """The detector's inputs: each prediction as a Trajectory, carried past the horizon along
-    the profile it was made for (`profiles`, by UAV id; default the ones being flown)."""
+    the profile it was made for (`profiles`, by UAV id; default the ones being flown), and ended
+    where the UAV arrives (plan/arrival.py)."""
     scenario, sep = state.scenario, state.scenario.separation
     profiles = profiles or state.fleet.profiles
-    return [_carried(state, uid, p.to_trajectory(uid, scenario.uav(uid).min_speed_mps,
-                                                 scenario.uav(uid).max_speed_mps,
-                                                 scenario.uav(uid).cooperative, sep.spread), profiles[uid])
-            for uid, p in by_id.items()]
+    out = []
+    for uid, p in by_id.items():
+        u = scenario.uav(uid)
+        traj = p.to_trajectory(uid, u.min_speed_mps, u.max_speed_mps, u.cooperative, sep.spread)
+        out.append(cut_at_arrival(_carried(state, uid, traj, profiles[uid]), u.path_length_m))
+    return out
 
 
 def _detection(state: _Run, trajectories: list[Trajectory], scale: float = 1.0) -> Detection:
