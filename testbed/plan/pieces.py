@@ -25,7 +25,8 @@ has a sigma_req no larger, so no neighbour is missed); a piece that no cell of b
 dropped. Why the sizes:
 - PIECE_CELLS = 4: the follower keeps about (n + sigma_req + 1) cells behind the leader (the
   leader leaves a piece's far end before the follower enters b's part, which starts sigma_req + 1
-  cells before the piece's near end), so n - 1 cells of the spacing are the pieces' price; every
+  cells before the piece's near end with whole cubes, about sigma_req with the path's boxes on a
+  straight shared path: docs/planner.md), so n - 1 cells of the spacing are the pieces' price; every
   piece adds a constraint and two breakpoints of b's path. Four cells keep the price at 30 m of a
   spacing of 100-200 m (sigma_req is 8-15 cells of 10 m in the library's scenarios).
 - CROSSING_PIECE_CELLS = 1: at a crossing the price of a piece is paid in full (the first
