@@ -279,14 +279,14 @@ def _partial_rects(boxes: tuple[np.ndarray, np.ndarray], sig: np.ndarray, safety
 
 
 def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
-                   safety_cells: float, boxes: tuple[np.ndarray, np.ndarray] | None = None) -> ConflictRects:
+                   safety_cells: float, boxes: tuple[np.ndarray, np.ndarray]) -> ConflictRects:
     """Every conflict between cells of different vehicles, as rectangles (ConflictRects).
 
     Args:
         cells: (N, 3) cell indices of every vehicle's sequence, concatenated by vehicle, each in
             sequence order (N >= 1).
         boxes: (lo, hi) (N, 3) float corners of each cell's box (cells, inside its cube:
-            CellSequence.boxes); None: the whole cubes.
+            CellSequence.boxes).
         veh: (N,) vehicle number of each cell (non-decreasing).
         sig: (N,) the vehicle's spread at that cell (cells), >= 0.
         safety_cells: sigma_safe (cells).
@@ -300,11 +300,7 @@ def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
     # inside its cube only widens the gap).
     edge = max(int(np.ceil(reach)), 1)
     key, dims = _bucket_keys(cells, edge)
-    if boxes is None:
-        lo_t = np.ascontiguousarray(cells.T, dtype=float)
-        hi_t = lo_t + 1.0
-    else:
-        lo_t, hi_t = (np.ascontiguousarray(np.asarray(x, dtype=float).T) for x in boxes)
+    lo_t, hi_t = (np.ascontiguousarray(np.asarray(x, dtype=float).T) for x in boxes)
     runs = _runs(lo_t, hi_t, veh, sig, key)
     ra, rb = _neighbour_run_pairs(runs, dims)
     maybe, full, far = _decided_by_boxes(runs, ra, rb, safety_cells)

@@ -138,7 +138,7 @@ class _Visits(NamedTuple):
 
 
 def _check_arguments(trajectories: Sequence[Trajectory], cell_m: float, safety_cells: float,
-                     mode: str, time_margin_s: float, boxes: str = "cells") -> None:
+                     mode: str, time_margin_s: float, boxes: str) -> None:
     """Raise ValueError for an unknown mode or box, a bad number or duplicate vehicle ids."""
     check_spread_mode(mode)
     if boxes not in choices(BoxMode):

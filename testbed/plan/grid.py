@@ -170,7 +170,7 @@ class _Pieces(NamedTuple):
         w_max: (Q,) the larger spread at the piece's two ends (m).
         length: (Q,) 3-D length of the piece (m).
         owner: (Q,) int64 number of the trajectory.
-        lo, hi: (Q, 3) the bounding box of the piece, its two ends (m).
+        lo, hi: (Q, 3) the bounding box of the piece, its two ends (m); None unless asked for.
     """
 
     cell: np.ndarray
@@ -181,8 +181,8 @@ class _Pieces(NamedTuple):
     w_max: np.ndarray
     length: np.ndarray
     owner: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
+    lo: np.ndarray | None
+    hi: np.ndarray | None
 
 
 class _Samples(NamedTuple):
@@ -311,7 +311,7 @@ def _breakpoints(n_seg: int, seg_c: np.ndarray, u_c: np.ndarray) -> tuple[np.nda
 
 
 def _pieces(sg: _Segments, d: np.ndarray, seg_b: np.ndarray, u_b: np.ndarray,
-            cell_m: float) -> _Pieces:
+            cell_m: float, boxes: bool) -> _Pieces:
     """The pieces between consecutive breakpoints of the same segment, each in one cell (found
     from its midpoint), with times, distances and spreads interpolated linearly along the
     segment. A zero-length segment keeps its one piece [0, 1], so its duration is kept too.
@@ -320,6 +320,7 @@ def _pieces(sg: _Segments, d: np.ndarray, seg_b: np.ndarray, u_b: np.ndarray,
         sg: the segments; d: (G, 3) their vectors p1 - p0 (m).
         seg_b, u_b: (B,) the breakpoints (_breakpoints).
         cell_m: cell edge (m).
+        boxes: also give each piece its bounding box (_Pieces.lo, hi).
     """
     keep = seg_b[1:] == seg_b[:-1]
     seg_p = seg_b[:-1][keep]
@@ -337,10 +338,12 @@ def _pieces(sg: _Segments, d: np.ndarray, seg_b: np.ndarray, u_b: np.ndarray,
     sb = sg.s0[seg_p] + ub * ds
     wmax = np.maximum(sg.w0[seg_p] + ua * dw, sg.w0[seg_p] + ub * dw)
     length = (ub - ua) * np.linalg.norm(d[seg_p], axis=1)
-    pa = sg.p0[seg_p] + ua[:, None] * d[seg_p]
-    pb = sg.p0[seg_p] + ub[:, None] * d[seg_p]
-    return _Pieces(cell_p, ta, tb, sa, sb, wmax, length, sg.owner[seg_p], np.minimum(pa, pb),
-                   np.maximum(pa, pb))
+    lo = hi = None
+    if boxes:
+        pa = sg.p0[seg_p] + ua[:, None] * d[seg_p]
+        pb = sg.p0[seg_p] + ub[:, None] * d[seg_p]
+        lo, hi = np.minimum(pa, pb), np.maximum(pa, pb)
+    return _Pieces(cell_p, ta, tb, sa, sb, wmax, length, sg.owner[seg_p], lo, hi)
 
 
 def _path_boxes(pc: _Pieces, starts: np.ndarray, cells: np.ndarray, cell_m: float
@@ -423,7 +426,7 @@ def traverse(
     d = sg.p1 - sg.p0
     seg_c, u_c = _plane_crossings(sg.p0, sg.p1, d, cell_m)
     seg_b, u_b = _breakpoints(sg.p0.shape[0], seg_c, u_c)
-    return _cells_of_pieces(_pieces(sg, d, seg_b, u_b, cell_m), trajectories, cell_m, boxes)
+    return _cells_of_pieces(_pieces(sg, d, seg_b, u_b, cell_m, boxes == "path"), trajectories, cell_m, boxes)
 
 
 def cell_sequence(traj: Trajectory, cell_m: float, boxes: BoxMode = "cells") -> CellSequence:

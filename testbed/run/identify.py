@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -164,30 +165,45 @@ ALT_HOLD_SEEDS = (1, 2)
 """Turbulence levels and JSBSim seeds of the altitude-hold flights (`altitude_hold_ratio`)."""
 
 
-def altitude_hold_ratio(aircraft: str, duration_s: float = 60.0, settle_s: float = 10.0,
-                        record_s: float = 0.1, dt_s: float = 0.01) -> float:
-    """The airframe's `ModelParams.alt_hold_s` (s): the RMS of its altitude about the set-point
-    in level flight in Milspec Dryden turbulence over the level's vertical intensity sigma_w
-    (m/s), the largest over ALT_HOLD_LEVELS and the three test speeds (the ratio falls with the
-    airspeed: rascal110 0.62 at 15 m/s to 0.48 at 40 m/s in moderate turbulence; at the very
-    minimum speed in severe turbulence it jumps, 0.71, which this value does not cover), each
-    the RMS over ALT_HOLD_SEEDS, heading north at ALT_M, the first settle_s not counted."""
+def _largest_rms_ratio(aircraft: str, errors: Callable[[float, str, int], np.ndarray],
+                       ratio: Callable[[float, str, float], float], seeds: tuple[int, ...]) -> float:
+    """The largest over ALT_HOLD_LEVELS and the airframe's three test speeds v0 (m/s) of
+    ratio(rms, level, v0), rms the RMS of errors(v0, level, seed) over `seeds`."""
     _, _, speeds = _speeds(aircraft)
-    per = max(1, int(round(record_s / dt_s)))
     ratios = []
     for level in ALT_HOLD_LEVELS:
         for v0 in speeds:
-            err = []
-            for seed in ALT_HOLD_SEEDS:
-                uav = UavFdm(aircraft, ORIGIN, dt_s=dt_s)
-                uav.initialise((0.0, 0.0, ALT_M), 0.0, v0, turbulence=level, seed=seed)
-                uav.set_commands(0.0, ALT_M, v0)
-                uav.run(int(round(settle_s / dt_s)))
-                for _ in range(int(round(duration_s / record_s))):
-                    uav.run(per)
-                    err.append(uav.state().altitude_m - ALT_M)
-            ratios.append(float(np.sqrt(np.mean(np.square(err)))) / vertical_intensity_mps(level))
+            err = np.concatenate([errors(v0, level, seed) for seed in seeds])
+            ratios.append(ratio(float(np.sqrt(np.mean(np.square(err)))), level, v0))
     return max(ratios)
+
+
+def altitude_errors(aircraft: str, v0: float, level: str, seed: int, duration_s: float = 60.0,
+                    settle_s: float = 10.0, record_s: float = 0.1, dt_s: float = 0.01) -> np.ndarray:
+    """The altitude errors about the set-point (m, (K,) every record_s) of one level flight north
+    at ALT_M, airspeed set-point v0 (m/s), in Milspec Dryden turbulence `level` with JSBSim seed
+    `seed`; the first settle_s (s) are not recorded."""
+    per = max(1, int(round(record_s / dt_s)))
+    uav = UavFdm(aircraft, ORIGIN, dt_s=dt_s)
+    uav.initialise((0.0, 0.0, ALT_M), 0.0, v0, turbulence=level, seed=seed)
+    uav.set_commands(0.0, ALT_M, v0)
+    uav.run(int(round(settle_s / dt_s)))
+    err = []
+    for _ in range(int(round(duration_s / record_s))):
+        uav.run(per)
+        err.append(uav.state().altitude_m - ALT_M)
+    return np.asarray(err)
+
+
+def altitude_hold_ratio(aircraft: str) -> float:
+    """The airframe's `ModelParams.alt_hold_s` (s): the RMS of its altitude about the set-point
+    in level flight in Milspec Dryden turbulence (`altitude_errors`) over the level's vertical
+    intensity sigma_w (m/s), the largest over ALT_HOLD_LEVELS and the three test speeds (the
+    ratio falls with the airspeed: rascal110 0.62 at 15 m/s to 0.48 at 40 m/s in moderate
+    turbulence; at the very minimum speed in severe turbulence it jumps, 0.71, which this value
+    does not cover), each the RMS over ALT_HOLD_SEEDS."""
+    return _largest_rms_ratio(aircraft, lambda v0, level, seed: altitude_errors(aircraft, v0, level, seed),
+                              lambda rms, level, v0: rms / vertical_intensity_mps(level), ALT_HOLD_SEEDS)
 
 
 CROSS_HOLD_SEEDS = tuple(range(1, 21))
@@ -224,13 +240,9 @@ def cross_track_hold(aircraft: str) -> float:
     `cross_track_errors` flights times the airspeed (m/s) over the lateral intensity sigma_v
     (m/s, `horizontal_intensity_mps` at ALT_M); the largest over ALT_HOLD_LEVELS and the three
     test speeds (rascal110: 34.2-37.1 m), each the RMS over the flights of CROSS_HOLD_SEEDS."""
-    _, _, speeds = _speeds(aircraft)
-    ratios = []
-    for level in ALT_HOLD_LEVELS:
-        for v0 in speeds:
-            err = np.concatenate([cross_track_errors(aircraft, v0, level, seed) for seed in CROSS_HOLD_SEEDS])
-            ratios.append(float(np.sqrt(np.mean(np.square(err)))) * v0 / horizontal_intensity_mps(level, ALT_M))
-    return max(ratios)
+    return _largest_rms_ratio(aircraft, lambda v0, level, seed: cross_track_errors(aircraft, v0, level, seed),
+                              lambda rms, level, v0: rms * v0 / horizontal_intensity_mps(level, ALT_M),
+                              CROSS_HOLD_SEEDS)
 
 
 def identify_aircraft(aircraft: str, out: str | Path | None = None,
