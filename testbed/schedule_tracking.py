@@ -14,14 +14,19 @@ rate-limited by the acceleration limit:
     v_c = clip(v(s) + clip(K (s_plan(t) - s), -dv_max, dv_max), v_min, v_max)
     |v_c - v_c,prev| <= a_max dt
 
-The truth's autopilot (sim/fleet.py) and every particle (predict/) call this one function, the
+The truth's autopilot (sim/fleet.py) and every particle (predict/) compute this one law, the
 truth on its navigation estimate at the guidance rate, the particles on their own states, so a
-tracking UAV is predicted as it flies. With K = 0 it is the draft's speed hold. Units: m, s, m/s,
-m/s^2; arrays of any (matching) shape, float32 or float64 (the result has the dtype of `s_m`).
+tracking UAV is predicted as it flies: `tracking_command` over arrays, the truth's one UAV at a
+time through `tracking_command_scalar` (Python floats, about 10x faster per call) and the compiled
+particles through kernel.track_law, both tested equal to it bit for bit. With K = 0 it is the
+draft's speed hold. Units: m, s, m/s, m/s^2; arrays of any (matching) shape, float32 or float64
+(the result has the dtype of `s_m`).
 """
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -90,6 +95,23 @@ class PlannedSchedule:
             curved = g_a * np.expm1(k * tau) / np.where(small, 1.0, k)
         return s_a + np.where(small, g_a * tau, curved)
 
+    @cached_property
+    def _scalar_table(self) -> tuple[list[float], list[float], list[float], list[float]]:
+        """The knots' times, distances, ground speeds and slopes as Python floats (`s_at_scalar`)."""
+        return (self.t_knots.tolist(), self.s_knots.tolist(), self.g_knots.tolist(), self._slopes.tolist())
+
+    def s_at_scalar(self, t_s: float) -> float:
+        """`s_at` of one time (s), the same float64 operations without array overhead: the truth
+        loop calls it for every UAV at every guidance step (tests/test_schedule_tracking.py checks
+        it equal to `s_at` bit for bit)."""
+        ts, ss, gs, ks = self._scalar_table
+        t = max(float(t_s), ts[0])
+        i = min(max(bisect.bisect_right(ts, t) - 1, 0), len(ts) - 1)
+        s_a, g_a, tau, k = ss[i], gs[i], t - ts[i], ks[i]
+        if abs(k) < _K_EPS:
+            return s_a + g_a * tau
+        return s_a + g_a * math.expm1(k * tau) / k
+
 
 @dataclass(frozen=True)
 class TrackingGains:
@@ -132,4 +154,19 @@ def tracking_command(v_profile_mps: np.ndarray, s_plan_m: np.ndarray, s_m: np.nd
         step = np.asarray(a_max_mps2, dtype) * dtype.type(dt_s)
         prev = np.asarray(v_prev_mps, dtype)
         v = np.minimum(np.maximum(v, prev - step), prev + step).astype(dtype, copy=False)
+    return v
+
+
+def tracking_command_scalar(v_profile_mps: float, s_plan_m: float, s_m: float, gains: TrackingGains,
+                            v_min_mps: float, v_max_mps: float, v_prev_mps: float | None = None,
+                            a_max_mps2: float = math.inf, dt_s: float = 0.0) -> float:
+    """`tracking_command` of one UAV in float64 (Python floats; the truth's autopilot at every
+    guidance step): the same operations in the same order, so the same value bit for bit
+    (tests/test_schedule_tracking.py)."""
+    corr = gains.gain_per_s * (s_plan_m - s_m)
+    corr = min(max(corr, -gains.max_correction_mps), gains.max_correction_mps)
+    v = min(max(v_profile_mps + corr, v_min_mps), v_max_mps)
+    if v_prev_mps is not None:
+        step = a_max_mps2 * dt_s
+        v = min(max(v, v_prev_mps - step), v_prev_mps + step)
     return v

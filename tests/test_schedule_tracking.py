@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from testbed.plan.kinematics import profile_times
 from testbed.profile import SpeedProfile
-from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command
+from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command, tracking_command_scalar
 
 
 def test_constant_profile_is_a_straight_line_in_time():
@@ -26,6 +26,29 @@ def test_s_plan_inverts_the_planners_exact_times(speeds, s0, wind):
     t = 3.0 + profile_times(prof, s0, s_query, wind)
     sch = PlannedSchedule.issue(prof, 3.0, s0, wind)
     np.testing.assert_allclose(sch.s_at(t), s_query, rtol=0, atol=1e-6)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.floats(15.0, 40.0), min_size=1, max_size=6), st.floats(0.0, 400.0), st.floats(-5.0, 5.0),
+       st.lists(st.floats(-10.0, 200.0), min_size=1, max_size=20))
+def test_the_truths_scalar_schedule_is_the_array_one_bit_for_bit(speeds, s0, wind, times):
+    """The truth loop's `s_at_scalar` (one time) returns exactly `s_at`'s value: before the issue
+    time, on curved and constant segments, and past the last knot."""
+    prof = SpeedProfile(np.linspace(0.0, 1000.0, len(speeds)), np.array(speeds))
+    sch = PlannedSchedule.issue(prof, 3.0, s0, wind)
+    assert [sch.s_at_scalar(t) for t in times] == sch.s_at(np.array(times)).tolist()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(10.0, 45.0), st.floats(-300.0, 300.0), st.floats(0.0, 1.0), st.floats(0.0, 8.0),
+       st.one_of(st.none(), st.floats(10.0, 45.0)), st.sampled_from([2.0, 0.5, float("inf")]))
+def test_the_truths_scalar_law_is_the_array_law_bit_for_bit(v_prof, lag, gain, dv_max, v_prev, a_max):
+    """The truth's autopilot's `tracking_command_scalar` equals `tracking_command` (the function the
+    particles' law is tested against) to the last bit, limits and rate limit included."""
+    g = TrackingGains(gain_per_s=gain, max_correction_mps=dv_max)
+    args = (v_prof, 500.0 + lag, 500.0, g, 15.0, 40.0)
+    kw = dict(v_prev_mps=v_prev, a_max_mps2=a_max, dt_s=0.1)
+    assert tracking_command_scalar(*args, **kw) == float(tracking_command(*args, **kw))
 
 
 def test_law_corrects_the_lag_within_its_limits():

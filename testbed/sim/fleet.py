@@ -18,7 +18,7 @@ import numpy as np
 from testbed.guidance import GuidanceCommand, guide, path_geometry, stack_paths
 from testbed.profile import SpeedProfile
 from testbed.scenario import Scenario
-from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command
+from testbed.schedule_tracking import PlannedSchedule, TrackingGains, tracking_command_scalar
 from testbed.seeding import seed_streams
 from testbed.sim.fdm import FdmState, UavFdm
 from testbed.sim.navigation import AlongPathFix, project_fix
@@ -183,7 +183,7 @@ class Fleet:
             cmd = guide(self._stack, pos, leg, airspeed, self._wind[:2])
             for k, uid in enumerate(active):
                 self._leg[uid] = int(cmd.leg[k])
-                s_plan = float(self.schedules[uid].s_at(self.t_s))
+                s_plan = self.schedules[uid].s_at_scalar(self.t_s)
                 v_cmd = self._speed_command(uid, float(cmd.s[k]), s_plan)
                 self._record(uid, self.state[uid], cmd, k, v_cmd, s_plan)
                 if cmd.arrived[k]:
@@ -202,9 +202,9 @@ class Fleet:
         u = self._uavs[uid]
         s_nav = self.navigation_s(uid) if uid in self._nav else s_guidance
         v_prev = self._v_cmd.get(uid)
-        v = float(tracking_command(self.profiles[uid].speed_at_scalar(s_nav), s_plan, s_nav, self.gains,
-                                   u.min_speed_mps, u.max_speed_mps, v_prev_mps=v_prev,
-                                   a_max_mps2=u.max_accel_mps2, dt_s=self.period_s))
+        v = tracking_command_scalar(self.profiles[uid].speed_at_scalar(s_nav), s_plan, s_nav, self.gains,
+                                    u.min_speed_mps, u.max_speed_mps, v_prev_mps=v_prev,
+                                    a_max_mps2=u.max_accel_mps2, dt_s=self.period_s)
         self._v_cmd[uid] = v
         return v
 
