@@ -5,10 +5,12 @@ from __future__ import annotations
 import dataclasses
 from types import SimpleNamespace
 
+import numpy as np
+
 from testbed.config import PlannerConfig
 from testbed.plan.types import Detection, VehicleState
 from testbed.profile import SpeedProfile
-from testbed.run.improve import worth_tightening
+from testbed.run.improve import NOMINAL_TOL_MPS, off_nominal_ahead, worth_tightening
 
 A = VehicleState("A", 0.0, 20.0, 16.5, 28.5, 2.0, 20.0, 1200.0)
 NOMINAL = {"A": SpeedProfile.constant(20.0)}
@@ -32,6 +34,23 @@ def test_only_a_period_with_zones_no_collision_and_a_uav_off_its_nominal_speed_i
     empty = _detection(False)
     empty.zones = []  # type: ignore[misc]
     assert not worth_tightening(paper, empty, {"A": A}, SLOWED)
+
+
+def test_a_plan_back_at_its_nominal_speed_ahead_is_not_tightened():
+    """Only the rest of the path counts, and the QP's round-off on it does not: a slow-down
+    already flown (A is at s = 400 m), or speeds within NOMINAL_TOL_MPS of v_ref ahead, leave
+    nothing to tighten; a slow-down still ahead does."""
+    paper = PlannerConfig()
+    at_400 = dataclasses.replace(A, s_m=400.0)
+    behind = SpeedProfile(np.array([0.0, 100.0, 300.0, 350.0]), np.array([20.0, 17.0, 17.0, 20.0]))
+    noise = SpeedProfile(np.array([0.0, 500.0, 900.0]), np.array([20.0, 20.0 + 0.3 * NOMINAL_TOL_MPS, 20.0]))
+    ahead = SpeedProfile(np.array([0.0, 500.0, 700.0, 900.0]), np.array([20.0, 17.0, 17.0, 20.0]))
+    assert not worth_tightening(paper, _detection(False), {"A": at_400}, {"A": behind})
+    assert not worth_tightening(paper, _detection(False), {"A": at_400}, {"A": noise})
+    assert worth_tightening(paper, _detection(False), {"A": at_400}, {"A": ahead})
+    assert worth_tightening(paper, _detection(False), {"A": A}, {"A": behind})  # at s = 0 it is ahead
+    assert off_nominal_ahead(SpeedProfile(np.array([0.0, 900.0]), np.array([20.0, 20.0 + 2 * NOMINAL_TOL_MPS])),
+                             at_400)
 
 
 def test_crossing_two_passes_closer_with_the_tightening_and_keeps_its_separation(flown_with_and_without):

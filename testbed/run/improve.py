@@ -31,6 +31,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import replace
 
+import numpy as np
+
 from testbed.config import PlannerConfig
 from testbed.plan.deadline import BudgetReached, Deadline
 from testbed.plan.paper import solve_problem
@@ -48,6 +50,14 @@ TIGHTEN_SLACK_RATE = 0.05
 """The tighter plan keeps an extra margin of this much per second to the encounter (s/s; the
 problem's slack_rate, 0.02 by default): room for the next predictions to move the windows,
 which move more the farther the encounter is."""
+NOMINAL_TOL_MPS = 1e-3
+"""A profile whose speeds from the UAV's position on are all within this of its nominal v_ref
+(m/s) leaves nothing to tighten. The QP's answers carry round-off of 1e-7 to 1e-5 m/s on the
+segments it did not slow (OSQP's tolerance), so an exact comparison kept the tightening running
+after the plan had returned to nominal (paper_three_uav seeds 0 and 1: the last 6 of 29 calls,
+each a full search and QP against a flown plan whose J was 1e-11 to 1e-9 s^2, none of which
+could replace it; the golden runs are unchanged); 1 mm/s is far below what the autopilot
+resolves in any turbulence."""
 TIGHTEN_BUDGET_SHARE = 0.25
 """A tightening call has this share of `max_time_s` (a call that reaches it flies nothing new).
 The tightening is optional work repeated every period an encounter is in view: lanes_8 (6-16
@@ -56,15 +66,22 @@ plan, which doubled the run's wall time; crossing_two's and paper_three_uav's ca
 0.02-0.3 s."""
 
 
+def off_nominal_ahead(profile: SpeedProfile, state: VehicleState) -> bool:
+    """Whether the profile commands a speed other than the UAV's nominal v_ref anywhere from where
+    it is now (state.s_m) on, by more than NOMINAL_TOL_MPS."""
+    ahead = np.append(profile.v_mps[profile.s_m > state.s_m], profile.speed_at_scalar(state.s_m))
+    return bool(np.any(np.abs(ahead - state.v_ref) > NOMINAL_TOL_MPS))
+
+
 def worth_tightening(config: PlannerConfig, detection: Detection, states: dict[str, VehicleState],
                      current: dict[str, SpeedProfile]) -> bool:
     """Whether a period is one to tighten the plan in: `paper` with PlannerConfig.improve, conflict
-    zones and no collision, and a cooperative UAV of some zone flying off its nominal speed."""
+    zones and no collision, and a cooperative UAV of some zone flying off its nominal speed on
+    the rest of its path (`off_nominal_ahead`)."""
     if config.resolver != "paper" or not config.improve or detection.has_collision or not detection.zones:
         return False
     in_zones = {v.vehicle for z in detection.zones for v in z.visits}
-    return any(uid in current and not current[uid].same_as(SpeedProfile.constant(states[uid].v_ref))
-               for uid in in_zones)
+    return any(uid in current and off_nominal_ahead(current[uid], states[uid]) for uid in in_zones)
 
 
 def improved(detection: Detection, states: dict[str, VehicleState], t_now: float, config: PlannerConfig,
