@@ -146,6 +146,32 @@ def test_avoidance_keeps_separation_and_answers_ok(name, seed, tmp_path):
         assert float(np.mean(fractions)) <= 1.0 - STATED_P
 
 
+CIRCLE_HEAD_ON = (("R0", "R4"), ("R1", "R5"), ("R2", "R6"), ("R3", "R7"))
+"""circle_8's head-on pairs: opposite UAVs on one line (scenarios/circle_8.toml)."""
+
+
+@pytest.mark.slow
+@pytest.mark.all_seeds
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_circle_with_head_on_pairs_loses_only_those(seed, tmp_path):
+    """Degrading gracefully (issue 12): in circle_8 speed cannot separate the four head-on pairs,
+    so the run is "infeasible" and the planner says which pairs it left out, but every other pair
+    (crossing at 45, 90 or 135 degrees) keeps the minimum. Budget lifted as above: about 4 min a
+    seed, hence `all_seeds` for every seed (seeds 0-9 at the scenario's own 2 s budget,
+    docs/monte_carlo.md)."""
+    from testbed.run.loop import simulate
+
+    sc = moderate("circle_8")
+    out = simulate(sc, seed, out_dir=tmp_path, rrd=False, write=False)
+    assert out.metrics["status"] == "infeasible"
+    named = " ".join(text for _, text, _ in out.log.events)
+    assert all(f"{a}-{b}" in named for a, b in CIRCLE_HEAD_ON), "the head-on pairs are not named"
+    crossing = {(p.a, p.b): p.min_m for p in all_pairs(out.tracks) if (p.a, p.b) not in CIRCLE_HEAD_ON}
+    assert len(crossing) == 24
+    lost = {k: round(v, 1) for k, v in crossing.items() if v < sc.separation.minimum_m}
+    assert not lost, f"circle_8 seed {seed}: crossing pairs below {sc.separation.minimum_m} m: {lost}"
+
+
 def test_no_avoidance_flies_the_same_truth_and_loses_separation(tmp_path):
     sc = moderate("crossing_two")
     seed = next(s for s in range(SCAN) if unavoided_min_separation(sc, s) < sc.separation.minimum_m)
