@@ -169,4 +169,4 @@ def tracking_command_scalar(v_profile_mps: float, s_plan_m: float, s_m: float, g
     if v_prev_mps is not None:
         step = a_max_mps2 * dt_s
         v = min(max(v, v_prev_mps - step), v_prev_mps + step)
-    return v
+    return float(v)

@@ -56,8 +56,8 @@ NOMINAL_TOL_MPS = 1e-3
 segments it did not slow (OSQP's tolerance), so an exact comparison kept the tightening running
 after the plan had returned to nominal (paper_three_uav seeds 0 and 1: the last 6 of 29 calls,
 each a full search and QP against a flown plan whose J was 1e-11 to 1e-9 s^2, none of which
-could replace it; the golden runs are unchanged); 1 mm/s is far below what the autopilot
-resolves in any turbulence."""
+replaced it; on seed 2 one such call flew a "tightened" plan, J 9e-15 -> 2e-16 s^2, which was
+round-off); 1 mm/s is far below what the autopilot resolves in any turbulence."""
 TIGHTEN_BUDGET_SHARE = 0.25
 """A tightening call has this share of `max_time_s` (a call that reaches it flies nothing new).
 The tightening is optional work repeated every period an encounter is in view: lanes_8 (6-16
