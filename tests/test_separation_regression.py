@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from testbed.predict.prediction import ARRIVED_TOL_M
-from testbed.run.loop import run
+from testbed.run.loop import run, simulate
 from testbed.run.metrics import all_pairs
 from testbed.run.tracking import GpsNavigation
 from testbed.scenario import load_scenario
@@ -159,8 +159,6 @@ def test_a_circle_with_head_on_pairs_loses_only_those(seed, tmp_path):
     (crossing at 45, 90 or 135 degrees) keeps the minimum. Budget lifted as above: about 4 min a
     seed, hence `all_seeds` for every seed (seeds 0-9 at the scenario's own 2 s budget,
     docs/monte_carlo.md)."""
-    from testbed.run.loop import simulate
-
     sc = moderate("circle_8")
     out = simulate(sc, seed, out_dir=tmp_path, rrd=False, write=False)
     assert out.metrics["status"] == "infeasible"
