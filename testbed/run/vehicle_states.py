@@ -12,6 +12,7 @@ import numpy as np
 
 from testbed.plan.types import VehicleState
 from testbed.predict.filter import ParticleFilter
+from testbed.predict.model import ModelParams
 from testbed.scenario import Scenario
 from testbed.sim.fleet import Fleet
 
@@ -28,11 +29,22 @@ def planning_band(scenario: Scenario, uid: str, whole: bool = False) -> tuple[fl
     return u.min_speed_mps + r, u.max_speed_mps - r
 
 
+def planning_accel_mps2(max_accel_mps2: float, params: ModelParams) -> float:
+    """The acceleration limit (m/s^2) the planner may plan a UAV with: the scenario's
+    `max_accel_mps2`, no more than the airframe's identified acceleration and deceleration limits
+    (`ModelParams.accel_max`, `decel_max`; inf: none). The planner's limit is one number for both
+    signs, so the smaller of the three: a plan that brakes harder than the airframe's drag allows
+    is flown late, and its follower meets a leader that is behind its schedule (the aerosonde
+    decelerates at about 0.8 m/s^2 at idle, against the 2 m/s^2 default)."""
+    return float(min(max_accel_mps2, params.accel_max, params.decel_max))
+
+
 def vehicle_states(scenario: Scenario, fleet: Fleet, filters: dict[str, ParticleFilter],
                    predictions: dict, ids: list[str], whole: bool = False) -> dict[str, VehicleState]:
     """The planner's VehicleState of each UAV in ids: along-path distance from its prediction
     (`predictions[uid].s_mean[0]`, m), airspeed the filter's weighted mean clipped to the band,
-    the band (`planning_band`; whole: the limits), nominal speed clipped to it, and the steady
+    the band (`planning_band`; whole: the limits), the acceleration limit
+    (`planning_accel_mps2` of the filter's model), nominal speed clipped to it, and the steady
     wind's component along the UAV's current leg (m/s)."""
     wind = np.asarray(scenario.environment.wind_mps[:2], dtype=float)
     out = {}
@@ -45,6 +57,7 @@ def vehicle_states(scenario: Scenario, fleet: Fleet, filters: dict[str, Particle
         geom = fleet.geoms[uid]
         leg = min(fleet.leg_of(uid), geom.n_legs - 1)
         along = float(wind @ geom.unit_h[leg])
-        out[uid] = VehicleState(uid, float(predictions[uid].s_mean[0]), v_now, lo, hi, u.max_accel_mps2,
+        a_max = planning_accel_mps2(u.max_accel_mps2, f.params)
+        out[uid] = VehicleState(uid, float(predictions[uid].s_mean[0]), v_now, lo, hi, a_max,
                                 float(np.clip(u.nominal_speed_mps, lo, hi)), geom.length_m, u.cooperative, along)
     return out
