@@ -42,7 +42,8 @@ class Uav:
         min_speed_mps, max_speed_mps: the airspeed range (m/s).
         initial_speed_mps: airspeed at appearance (m/s).
         nominal_speed_mps: the planned profile's reference airspeed (m/s).
-        max_accel_mps2: largest along-path acceleration the planner may command (m/s^2).
+        max_accel_mps2: largest along-path acceleration the planner may command (m/s^2); it plans
+            with no more than the airframe's identified limits (run/vehicle_states.py).
         altitude_m: height above the origin's ground for waypoints given as [east, north] (m).
         start_s: when the UAV appears at its first waypoint (s).
         waypoints: (W, 3) ENU metres, W >= 2 (as a tuple of 3-tuples, frozen).
