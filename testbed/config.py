@@ -132,7 +132,8 @@ class PlannerConfig:
         resolver: "paper" (search tree + QP), "draft" (the same with the draft's choices), "fcfs" or
             "none" (plan/resolvers.py).
         margin_s: time margin of eq. 14 (s) between one vehicle's exit of a zone and the next
-            one's entry.
+            one's entry; 0, as the draft's eq. 14 (the along-track uncertainty is in the time
+            windows, docs/planner.md "Eq. 14 margin").
         max_nodes, max_time_s: the search budget (tree nodes, wall seconds).
         stay_model: the QP's stay-time model, "exact" or the draft's "chord_tangent" (plan/qp.py).
         keep: a plan being flown that still verifies is kept unchanged.
@@ -172,7 +173,7 @@ class PlannerConfig:
     """
 
     resolver: ResolverName = "paper"
-    margin_s: float = 1.0
+    margin_s: float = 0.0
     max_nodes: int = 2000
     max_time_s: float = 2.0
     stay_model: StayModel = "exact"

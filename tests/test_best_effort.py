@@ -10,7 +10,8 @@ import numpy as np
 from testbed.contracts import Trajectory
 from testbed.plan.planner import plan
 from testbed.profile import SpeedProfile
-from testbed.run.best_effort import BEST_EFFORT_SCALES, best_effort, keeps_resolved, narrowed
+from testbed.run.best_effort import (BEST_EFFORT_MARGIN_S, BEST_EFFORT_SCALES, best_effort, keeps_resolved,
+                                     narrowed)
 from tests.test_plan import CFG, exact_order_violations, straight_encounter
 
 # Two UAVs crossing at right angles, both at the crossing at 20 s, in a 16-24 m/s band: with
@@ -44,19 +45,20 @@ def test_an_infeasible_crossing_is_flown_at_the_scale_that_orders_it():
     assert full.status == "infeasible"
     calls = []
 
-    def redetect(scale):
-        calls.append(scale)
+    def redetect(scale, margin_s):
+        calls.append((scale, margin_s))
         return crossing(WIDE_M * scale)[0]
 
     out = best_effort(full, det, redetect, st, 0.0, CFG, current, None)
     assert out.status == "infeasible"  # nothing is claimed at the stated probability
     assert "best effort, flown: at 0.5 x the spreads" in out.message
-    assert calls == [BEST_EFFORT_SCALES[0]]
-    # the flown profiles order the pair on the narrower detection, with the margin
-    narrow_ok = plan(crossing(WIDE_M * 0.5)[0], st, 0.0, CFG, current=current)
+    margin = max(CFG.margin_s, BEST_EFFORT_MARGIN_S)
+    assert calls == [(BEST_EFFORT_SCALES[0], margin)]
+    # the flown profiles order the pair on the narrower detection, with the best effort's margin
+    narrow_ok = plan(crossing(WIDE_M * 0.5)[0], st, 0.0, replace(CFG, margin_s=margin), current=current)
     assert narrow_ok.status == "ok"
     res = replace(narrow_ok, profiles=out.profiles)
-    assert exact_order_violations(crossing(WIDE_M * 0.5)[0], st, res, CFG.margin_s) == []
+    assert exact_order_violations(crossing(WIDE_M * 0.5)[0], st, res, margin) == []
 
 
 def test_no_scale_that_orders_it_leaves_the_fallback():
@@ -65,7 +67,7 @@ def test_no_scale_that_orders_it_leaves_the_fallback():
     det, st = straight_encounter(specs, horizon_s=40.0, spread_m=20.0)
     full = plan(det, st, 0.0, CFG, current=nominal(st))
     assert full.status == "infeasible"
-    out = best_effort(full, det, lambda s: straight_encounter(specs, horizon_s=40.0, spread_m=20.0 * s)[0],
+    out = best_effort(full, det, lambda s, m: straight_encounter(specs, horizon_s=40.0, spread_m=20.0 * s)[0],
                       st, 0.0, CFG, nominal(st), None)
     assert out is full
 
@@ -75,7 +77,7 @@ def test_the_scales_are_tried_in_turn_down_to_the_means():
     full = plan(det, st, 0.0, CFG, current=nominal(st))
     calls = []
 
-    def redetect(scale):
+    def redetect(scale, margin_s):
         calls.append(scale)
         return crossing(2 * WIDE_M * scale)[0]
 
@@ -102,7 +104,7 @@ def test_an_answer_that_leaves_out_only_head_on_pairs_is_flown_as_it_is():
     full = plan(det, st, 0.0, CFG, current=nominal(st))
     assert full.left_out == (("A", "B"),)
     called = []
-    assert best_effort(full, det, lambda s: called.append(s), st, 0.0, CFG, nominal(st), None) is full
+    assert best_effort(full, det, lambda s, m: called.append(s), st, 0.0, CFG, nominal(st), None) is full
     assert called == []
     # its own profiles keep what it resolved (the head-on pair left out of the check)
     assert keeps_resolved(full, det, st, 0.0, CFG, full.profiles)

@@ -30,8 +30,11 @@ from testbed.plan.search import search
 from testbed.plan.types import Collision, ConflictZone, Detection, Trajectory, VehicleState, ZoneVisit
 from testbed.profile import SpeedProfile
 
-CFG = PlannerConfig()
-"""The planner's defaults (a scenario's [planner] table left empty)."""
+CFG = PlannerConfig(margin_s=1.0)
+"""The planner's defaults (a scenario's [planner] table left empty) but for the eq. 14 margin: the
+hand-built encounters of these tests were sized with the 1 s margin that was the default until the
+time windows made it redundant (docs/planner.md, "Eq. 14 margin"), and which spreads fit a band
+depends on it. The default margin of 0 is flown by the scenario tests."""
 
 
 def cfg(**changes) -> PlannerConfig:

@@ -46,6 +46,14 @@ sigma along it (the along-track spread is each vehicle's share of a pair's quant
 plan/windows.py); 0 plans on the mean predictions with the safety distance and the time margin
 only."""
 
+BEST_EFFORT_MARGIN_S = 1.0
+"""The eq. 14 margin (s) of the plans on narrowed spreads, when the scenario's is smaller. At 95 %
+the along-track uncertainty is in the time windows and the draft's margin of 0 is enough; a
+best effort gives that buffer up (half of it, then all of it), and a fixed second between two
+UAVs' ranges stands in for it. Calibrated on ring_8 seeds 100-111 (docs/planner.md): with a
+margin of 0 here as at 95 %, separation was lost in 3 of 12 runs; with 1 s here and 0 at 95 %, in
+none (1 of 12 with 1 s in both)."""
+
 
 def narrowed(traj: Trajectory, scale: float) -> Trajectory:
     """The trajectory with its spreads (across the path, spread_m, and along it, along_m; both
@@ -74,14 +82,15 @@ def keeps_resolved(full: PlanResult, detection: Detection, states: dict[str, Veh
     return not verify(problem, joined, orders, states)
 
 
-def best_effort(full: PlanResult, detection: Detection, redetect: Callable[[float], Detection],
+def best_effort(full: PlanResult, detection: Detection, redetect: Callable[[float, float], Detection],
                 states: dict[str, VehicleState], t_now: float, config: PlannerConfig,
                 current: dict[str, SpeedProfile], qp_solver: QPSolver | None) -> PlanResult:
     """The answer to fly after the "infeasible" answer `full` (module docstring).
 
     Args:
         full: the planner's answer on the full spreads; detection: its detection.
-        redetect: the detection of the same predictions with their spreads scaled by a factor.
+        redetect: the detection of the same predictions with their spreads scaled by a factor
+            and the given time margin (s).
         states, t_now, config, current, qp_solver: as the planner's call had them.
 
     Returns:
@@ -90,12 +99,13 @@ def best_effort(full: PlanResult, detection: Detection, redetect: Callable[[floa
     """
     if full.left_out:  # every pair speed can separate is ordered at 95 % already
         return full
+    narrow_config = replace(config, margin_s=max(config.margin_s, BEST_EFFORT_MARGIN_S))
     for scale in BEST_EFFORT_SCALES:
-        narrow = redetect(scale)
+        narrow = redetect(scale, narrow_config.margin_s)
         if not narrow.has_collision:
             answer, how = dict(current), "the profiles being flown separate every pair"
         else:
-            res = plan(narrow, states, t_now, config, current=current, qp_solver=qp_solver)
+            res = plan(narrow, states, t_now, narrow_config, current=current, qp_solver=qp_solver)
             if not (res.status == "ok" or res.left_out):
                 continue
             answer, how = res.profiles, res.message

@@ -299,15 +299,18 @@ def _trajectories(state: _Run, by_id: dict, profiles: dict[str, SpeedProfile] | 
     return out
 
 
-def _detection(state: _Run, trajectories: list[Trajectory], scale: float = 1.0) -> Detection:
+def _detection(state: _Run, trajectories: list[Trajectory], scale: float = 1.0,
+               margin_s: float | None = None) -> Detection:
     """The detector's answer on `trajectories` (`_trajectories`), their spreads scaled by `scale`
-    (best_effort.narrowed; 1: as predicted)."""
+    (best_effort.narrowed; 1: as predicted), with the time margin `margin_s` (s; None: the
+    scenario's `planner.margin_s`)."""
     scenario, sep = state.scenario, state.scenario.separation
+    margin_s = scenario.planner.margin_s if margin_s is None else margin_s
     if scale != 1.0:
         trajectories = [narrowed(tr, scale) for tr in trajectories]
     c0 = time.perf_counter()
     detection = detect(trajectories, sep.cell_m, sep.safety_cells, sep.spread,
-                       time_margin_s=scenario.planner.margin_s, boxes=sep.boxes)
+                       time_margin_s=margin_s, boxes=sep.boxes)
     state.log.phase_s["detection"] += time.perf_counter() - c0
     return detection
 
@@ -406,8 +409,9 @@ def _replan(state: _Run, by_id: dict, trajectories: list[Trajectory], detection:
                                                                                    config))
         log.confirm_replans += result is not first
     if result.status == "infeasible" and config.best_effort:
-        flown = best_effort(result, detection, lambda scale: _detection(state, trajectories, scale), states, t, config,
-                            current, state.qp_solver)
+        flown = best_effort(result, detection,
+                            lambda scale, margin: _detection(state, trajectories, scale, margin),
+                            states, t, config, current, state.qp_solver)
         log.best_effort_periods += flown is not result
         result = flown
     planning_s = elapsed()
