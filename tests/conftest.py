@@ -25,17 +25,19 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 @pytest.fixture
 def flown_with_and_without():
-    """fly(scenario name, seed, flag, boxes=None) -> (metrics with the PlannerConfig flag on, with
-    it off, the scenario): one library scenario flown twice, the planner budget lifted to 60 s so
-    that the machine's speed does not matter; boxes: the detector's `[separation] boxes` (None:
-    the scenario's)."""
+    """fly(scenario name, seed, flag, boxes=None, margin_s=None) -> (metrics with the PlannerConfig
+    flag on, with it off, the scenario): one library scenario flown twice, the planner budget
+    lifted to 60 s so that the machine's speed does not matter; boxes: the detector's
+    `[separation] boxes`, margin_s: the planner's eq. 14 margin (s) (None: the scenario's)."""
     from testbed.run.loop import simulate
     from testbed.scenario import load_scenario
 
-    def fly(name: str, seed: int, flag: str, boxes: str | None = None):
+    def fly(name: str, seed: int, flag: str, boxes: str | None = None, margin_s: float | None = None):
         sc = load_scenario(name)
         if boxes is not None:
             sc = dataclasses.replace(sc, separation=dataclasses.replace(sc.separation, boxes=boxes))
+        if margin_s is not None:
+            sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, margin_s=margin_s))
         out = []
         for on in (True, False):
             pl = dataclasses.replace(sc.planner, **{flag: on}, max_time_s=60.0)

@@ -88,12 +88,13 @@ def test_the_draft_flies_its_plans_as_found():
 def test_a_plan_made_on_its_own_prediction_holds_where_the_first_one_is_replanned(flown_with_and_without):
     """crossing_two, seed 0 (planner budget lifted, so the machine's speed does not matter), the
     detector on whole cubes (`boxes = "cells"`: the seed was found under them; with the path's
-    boxes the first plan of this seed already holds either way): without the confirmation the
+    boxes the first plan of this seed already holds either way) and the 1 s margin of eq. 14 that
+    was the default then: without the confirmation the
     loop plans again and again, each new plan failing on the next prediction, the one made under
     it (7 periods since the pair's joint spread, 3 before); with it, the second answer of the
     first period (planned on the prediction under the first answer) holds far longer (2 periods;
     1 before)."""
-    on, off, sc = flown_with_and_without("crossing_two", 0, "confirm", boxes="cells")
+    on, off, sc = flown_with_and_without("crossing_two", 0, "confirm", boxes="cells", margin_s=1.0)
     assert on["status"] == off["status"] == "ok"
     assert on["confirm_replans"] >= 1 and off["confirm_replans"] == 0
     assert 2 * on["planner"]["calls"] < off["planner"]["calls"]

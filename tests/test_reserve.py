@@ -43,8 +43,9 @@ def test_crossing_two_seed_84_is_resolved_in_the_whole_range_where_the_band_says
     case until the QP's close knots were tied, plan/qp_exact.py; it now has no infeasible
     period. Seed 84 is crossing_two's first seed that uses the whole range.) The detector runs on
     whole cubes (`boxes = "cells"`), under which the seed was found: with the path's boxes its
-    band holds to the end (seeds 80-87 then need no whole range; no other seed was searched)."""
-    on, off, sc = flown_with_and_without("crossing_two", 84, "whole_range", boxes="cells")
+    band holds to the end (seeds 80-87 then need no whole range; no other seed was searched), and
+    with the 1 s margin of eq. 14 that was the default then (with the default 0 the band holds)."""
+    on, off, sc = flown_with_and_without("crossing_two", 84, "whole_range", boxes="cells", margin_s=1.0)
     assert on["status"] == "ok" and on["reserve_periods"] >= 1
     assert on["min_separation_m"] >= sc.separation.minimum_m
     assert off["status"] == "infeasible" and off["reserve_periods"] == 0
