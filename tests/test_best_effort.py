@@ -109,3 +109,27 @@ def test_an_answer_that_leaves_out_only_head_on_pairs_is_flown_as_it_is():
     # its own profiles keep what it resolved (the head-on pair left out of the check)
     assert keeps_resolved(full, det, st, 0.0, CFG, full.profiles)
     assert not keeps_resolved(full, det, st, 0.0, CFG, nominal(st))
+
+
+def test_the_plans_on_narrowed_spreads_keep_a_margin_when_the_scenario_has_none():
+    # at 95 % the joint along-track buffer is the margin; a best effort gives it up, so its
+    # detections and plans keep BEST_EFFORT_MARGIN_S between two UAVs' ranges
+    cfg = replace(CFG, margin_s=0.0)
+    det, st = crossing(2 * WIDE_M)
+    full = plan(det, st, 0.0, cfg, current=nominal(st))
+    assert full.status == "infeasible"
+    margins = []
+
+    def redetect(scale, margin_s):
+        margins.append(margin_s)
+        return crossing(2 * WIDE_M * scale)[0]
+
+    out = best_effort(full, det, redetect, st, 0.0, cfg, nominal(st), None)
+    assert margins and set(margins) == {BEST_EFFORT_MARGIN_S} and BEST_EFFORT_MARGIN_S > 0
+    scale = BEST_EFFORT_SCALES[len(margins) - 1]
+    assert f"best effort, flown: at {scale:g} x the spreads" in out.message
+    narrow = crossing(2 * WIDE_M * scale)[0]
+    ordered = plan(narrow, st, 0.0, replace(cfg, margin_s=BEST_EFFORT_MARGIN_S), current=nominal(st))
+    assert ordered.status == "ok" and ordered.orders
+    res = replace(ordered, profiles=out.profiles)
+    assert exact_order_violations(narrow, st, res, BEST_EFFORT_MARGIN_S) == []
