@@ -159,6 +159,7 @@ class ZoneProblem:
     collision: bool
     links: dict[tuple[str, str], Link] = field(default_factory=dict)
     _memo: dict[tuple[str, ...], list] = field(default_factory=dict, init=False, compare=False, repr=False)
+    _pair_memo: dict[tuple[str, str], list] = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def passage(self, vehicle: str) -> Passage:
         for p in self.passages:
@@ -195,23 +196,32 @@ class ZoneProblem:
         the margin plus extra (s, passages.order_extra_s: the pair's joint spread) before the
         second enters. Pairs that do not conflict directly are not constrained: the
         detector's guarantee is pairwise (docs/detector.md), so the order among them does not
-        matter. Memoised per order (the tree and the QP ask for the same orders many times).
+        matter. Memoised per order (the tree and the QP ask for the same orders many times) and
+        per ordered pair (the tree's orders share most of their pairs).
         """
         hit = self._memo.get(order)
         if hit is not None:
             return hit
-        lm = self.links
         out = []
         for i in range(len(order)):
             for j in range(i + 1, len(order)):
-                x, y = order[i], order[j]
-                lk = lm.get((x, y)) or lm.get((y, x))
-                if lk is None:
-                    continue
-                parts = [(pa, pb) if lk.a == x else (pb, pa) for pa, pb in lk.parts]
-                out.extend((x, y, px, py, order_extra_s(px, py)) for px, py in _strongest(parts))
+                out.extend(self._ordered_pair(order[i], order[j]))
         self._memo[order] = out
         return out
+
+    def _ordered_pair(self, x: str, y: str) -> list[tuple[str, str, Passage, Passage, float]]:
+        """`constraints`' rows of x before y (empty when they are not linked), memoised."""
+        hit = self._pair_memo.get((x, y))
+        if hit is not None:
+            return hit
+        lm = self.links
+        lk = lm.get((x, y)) or lm.get((y, x))
+        rows = []
+        if lk is not None:
+            parts = [(pa, pb) if lk.a == x else (pb, pa) for pa, pb in lk.parts]
+            rows = [(x, y, px, py, order_extra_s(px, py)) for px, py in _strongest(parts)]
+        self._pair_memo[(x, y)] = rows
+        return rows
 
 
 def _strongest(parts: list[tuple[Passage, Passage]]) -> list[tuple[Passage, Passage]]:
@@ -279,6 +289,8 @@ class Problem:
             have moved its windows a little; the extra shrinks as the encounter nears.
         vehicles: model per planned cooperative vehicle id (sorted ids).
         zones: zones with at least two vehicles still ahead of (or inside) them.
+        reach_memo: each vehicle's reachable slowness per knot once computed (schedule.reach):
+            every tree node's schedule starts from it.
     """
 
     t_now: float
@@ -287,6 +299,7 @@ class Problem:
     vehicles: dict[str, SegmentModel]
     zones: tuple[ZoneProblem, ...]
     slack_rate: float = 0.0
+    reach_memo: dict[str, np.ndarray] = field(default_factory=dict, init=False, compare=False, repr=False)
 
 
 def build_problem(detection: Detection, states: dict[str, VehicleState], t_now: float,

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from testbed.plan.deadline import Deadline
-from testbed.plan.kinematics import accel_step, decel_reach, model_arrival_times, model_segment_times
+from testbed.plan.kinematics import accel_step, decel_reach, model_segment_times
 from testbed.plan.problem import Problem, SegmentModel
 from testbed.plan.tolerances import TIME_EPS_S
 from testbed.plan.types import Detection
@@ -89,12 +89,32 @@ def _arrival(s: np.ndarray, p0: float, c: np.ndarray, floor: np.ndarray, reach: 
     return t
 
 
+@njit("float64[:](float64[:], float64[:])", cache=True)
+def _knot_times(s: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """kinematics.model_arrival_times, compiled (the same sums in the same order: the same bits,
+    tested): (K+1,) model times (s) from knot 0 to every knot of knots s (m), slowness p (s/m)."""
+    t = np.empty(s.size)
+    t[0] = 0.0
+    for k in range(s.size - 1):
+        t[k + 1] = t[k] + (s[k + 1] - s[k]) * 0.5 * (p[k] + p[k + 1])
+    return t
+
+
 def reach(m: SegmentModel) -> np.ndarray:
     """(K+1,) largest slowness (s/m) reachable at each knot by braking at the limit from now."""
     r = np.empty(m.K + 1)
     r[0] = m.p0
     for j in range(m.K):
         r[j + 1] = min(m.p_hi, decel_reach(r[j], m.c[j]))
+    return r
+
+
+def problem_reach(problem: Problem, vid: str) -> np.ndarray:
+    """`reach` of vehicle vid's model, computed once per problem (Problem.reach_memo; shared by
+    the schedules of every node: not to be written to)."""
+    r = problem.reach_memo.get(vid)
+    if r is None:
+        r = problem.reach_memo[vid] = reach(problem.vehicles[vid])
     return r
 
 
@@ -112,29 +132,24 @@ class VehicleSchedule:
     def __init__(self, model: SegmentModel, reach: np.ndarray, floor: np.ndarray):
         self.model = model
         self.reach = reach
-        self.floor = np.minimum(floor, reach)
-        self.p = envelope(model, self.floor)
-        self.T = model_arrival_times(model.s, self.p)
+        self._set_floor(floor)
 
     def _set_floor(self, floor: np.ndarray) -> None:
         self.floor = np.minimum(floor, self.reach)
         self.p = envelope(self.model, self.floor)
-        self.T = model_arrival_times(self.model.s, self.p)
-
-    def _arrival(self, floor: np.ndarray, J: int) -> float:
-        m = self.model
-        return _arrival(m.s, float(m.p0), m.c, floor, self.reach, J)
+        self.T = _knot_times(self.model.s, self.p)
 
     def yield_to(self, J: int, t_req: float, best_effort: bool = False, hold_to: int | None = None) -> bool:
         """Slow down so as to reach knot J no earlier than t_req (s); False when impossible.
 
         The cap is a dip at knot J, deepened to the slowest speed, then widened backwards at the
         slowest speed (knots J-n+1..J at p_hi, knot J-n at a level x found by bisection), so the
-        slowdown is the smallest and the latest that suffices. With best_effort, an impossible
-        request leaves the vehicle at its slowest reachable profile up to knot J and, when
-        hold_to (its exit knot of that range) is given, as slow as it can be through the range
-        up to it (also when J is 0: it is already in the range it should have entered later):
-        it falls back from the vehicle it should have let pass instead of speeding up again.
+        slowdown is the smallest and the latest that suffices (`_yield_floor`). With best_effort,
+        an impossible request leaves the vehicle at its slowest reachable profile up to knot J
+        and, when hold_to (its exit knot of that range) is given, as slow as it can be through
+        the range up to it (also when J is 0: it is already in the range it should have entered
+        later): it falls back from the vehicle it should have let pass instead of speeding up
+        again.
         """
         if self.T[J] >= t_req:
             return True
@@ -144,43 +159,71 @@ class VehicleSchedule:
                 f[1 : hold_to + 1] = np.maximum(f[1 : hold_to + 1], self.model.p_hi)
                 self._set_floor(f)
             return False
-        hi = self.model.p_hi
-
-        def floor_for(n: int, x: float) -> np.ndarray:
-            f = self.floor.copy()
-            f[J - n + 1 : J + 1] = np.maximum(f[J - n + 1 : J + 1], hi)
-            f[J - n] = max(f[J - n], x)
-            return f
-
-        # smallest n (knots at p_hi before J) such that the dip at level hi at knot J-n suffices
-        lo_n, hi_n = 0, J - 1
-        if self._arrival(floor_for(hi_n, hi), J) < t_req:
-            if best_effort:
-                f = floor_for(hi_n, hi)
-                if hold_to is not None and hold_to > J:  # and as slow as it can be through the range
-                    f[J : hold_to + 1] = np.maximum(f[J : hold_to + 1], hi)
-                self._set_floor(f)
+        m = self.model
+        code, f = _yield_floor(m.s, float(m.p0), m.c, self.floor, self.reach, float(m.p_hi), J, float(t_req),
+                               best_effort, -1 if hold_to is None else hold_to)
+        if code == _KEPT:
             return False
-        while lo_n < hi_n:
-            mid = (lo_n + hi_n) // 2
-            if self._arrival(floor_for(mid, hi), J) >= t_req:
-                hi_n = mid
-            else:
-                lo_n = mid + 1
-        n = lo_n
-        x_lo, x_hi = float(self.floor[J - n]), hi
-        t_hi = self._arrival(floor_for(n, x_hi), J)
-        for _ in range(60):
-            if t_hi - t_req <= YIELD_TOL_S or x_hi - x_lo <= BISECT_REL * x_hi:
-                break
-            mid = 0.5 * (x_lo + x_hi)
-            t_mid = self._arrival(floor_for(n, mid), J)
-            if t_mid >= t_req:
-                x_hi, t_hi = mid, t_mid
-            else:
-                x_lo = mid
-        self._set_floor(floor_for(n, x_hi))
-        return self.T[J] >= t_req - TIME_EPS_S
+        self._set_floor(f)
+        return code == _FOUND and bool(self.T[J] >= t_req - TIME_EPS_S)
+
+
+_KEPT, _SLOWEST, _FOUND = 0, 1, 2
+"""`_yield_floor`'s answers: impossible, floor unchanged; impossible, the best effort's floor;
+the floor found."""
+
+
+@njit(cache=True)
+def _dip(floor: np.ndarray, out: np.ndarray, J: int, n: int, x: float, hi: float) -> np.ndarray:
+    """out = floor with the yield's dip: knots J-n+1..J raised to hi, knot J-n to x (s/m)."""
+    out[:] = floor
+    for k in range(J - n + 1, J + 1):
+        out[k] = max(out[k], hi)
+    out[J - n] = max(out[J - n], x)
+    return out
+
+
+@njit("Tuple((int64, float64[:]))(float64[:], float64, float64[:], float64[:], float64[:], float64, int64, "
+      "float64, boolean, int64)", cache=True)
+def _yield_floor(s, p0, c, floor, reach, hi, J, t_req, best_effort, hold_to):
+    """The floor (K+1,) s/m with which a vehicle reaches knot J >= 1 no earlier than t_req (s),
+    slowing as little and as late as possible (`VehicleSchedule.yield_to`; floor is its current
+    one, clipped to reach; hold_to: the range's exit knot, -1 for none).
+
+    Returns (_FOUND, floor), (_SLOWEST, the best effort's floor) or (_KEPT, floor) when the
+    request is impossible without best_effort. Compiled by numba: each bisection step is one
+    envelope (`_arrival`), and the Python loop around them was half of ring_8's planner time;
+    `py_func` is the same code run by Python and gives the same bits (tested).
+    """
+    f = np.empty_like(floor)
+    # smallest n (knots at hi before J) such that the dip at level hi at knot J-n suffices
+    lo_n, hi_n = 0, J - 1
+    if _arrival(s, p0, c, _dip(floor, f, J, hi_n, hi, hi), reach, J) < t_req:
+        if not best_effort:
+            return _KEPT, floor
+        if hold_to > J:  # and as slow as it can be through the range
+            for k in range(J, hold_to + 1):
+                f[k] = max(f[k], hi)
+        return _SLOWEST, f
+    while lo_n < hi_n:
+        mid = (lo_n + hi_n) // 2
+        if _arrival(s, p0, c, _dip(floor, f, J, mid, hi, hi), reach, J) >= t_req:
+            hi_n = mid
+        else:
+            lo_n = mid + 1
+    n = lo_n
+    x_lo, x_hi = floor[J - n], hi
+    t_hi = _arrival(s, p0, c, _dip(floor, f, J, n, x_hi, hi), reach, J)
+    for _ in range(60):
+        if t_hi - t_req <= YIELD_TOL_S or x_hi - x_lo <= BISECT_REL * x_hi:
+            break
+        mid_x = 0.5 * (x_lo + x_hi)
+        t_mid = _arrival(s, p0, c, _dip(floor, f, J, n, mid_x, hi), reach, J)
+        if t_mid >= t_req:
+            x_hi, t_hi = mid_x, t_mid
+        else:
+            x_lo = mid_x
+    return _FOUND, _dip(floor, f, J, n, x_hi, hi)
 
 
 def fastest_times(m: SegmentModel, base: Base = "max") -> np.ndarray:
@@ -257,7 +300,7 @@ def schedule(
     sch = {}
     for vid, m in problem.vehicles.items():
         deadline.check()
-        sch[vid] = VehicleSchedule(m, reach(m), base_floor(m, base))
+        sch[vid] = VehicleSchedule(m, problem_reach(problem, vid), base_floor(m, base))
     margin = problem.plan_margin_s
     zones = {z.zone_id: z for z in problem.zones}
     cons = {zid: zones[zid].constraints(o) for zid, o in orders.items()}

@@ -37,7 +37,7 @@ import numpy as np
 from testbed.plan.deadline import BudgetReached, Deadline
 from testbed.plan.problem import Passage, Problem, ZoneProblem
 from testbed.plan.schedule import (Base, Failure, Schedule, VehicleSchedule, estimated_arrivals, fastest_times,
-                                   first_orders, reach, schedule)
+                                   first_orders, problem_reach, schedule)
 from testbed.plan.tolerances import TIME_EPS_S
 
 HEAD_ON = "head-on on a shared segment: no speed profile can separate them"
@@ -100,7 +100,7 @@ def zone_bounds(problem: Problem, base: Base = "max", deadline: Deadline | None 
     for vid, m in problem.vehicles.items():
         deadline.check()
         fast[vid] = fastest_times(m, base)
-        slow[vid] = VehicleSchedule(m, reach(m), np.full(m.K + 1, m.p_hi)).T
+        slow[vid] = VehicleSchedule(m, problem_reach(problem, vid), np.full(m.K + 1, m.p_hi)).T
     out = {}
     for z in problem.zones:
         coop = {p.vehicle: p.cooperative for p in z.passages}
