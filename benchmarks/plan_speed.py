@@ -23,8 +23,8 @@ Cases:
 Goals on this machine: 20, 200 and 2000 ms (paper, ring8, ring16; the lanes cases borrow the
 ring goals).
 
-The search's compiled kernels (schedule._envelope, schedule._arrival, kinematics.accel_step;
-numba) are then timed against the same code run by Python (their py_func), on the lanes8 case,
+The search's compiled kernels (schedule._envelope, _arrival, _dip, _yield_floor, _knot_times,
+kinematics.accel_step; numba) are then timed against the same code run by Python (their py_func), on the lanes8 case,
 alternating call by call in this run (--kernel-repeats calls each): `kernels_speedup` is the
 median of the per-call ratios Python / compiled (same answers: the kernels give the same bits).
 
@@ -111,7 +111,8 @@ def time_plan(det, states, t_now, repeats, warm=False):
     return statistics.median(times), res
 
 
-_KERNELS = {"_envelope": schedule._envelope, "_arrival": schedule._arrival, "accel_step": kinematics.accel_step}
+_KERNELS = {"_envelope": schedule._envelope, "_arrival": schedule._arrival, "accel_step": kinematics.accel_step,
+            "_dip": schedule._dip, "_yield_floor": schedule._yield_floor, "_knot_times": schedule._knot_times}
 """The compiled kernels, by their names in testbed.plan.schedule (whose Python code calls them)."""
 
 
