@@ -23,8 +23,7 @@ plan_events), which are the periods with a predicted collision.
 Measured on the calibration seeds (docs/planner.md, "Tightening"): without the larger slack,
 ring_4 seed 4 ended "infeasible" (a plan tightened at t = 10 s, 20 s before the encounter, left
 no room for the next predictions); with a fixed extra margin of 1 s instead, crossing_two kept
-none of the gain; at 0.05 s/s instead of 0.1, overtake's tightened in-trail plans left too little
-room (TIGHTEN_SLACK_RATE).
+none of the gain.
 """
 
 from __future__ import annotations
@@ -47,14 +46,10 @@ from testbed.run.confirm import changed_profiles, on_own_prediction
 TIGHTEN_GAIN_REL = 0.8
 """A tighter plan replaces the flown one when its cost J is below this share of the flown plan's
 J on the same problem."""
-TIGHTEN_SLACK_RATE = 0.1
+TIGHTEN_SLACK_RATE = 0.05
 """The tighter plan keeps an extra margin of this much per second to the encounter (s/s; the
 problem's slack_rate, 0.02 by default): room for the next predictions to move the windows,
-which move more the farther the encounter is. 0.05 until issue 12's study of overtake's
-"infeasible" periods (docs/planner.md, "Tightening as the encounter nears"): most of them came
-from tightened plans (without tightening, calibration seeds 100-199: 4 of 284 periods against 16
-of 386), and at 0.1 its in-trail follower keeps room for the leader that lags its schedule at the
-top of its band (4 of 293; 0.2: 3 of 137 in 51 runs, with more delay)."""
+which move more the farther the encounter is."""
 NOMINAL_TOL_MPS = 1e-3
 """A profile whose speeds from the UAV's position on are all within this of its nominal v_ref
 (m/s) leaves nothing to tighten. The QP's answers carry round-off of 1e-7 to 1e-5 m/s on the
