@@ -20,6 +20,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from testbed import numerics as _numerics
+
+_numerics.pin_numpy_dispatch()  # before any module imports numpy (testbed/numerics.py)
+
 __version__ = "0.1.0"
 
 _PUBLIC = {

@@ -8,6 +8,8 @@ import dataclasses
 
 import pytest
 
+import testbed  # noqa: F401  (first, before any test module imports numpy: testbed/numerics.py)
+
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--all-seeds", action="store_true", default=False,
