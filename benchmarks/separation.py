@@ -1,7 +1,7 @@
 """Separation Monte-Carlo: does separation hold? P(LoS), infeasible periods, separation, delay.
 
     python benchmarks/separation.py [--seeds A:B] [--scenarios NAME ...] [--resolvers NAME ...]
-        [--jobs N] [--out DIR] [--timeout S] [--quick]
+        [--jobs N] [--out DIR] [--timeout S] [--quick] [--set TABLE.KEY=VALUE ...]
 
 Every scenario is flown closed loop at its own particle count (`[predictor] particles`), once per
 seed and resolver, through the batch machinery of `testbed batch` (testbed/batch: local worker
@@ -12,6 +12,11 @@ Defaults: seeds 0:100, the solvable scenarios (SOLVABLE) and head_on, every regi
 (testbed.config.ResolverName), 1 job. --quick: seeds 0:2 of paper_three_uav, crossing_two,
 noncoop_intruder and overtake with paper and fcfs (16 runs, about 2-4 min on one core); an
 explicit --seeds, --scenarios or --resolvers overrides the corresponding --quick choice.
+
+--set TABLE.KEY=VALUE (repeatable) flies every scenario with that setting changed, as if written
+in its file (testbed/scenario/overrides.py: `--set planner.margin_s=0.5`, `--set
+planner.improve=false`; the files are not touched); such a study's DIR defaults to
+runs/separation/<code digest>-set-<digest of the settings>, apart from the scenarios' own runs.
 
 DIR defaults to runs/separation/<code digest>: the batch's resume compares a run's scenario,
 seed, resolver, particles and testbed version, not the code, so results are kept apart per
@@ -215,6 +220,14 @@ def code_digest(root: Path) -> str:
     return h.hexdigest()[:12]
 
 
+def overrides_suffix(overrides: Sequence[str]) -> str:
+    """"" without overrides, else "-set-" and 8 hex digits of their SHA-256 (order kept: a later
+    --set of the same key wins, so the order is part of the study)."""
+    if not overrides:
+        return ""
+    return "-set-" + hashlib.sha256("\n".join(overrides).encode()).hexdigest()[:8]
+
+
 class Progress:
     """One line per finished run on stderr: count, run, status, closest pair distance, elapsed
     and remaining wall time (from the mean so far)."""
@@ -249,6 +262,8 @@ def _options(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--timeout", type=float, default=1800.0, help="per-run wall-time limit, s (failed past it)")
     ap.add_argument("--quick", action="store_true", help="a few minutes: " + ", ".join(QUICK_SCENARIOS)
                     + f", seeds {QUICK_SEEDS}, {' and '.join(QUICK_RESOLVERS)}")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                    help="fly every scenario with this setting changed (repeatable), e.g. planner.margin_s=0.5")
     args = ap.parse_args(argv)
     if args.seeds is None:
         args.seeds = QUICK_SEEDS if args.quick else "0:100"
@@ -257,7 +272,8 @@ def _options(argv: Sequence[str] | None) -> argparse.Namespace:
     if args.resolvers is None:
         args.resolvers = list(QUICK_RESOLVERS if args.quick else RESOLVERS)
     if args.out is None:
-        args.out = Path("runs") / "separation" / code_digest(Path(__file__).resolve().parents[1])
+        args.out = Path("runs") / "separation" / (code_digest(Path(__file__).resolve().parents[1])
+                                                  + overrides_suffix(args.overrides))
     return args
 
 
@@ -286,7 +302,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _options(argv)
     try:
         seeds = parse_seeds(args.seeds)
-        scenarios = [load_scenario(s) for s in args.scenarios]
+        scenarios = [load_scenario(s, overrides=args.overrides) for s in args.scenarios]
         specs = plan_batch(scenarios, seeds, args.resolvers, out_dir=args.out, rrd=False)
         if args.jobs < 1:
             raise InputError(f"expected at least one job, got {args.jobs}", key="--jobs")
@@ -303,6 +319,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(json.dumps({
         **headline(groups), "seeds": [seeds[0], seeds[-1] + 1], "resolvers": list(args.resolvers),
         "scenarios": [sc.name for sc in scenarios], "particles": {sc.name: sc.predictor.particles for sc in scenarios},
+        "set": list(args.overrides),
         "runs": len(specs), "flown_now": len(result.executed), "kept": len(result.skipped), "missing": missing,
         "interrupted": result.interrupted, "out": str(args.out), "jobs": args.jobs,
         "wall_s": round(time.perf_counter() - t0, 1), "loadavg_1min": round(os.getloadavg()[0], 2),

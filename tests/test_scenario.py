@@ -365,3 +365,22 @@ def test_budget_refusals_name_the_key_and_the_estimate():
     with pytest.raises(InputError) as exc:
         check_budget(dataclasses.replace(slow, uavs=long_paths), particles=20_000)
     assert exc.value.key == "predictor.particles" and "of wall time" in str(exc.value)
+
+
+def test_overrides_change_a_setting_as_the_file_would_and_meet_its_checks(tmp_path):
+    """`load_scenario(path, overrides=[...])` (a study's `--set`): the value is merged into the
+    file's table and validated there (the error names the file and the full key), malformed
+    overrides name the flag, and the file itself is not touched."""
+    path = write(tmp_path, GOOD)
+    before = path.read_text()
+    sc = load_scenario(path, overrides=["planner.margin_s=0.5", "planner.improve=false", 'separation.boxes="cells"'])
+    assert (sc.planner.margin_s, sc.planner.improve, sc.separation.boxes) == (0.5, False, "cells")
+    assert load_scenario(path).planner == load_scenario(path, overrides=[]).planner
+    with pytest.raises(InputError) as exc:
+        load_scenario(path, overrides=["planner.margin_s=-1"])
+    assert exc.value.file == str(path) and exc.value.key == "planner.margin_s"
+    for bad in ("planner.margin_s", "uav.altitude_m=5", "planner.margin_s=fast", "margin_s=1"):
+        with pytest.raises(InputError) as exc:
+            load_scenario(path, overrides=[bad])
+        assert exc.value.key == "--set", bad
+    assert path.read_text() == before

@@ -130,5 +130,24 @@ def test_two_seeds_end_to_end_and_resumed(tmp_path, capsys):
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert bench.main(["--seeds", "3:1", "--scenarios", "crossing_two", "--out", str(tmp_path)]) == 2
     assert bench.main(["--jobs", "0", "--scenarios", "crossing_two", "--out", str(tmp_path)]) == 2
+    assert bench.main(["--set", "planner.margin_s=-1", "--scenarios", "crossing_two", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and all(line.startswith("error: ") for line in err)
+    assert len(err) == 3 and all(line.startswith("error: ") for line in err)
+    assert "planner.margin_s" in err[2] and "crossing_two.toml" in err[2]
+
+
+def test_a_study_with_a_setting_changed_is_flown_and_kept_apart(tmp_path, capsys):
+    """--set flies the scenario with the setting changed: in the same folder the scenario's own
+    run is flown again, not taken for the study's (their recorded scenarios differ), and the
+    default folder of a study is not the scenarios' own."""
+    base = ["--seeds", "0:1", "--scenarios", "crossing_two", "--resolvers", "paper", "--out", str(tmp_path)]
+    run_file = tmp_path / "runs" / "crossing_two-s0-paper.json"
+    assert bench.main(base) == 0
+    own = json.loads(run_file.read_text())
+    assert bench.main(base + ["--set", "planner.margin_s=3"]) == 0
+    last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (last["flown_now"], last["kept"], last["set"]) == (1, 0, ["planner.margin_s=3"])
+    study = json.loads(run_file.read_text())
+    assert study["settings"]["scenario_sha256"] != own["settings"]["scenario_sha256"]
+    plain, changed = bench._options([]).out, bench._options(["--set", "planner.margin_s=3"]).out
+    assert changed.name.startswith(plain.name + "-set-") and changed != bench._options(["--set", "planner.margin_s=4"]).out

@@ -13,6 +13,7 @@ import math
 import os
 import stat
 import tomllib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ from testbed.errors import InputError
 from testbed.resources import scenario_path
 from testbed.scenario.budget import check_budget
 from testbed.scenario.checks import check_heights, check_start_times, check_wind
+from testbed.scenario.overrides import apply_overrides
 from testbed.scenario.limits import (MAX_DESCRIPTION_CHARS, MAX_FILE_BYTES, MAX_HORIZONTAL_M, MAX_UAVS,
                                      MAX_WAYPOINTS, MIN_WAYPOINT_SPACING_M, NAME_PATTERN, NAME_RULE)
 from testbed.scenario.reader import TableReader, describe, is_finite_number, show
@@ -38,15 +40,18 @@ _UAV_KEYS = {"id", "aircraft", "cooperative", "min_speed_mps", "max_speed_mps",
 # --- the file -------------------------------------------------------------------------------
 
 
-def load_scenario(path: str | Path, *, check_aircraft: bool = True) -> Scenario:
+def load_scenario(path: str | Path, *, check_aircraft: bool = True, overrides: Sequence[str] = ()) -> Scenario:
     """Load and validate a scenario file.
 
     Args:
         path: a TOML file, or the stem of a scenario of the library (e.g. "paper_three_uav").
         check_aircraft: check that each UAV's airframe exists and can fly its speeds.
+        overrides: `TABLE.KEY=VALUE` settings merged into the file's tables before validation
+            (a study's changed setting, overrides.py; the file is not touched).
 
     Raises:
-        InputError: one line naming the file, the key and what was expected.
+        InputError: one line naming the file, the key and what was expected (a malformed
+            override: the key "--set").
     """
     p = scenario_path(path)
     file = str(p)
@@ -59,6 +64,8 @@ def load_scenario(path: str | Path, *, check_aircraft: bool = True) -> Scenario:
         raise InputError("not valid TOML: nested too deeply", file=file) from None
     except ValueError as exc:  # e.g. an integer of more digits than Python converts
         raise InputError(f"not valid TOML: {exc}", file=file) from None
+    if overrides:
+        data = apply_overrides(data, overrides)
     return parse_scenario(data, file=file, default_name=p.stem, check_aircraft=check_aircraft)
 
 
@@ -224,14 +231,16 @@ def _separation(r: TableReader) -> SeparationConfig:
 def _planner(r: TableReader) -> PlannerConfig:
     numbers = ("margin_s", "max_time_s", "tracking_gain_per_s", "tracking_max_correction_mps",
                "tracking_reserve_mps")
-    r.check_known({"resolver", "max_nodes", "tracking", *numbers})
+    switches = ("best_effort", "confirm", "whole_range", "improve")
+    r.check_known({"resolver", "max_nodes", "tracking", *numbers, *switches})
     return PlannerConfig(
         resolver=r.string("resolver", default_of(PlannerConfig, "resolver"),  # type: ignore[arg-type]
                           choices=choices(ResolverName)),
         max_nodes=r.integer("max_nodes", default_of(PlannerConfig, "max_nodes")),
         tracking=r.string("tracking", default_of(PlannerConfig, "tracking"),  # type: ignore[arg-type]
                           choices=choices(Tracking)),
-        **{k: r.number(k, default_of(PlannerConfig, k)) for k in numbers})
+        **{k: r.number(k, default_of(PlannerConfig, k)) for k in numbers},
+        **{k: r.boolean(k, default_of(PlannerConfig, k)) for k in switches})
 
 
 # --- the UAVs -------------------------------------------------------------------------------
