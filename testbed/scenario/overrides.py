@@ -2,9 +2,9 @@
 
 A study that asks "what if the planner's margin were 0.5 s" flies the library's scenarios with one
 setting changed, without editing the scenario files (they are the yardstick). Each override is
-merged into the file's TOML table before validation (`load_scenario(path, overrides=...)`), so it meets the same checks and the same
-errors as a value written in the file; VALUE is a TOML value (`0.5`, `false`, `"time"`,
-`[1.0, 0.0, 0.0]`). Only the scenario's settings tables can be overridden: not the UAVs, the
+merged into the file's TOML table before validation (`load_scenario(path, overrides=...)`), so
+it meets the same checks and the same errors as a value written in the file; VALUE is a TOML
+value (`0.5`, `false`, `"time"`, `[1.0, 0.0, 0.0]`). Only the scenario's settings tables can be overridden: not the UAVs, the
 name or the duration, which make a different scenario.
 """
 
@@ -36,7 +36,7 @@ def parse_override(text: str, flag: str = "--set") -> tuple[str, str, Any]:
         raise InputError(f"expected a table among {', '.join(SETTINGS_TABLES)}, got {table!r} in {text!r}", key=flag)
     try:
         value = tomllib.loads(f"v = {value_text.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (ValueError, RecursionError):  # TOMLDecodeError is a ValueError
         raise InputError(f"expected a TOML value after '=' (0.5, false, \"time\", [1, 2]), got {text!r}",
                          key=flag) from None
     return table, key, value
