@@ -221,8 +221,8 @@ def code_digest(root: Path) -> str:
 
 
 def overrides_suffix(overrides: Sequence[str]) -> str:
-    """"" without overrides, else "-set-" and 8 hex digits of their SHA-256 (order kept: a later
-    --set of the same key wins, so the order is part of the study)."""
+    """The default folder's suffix: empty without overrides, else "-set-" and 8 hex digits of
+    their SHA-256 (in order: a later --set of the same key wins, so the order is part of the study)."""
     if not overrides:
         return ""
     return "-set-" + hashlib.sha256("\n".join(overrides).encode()).hexdigest()[:8]

@@ -23,9 +23,9 @@ from testbed.errors import InputError
 from testbed.resources import scenario_path
 from testbed.scenario.budget import check_budget
 from testbed.scenario.checks import check_heights, check_start_times, check_wind
-from testbed.scenario.overrides import apply_overrides
 from testbed.scenario.limits import (MAX_DESCRIPTION_CHARS, MAX_FILE_BYTES, MAX_HORIZONTAL_M, MAX_UAVS,
                                      MAX_WAYPOINTS, MIN_WAYPOINT_SPACING_M, NAME_PATTERN, NAME_RULE)
+from testbed.scenario.overrides import apply_overrides
 from testbed.scenario.reader import TableReader, describe, is_finite_number, show
 from testbed.scenario.schema import BOX_MODES, CROSS_TRACK_MODES, SPREAD_MODES, Scenario, Uav
 from testbed.turbulence import TURBULENCE_LEVELS

@@ -19,36 +19,38 @@ from testbed.errors import InputError
 
 SETTINGS_TABLES = ("environment", "sensors", "predictor", "separation", "planner")
 """The tables whose keys `--set` may change."""
+FLAG = "--set"
+"""The key a malformed override's error names (the flag of benchmarks/separation.py)."""
 
 
-def parse_override(text: str, flag: str = "--set") -> tuple[str, str, Any]:
+def parse_override(text: str) -> tuple[str, str, Any]:
     """(table, key, value) of one `TABLE.KEY=VALUE`.
 
     Raises:
         InputError: not of that form, a table outside SETTINGS_TABLES, or a VALUE that is not a
-            TOML value (key `flag`).
+            TOML value (key FLAG).
     """
     head, sep, value_text = str(text).partition("=")
     table, dot, key = head.strip().partition(".")
     if not sep or not dot or not key or "." in key:
-        raise InputError(f"expected TABLE.KEY=VALUE (e.g. planner.margin_s=0.5), got {text!r}", key=flag)
+        raise InputError(f"expected TABLE.KEY=VALUE (e.g. planner.margin_s=0.5), got {text!r}", key=FLAG)
     if table not in SETTINGS_TABLES:
-        raise InputError(f"expected a table among {', '.join(SETTINGS_TABLES)}, got {table!r} in {text!r}", key=flag)
+        raise InputError(f"expected a table among {', '.join(SETTINGS_TABLES)}, got {table!r} in {text!r}", key=FLAG)
     try:
         value = tomllib.loads(f"v = {value_text.strip()}")["v"]
     except (ValueError, RecursionError):  # TOMLDecodeError is a ValueError
         raise InputError(f"expected a TOML value after '=' (0.5, false, \"time\", [1, 2]), got {text!r}",
-                         key=flag) from None
+                         key=FLAG) from None
     return table, key, value
 
 
-def apply_overrides(data: dict[str, Any], overrides: Sequence[str], flag: str = "--set") -> dict[str, Any]:
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """A copy of a scenario's TOML data with each override's value in its table."""
     out = copy.deepcopy(data)
     for text in overrides:
-        table, key, value = parse_override(text, flag)
+        table, key, value = parse_override(text)
         section = out.setdefault(table, {})
         if not isinstance(section, dict):
-            raise InputError(f"expected [{table}] to be a table to set {key!r} in", key=flag)
+            raise InputError(f"expected [{table}] to be a table to set {key!r} in", key=FLAG)
         section[key] = value
     return out
