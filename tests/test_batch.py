@@ -339,16 +339,14 @@ def test_ray_and_local_give_the_same_metrics(tiny, tmp_path):
     specs_l = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "l", rrd=False)
     run_batch(specs_l, out_dir=tmp_path / "l", backend="local", jobs=2)
     slow = load_scenario(_scenario(tmp_path, "slow", 3000.0, 25000.0))
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        specs_r = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
-        res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2)
-        specs_t = plan_batch([slow], [0], ["paper"], out_dir=tmp_path / "t", rrd=False)
-        t0 = time.monotonic()
-        res_t = run_batch(specs_t, out_dir=tmp_path / "t", backend="ray", jobs=2, timeout_s=3.0)
-        took = time.monotonic() - t0
-    finally:
-        ray.shutdown()
+    # each batch starts a local Ray instance of its own, from a driver child process
+    specs_r = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "r", rrd=False)
+    res = run_batch(specs_r, out_dir=tmp_path / "r", backend="ray", jobs=2)
+    specs_t = plan_batch([slow], [0], ["paper"], out_dir=tmp_path / "t", rrd=False)
+    t0 = time.monotonic()
+    res_t = run_batch(specs_t, out_dir=tmp_path / "t", backend="ray", jobs=2, timeout_s=3.0)
+    took = time.monotonic() - t0
+    assert "ray" not in sys.modules or not ray.is_initialized()  # nothing of Ray stays here
     # the Ray task past the timeout is stopped and recorded as failed
     assert [s.stem for s, _ in res_t.failed] == ["slow-s0-paper"] and took < 25.0
     assert res_t.executed[0][1]["error"].startswith("timeout")
@@ -360,6 +358,44 @@ def test_ray_and_local_give_the_same_metrics(tiny, tmp_path):
         assert _strip_timings(remote[stem]) == _strip_timings(local[stem])
     # different seeds are different runs (the comparison above is not vacuous)
     assert _strip_timings(local["tiny-s0-paper"]) != _strip_timings(local["tiny-s1-paper"])
+
+
+_CONNECTED_CALLER = """
+import sys
+from pathlib import Path
+import testbed
+import ray
+from testbed.batch import plan_batch, run_batch
+from testbed.scenario import load_scenario
+
+scenario, out, tmp = load_scenario(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
+ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, _temp_dir=str(tmp))
+res = run_batch(plan_batch([scenario], [0], ["paper"], out_dir=out, rrd=False), out_dir=out, backend="ray")
+# a worker of another job than this one (ffffffff: started before any job) ran on this cluster
+logs = Path(ray._private.worker._global_node.get_session_dir_path()) / "logs"
+mine = ray.get_runtime_context().get_job_id()
+others = {p.name.split("-")[2] for p in logs.glob("worker-*.out")} - {"ffffffff", mine}
+print(len(res.executed), len(res.failed), ray.is_initialized(), len(others))
+ray.shutdown()
+"""
+
+
+def test_a_caller_connected_to_ray_has_its_batch_flown_on_its_cluster(tmp_path):
+    """A process already connected to Ray (a notebook, a script) gets its batch flown on that
+    cluster, not on a new instance, and stays connected. In a child interpreter: this one never
+    becomes a Ray driver (ray_backend.py's module docstring says why)."""
+    pytest.importorskip("ray")
+    path = _scenario(tmp_path, "tiny", 15.0, 120.0)
+    tmp = Path("/tmp") / f"tb-ray-{os.getpid()}"  # short: Ray's socket paths are limited in length
+    try:
+        proc = subprocess.run([sys.executable, "-c", _CONNECTED_CALLER, str(path), str(tmp_path / "c"), str(tmp)],
+                              capture_output=True, text=True, timeout=300)
+    finally:
+        subprocess.run(["rm", "-rf", str(tmp)], check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    # one run recorded, none failed, the caller still connected, the batch's job flown on its cluster
+    assert proc.stdout.split()[-4:] == ["1", "0", "True", "1"], proc.stdout
+    assert json.loads((tmp_path / "c" / "runs" / "tiny-s0-paper.json").read_text())["status"] != "failed"
 
 
 def _interrupted(call, runs_dir: Path, after: int):

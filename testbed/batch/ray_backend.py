@@ -1,22 +1,44 @@
 """The Ray backend: the runs as Ray tasks, on a local Ray instance or on the cluster at an address.
 
+The Ray driver is a child process of the caller (multiprocessing's spawn context), so that
+nothing of Ray stays in the caller's process after a batch: Ray 2.61's driver could end its
+process (exit code 1, no message) some seconds after `ray.shutdown()`, which took pytest, or a
+user's notebook, with it. The child connects (the cluster at `address`; else the cluster this
+process is connected to, if it is; else a new local instance of `jobs` CPUs that it shuts down
+at the end), submits the tasks and sends each answer over a pipe; this process records it.
+
 The worker stops a run past the timeout (an alarm started when the run starts, `execute_timed`)
 and returns it as failed; the driver cancels (force) a task that does not answer long after that
 (a run stuck in native code, a task starved of a CPU). About one task per CPU of the cluster is
-in flight, so that a task's submission time is about its start time. Ctrl-C cancels every task in
-flight and, for a Ray instance started here, shuts it down.
+in flight, so that a task's submission time is about its start time. Ctrl-C: the child ignores
+SIGINT (a terminal sends it to the whole process group); the interrupted caller sends it SIGTERM,
+on which it cancels every task in flight, disconnects (shutting down a Ray instance it started)
+and exits; answers that arrive meanwhile are still recorded, and a child still alive STOP_S
+after the interrupt is killed.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import signal
+import sys
 import time
+import traceback
 from typing import Any, Callable
 
 from testbed.batch.execute import WORKER_ENV, execute_timed, failed_metrics
+from testbed.batch.local import _start_immune_to_sigint
 from testbed.batch.spec import RunSpec
 from testbed.errors import InputError
 
 Record = Callable[[RunSpec, dict], None]
+
+STOP_S = 1.0
+"""How long an interrupted driver child may take to cancel its tasks and disconnect (s)."""
+
+FINISH_S = 60.0
+"""How long a driver child that has flown every run may take to disconnect (s) before it is
+stopped as an interrupted one is."""
 
 
 def hard_limit_s(timeout_s: float | None) -> float | None:
@@ -25,21 +47,29 @@ def hard_limit_s(timeout_s: float | None) -> float | None:
 
 
 def _connect(jobs: int, address: str | None) -> bool:
-    """Connect to Ray (the cluster at `address`, else a new local instance of `jobs` CPUs) unless
-    this process already is; True when this call did (and so must shut it down)."""
-    try:
-        import ray
-    except ImportError:
-        raise InputError("the ray backend needs Ray: pip install 'testbed[ray]'", key="backend") from None
-    if ray.is_initialized():
-        return False
+    """Connect to the cluster at `address`, else start a new local instance of `jobs` CPUs; True
+    when this call started it (and so must shut it down). In the driver child."""
+    import ray
+
     env = {"env_vars": dict(WORKER_ENV)}
     if address:
         ray.init(address=address, runtime_env=env, log_to_driver=False)
-    else:
-        # "local": a new instance of our own, never a cluster another process left on this machine
-        ray.init(address="local", num_cpus=jobs, include_dashboard=False, runtime_env=env, log_to_driver=False)
+        return False
+    # "local": a new instance of our own, never a cluster another process left on this machine
+    ray.init(address="local", num_cpus=jobs, include_dashboard=False, runtime_env=env, log_to_driver=False)
     return True
+
+
+def _callers_cluster() -> str | None:
+    """The GCS address of the cluster this process is connected to (None when it is not)."""
+    ray = sys.modules.get("ray")
+    if ray is None or not ray.is_initialized():
+        return None
+    try:
+        return str(ray.get_runtime_context().gcs_address)
+    except Exception:  # a Ray Client connection has no GCS address here
+        raise InputError("this process is connected to Ray, but its cluster's address is unknown "
+                         "(a Ray Client connection?): pass the address", key="address") from None
 
 
 class _RayRuns:
@@ -99,14 +129,118 @@ class _RayRuns:
                 pass
 
 
-def run_ray(todo: list[RunSpec], jobs: int, timeout_s: float | None, address: str | None,
-            record: Record) -> None:
-    """Fly `todo` as Ray tasks (see the module docstring)."""
-    started_here = _connect(jobs, address)
+def _raise_keyboard_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _driver_main(conn, todo: list[RunSpec], jobs: int, timeout_s: float | None, address: str | None) -> None:
+    """The driver child: fly `todo` as Ray tasks, sending ("result", index in todo, metrics) per
+    run, then ("done",); ("input", message, key) or ("raised", text) when it cannot."""
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)  # the caller's Ctrl-C (module docstring)
+    index = {id(spec): i for i, spec in enumerate(todo)}
+    started_here = False
     try:
-        _RayRuns(todo, jobs, timeout_s, record).run()
+        started_here = _connect(jobs, address)
+        _RayRuns(todo, jobs, timeout_s, lambda spec, m: conn.send(("result", index[id(spec)], m))).run()
+        conn.send(("done",))
+    except KeyboardInterrupt:
+        pass
+    except InputError as exc:
+        conn.send(("input", exc.message, exc.key))
+    except Exception as exc:
+        conn.send(("raised", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"))
     finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a disconnection is not interrupted halfway
         if started_here:
             import ray
 
             ray.shutdown()
+
+
+class _Driver:
+    """The caller's side: start the driver child, record what it sends, stop it on Ctrl-C."""
+
+    def __init__(self, todo: list[RunSpec], record: Record) -> None:
+        self.todo = todo
+        self.record = record
+        self.conn = None
+        self.proc = None
+
+    def start(self, jobs: int, timeout_s: float | None, address: str | None) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        self.conn, child = ctx.Pipe(duplex=False)
+        self.proc = ctx.Process(target=_driver_main, args=(child, self.todo, jobs, timeout_s, address), daemon=True)
+        _start_immune_to_sigint(self.proc)
+        child.close()
+
+    def serve(self) -> None:
+        """Record answers until the child says "done"; raise what it could not do."""
+        while True:
+            message = self._next(timeout_s=None)
+            if message is None:
+                raise RuntimeError(f"the Ray driver process died (exit code {self.proc.exitcode}); "
+                                   "the runs recorded so far are kept")
+            if message[0] == "done":
+                return
+            self._handle(message)
+
+    def _next(self, timeout_s: float | None):
+        """The child's next message, waiting at most `timeout_s` (None: until it comes or the child
+        dies); None when the child is gone (or nothing came in time)."""
+        from multiprocessing.connection import wait
+
+        if not wait([self.conn, self.proc.sentinel], timeout=timeout_s):
+            return None
+        try:
+            return self.conn.recv()
+        except (EOFError, OSError):
+            return None
+
+    def _handle(self, message: tuple) -> None:
+        kind = message[0]
+        if kind == "result":
+            self.record(self.todo[message[1]], message[2])
+        elif kind == "input":
+            raise InputError(message[1], key=message[2])
+        elif kind == "raised":
+            raise RuntimeError(f"the Ray driver failed: {message[1]}")
+
+    def finish(self) -> None:
+        """After "done": let the child disconnect (and shut down the instance it started)."""
+        self.proc.join(timeout=FINISH_S)
+        self.stop()
+
+    def stop(self) -> None:
+        """Ask the child to stop (SIGTERM), record what it still sends for STOP_S, then kill it."""
+        if self.proc is None or self.proc.pid is None:  # interrupted before it started
+            return
+        if self.proc.is_alive():
+            self.proc.terminate()
+        end = time.monotonic() + STOP_S
+        while (left := end - time.monotonic()) > 0:
+            message = self._next(timeout_s=left)
+            if message is None:  # the child has gone (its pipe closed), or the time is up
+                break
+            if message[0] == "result":
+                self.record(self.todo[message[1]], message[2])
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(timeout=5)
+        self.conn.close()
+
+
+def run_ray(todo: list[RunSpec], jobs: int, timeout_s: float | None, address: str | None,
+            record: Record) -> None:
+    """Fly `todo` as Ray tasks from a driver child process (see the module docstring)."""
+    if importlib.util.find_spec("ray") is None:
+        raise InputError("the ray backend needs Ray: pip install 'testbed[ray]'", key="backend")
+    driver = _Driver(todo, record)
+    try:
+        driver.start(jobs, timeout_s, address or _callers_cluster())
+        driver.serve()
+    except BaseException:
+        driver.stop()
+        raise
+    driver.finish()
