@@ -67,9 +67,10 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import testbed  # noqa: E402,F401  (before numpy: it sets numpy's CPU features, testbed/numerics.py)
+import numpy as np  # noqa: E402
 
 from testbed.guidance import path_geometry  # noqa: E402
 from testbed.predict.filter import predict_horizon_batch  # noqa: E402

@@ -27,9 +27,10 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import testbed  # noqa: E402,F401  (before numpy: it sets numpy's CPU features, testbed/numerics.py)
+import numpy as np  # noqa: E402
 
 from testbed.predict.model import load_params  # noqa: E402
 from testbed.resources import aircraft_dir  # noqa: E402

@@ -25,6 +25,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import testbed  # noqa: F401  (before numpy: it sets numpy's CPU features, testbed/numerics.py)
 import numpy as np
 
 from testbed.config import SpreadMode, choices

@@ -39,6 +39,7 @@ import math
 import statistics
 import time
 
+import testbed  # noqa: F401  (before numpy: it sets numpy's CPU features, testbed/numerics.py)
 import numpy as np
 
 import testbed.plan.kinematics as kinematics

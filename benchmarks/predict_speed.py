@@ -22,6 +22,7 @@ import json
 import math
 import time
 
+import testbed  # noqa: F401  (before numpy: it sets numpy's CPU features, testbed/numerics.py)
 import numpy as np
 
 from testbed.guidance import guide, path_geometry, stack_paths

@@ -20,6 +20,7 @@ import argparse
 import dataclasses
 import json
 
+import testbed  # noqa: F401  (before numpy: it sets numpy's CPU features, testbed/numerics.py)
 import numpy as np
 
 from testbed.scenario import load_scenario

@@ -19,6 +19,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+import testbed  # noqa: F401  (before numpy: it sets numpy's CPU features, testbed/numerics.py)
 import numpy as np
 
 from testbed.report import run_plots as plots

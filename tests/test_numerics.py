@@ -57,3 +57,37 @@ def test_numpy_imported_first_with_avx512_kernels_is_warned_about():
         pytest.skip("this CPU has no AVX-512: numpy's kernels are the C library's whatever the order")
     assert "numpy was imported before testbed" in out.stderr
     assert active_avx512_kernels() == []  # this test process imported testbed first (conftest.py)
+
+
+NUMERIC_LIBRARIES = {"numpy", "scipy", "matplotlib", "numba", "pandas"}
+"""Libraries that import numpy: a script must import testbed before any of them."""
+
+
+def _first_imports(path):
+    """The top-level packages a script imports at module level, in order."""
+    import ast
+
+    names = []
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.Import):
+            names += [a.name.split(".")[0] for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.append(node.module.split(".")[0])
+    return names
+
+
+def test_every_script_imports_testbed_before_numpy():
+    """The benchmarks and docs scripts run their own interpreters: one that imported numpy first
+    would fly with this CPU's kernels (and warn), so its figures would depend on the machine."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    scripts = sorted((root / "benchmarks").glob("*.py")) + sorted((root / "docs").glob("*.py"))
+    assert len(scripts) >= 5
+    late = []
+    for path in scripts:
+        names = _first_imports(path)
+        numeric = [i for i, n in enumerate(names) if n in NUMERIC_LIBRARIES]
+        if numeric and ("testbed" not in names or names.index("testbed") > numeric[0]):
+            late.append(path.name)
+    assert not late, f"import testbed before numpy (testbed/numerics.py) in: {late}"
