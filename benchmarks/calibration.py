@@ -33,8 +33,9 @@ H seconds later, with the truth:
 An honest 95 % quantile covers about 95 % of the truths. Predictions whose UAV arrives before
 t + H are not scored, nor the first WARMUP_S of each UAV's flight.
 
-Held out: the gust factors (testbed.predict.model.GustCalibration) were fitted on FIT_SCENARIOS
-with FIT_SEEDS; the tracking gains and reserve were chosen on the same. By default this
+Held out: the gust factors (testbed.predict.model.GustCalibration, and SPEED_HOLD_GUST for speed
+hold) were fitted on FIT_SCENARIOS with FIT_SEEDS; the tracking gains and reserve were chosen on
+the same. By default this
 benchmark scores SCORE_SEEDS, disjoint from FIT_SEEDS, on SCORE_SCENARIOS, which include two
 scenarios never used in any fit (crossing_two, overtake) and the non-cooperative intruder.
 
@@ -74,7 +75,7 @@ import numpy as np  # noqa: E402
 
 from testbed.guidance import path_geometry  # noqa: E402
 from testbed.predict.filter import predict_horizon_batch  # noqa: E402
-from testbed.predict.model import GustCalibration  # noqa: E402
+from testbed.predict.model import GustCalibration, fitted_gust  # noqa: E402
 from testbed.predict.prediction import Prediction, leg_normals  # noqa: E402
 from testbed.run.loop import simulate  # noqa: E402
 from testbed.run.tracking import FleetTracker  # noqa: E402
@@ -175,14 +176,15 @@ class Kept:
 
 
 def fly_open(scenario: Scenario, seed: int, particles: int | None = None,
-             gust: GustCalibration = GustCalibration()) -> tuple[list[Kept], dict]:
+             gust: GustCalibration | None = None) -> tuple[list[Kept], dict]:
     """Fly one scenario with the planner off and keep its predictions (every period_s).
 
     Args:
         scenario: the scenario (its turbulence already set).
         seed: the run's seed; truth, GPS and particles derive from it as in the loop.
         particles: particles per UAV (default: the scenario's).
-        gust: the gust factors of the filters' process noise (default: the fitted ones).
+        gust: the gust factors of the filters' process noise (None: those fitted for the
+            scenario's speed law).
     """
     n_particles = scenario.predictor.particles if particles is None else int(particles)
     pr = scenario.predictor
@@ -262,11 +264,12 @@ def score(scenario: Scenario, seed: int, kept: list[Kept], tracks: dict,
 
 
 def fly(scenario: Scenario, seed: int, particles: int | None = None, duration_s: float | None = None,
-        gust: GustCalibration = GustCalibration(), mode: str = "open") -> Samples:
+        gust: GustCalibration | None = None, mode: str = "open") -> Samples:
     """Fly one scenario in `mode` ("open" or "closed") and score its predictions.
 
     duration_s: simulated time (default: the scenario's). The gust factors apply to the open
-    mode only (the closed loop builds its filters with the fitted ones).
+    mode only (the closed loop builds its filters with the fitted ones); None: those fitted
+    for the scenario's speed law (`fitted_gust`).
     """
     if duration_s is not None:
         scenario = dataclasses.replace(scenario, duration_s=float(duration_s))
@@ -375,7 +378,8 @@ class Job:
     tracking: str
     seed: int
     particles: int | None
-    gust: GustCalibration
+    gust: GustCalibration | None
+    """the filters' gust factors; None: those fitted for the flight's speed law"""
     gain_per_s: float | None = None
     max_correction_mps: float | None = None
     cross_track: str | None = None
@@ -447,10 +451,11 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--max-correction", type=float, default=None,
                     help="tracking_max_correction_mps instead of the scenarios' (m/s)")
     ap.add_argument("--factors", nargs=2, type=float, metavar=("SIGMA", "TAU"), default=None,
-                    help="gust factors (open mode) instead of the fitted GustCalibration()")
+                    help="gust factors (open mode, both speed laws) instead of the fitted ones "
+                    "(GustCalibration() under schedule tracking, SPEED_HOLD_GUST under speed hold)")
     ap.add_argument("--cross-factor", type=float, default=None, metavar="C",
                     help="the gust's cross-path std over its along-path std (open mode) instead "
-                    "of GustCalibration()'s (1: isotropic)")
+                    "of the fitted factors' (1: isotropic)")
     ap.add_argument("--cross-track", choices=("gust", "hold"), default=None,
                     help="predictor.cross_track of every flight instead of the scenarios' own: "
                     "the particles' gust (the default) or the airframe's measured cross-track hold")
@@ -466,23 +471,32 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
-def main(argv: list[str] | None = None) -> dict:
-    args = parse(argv)
-    gust = GustCalibration() if args.factors is None else GustCalibration(*args.factors)
+def gust_factors(args: argparse.Namespace, tracking: str) -> GustCalibration:
+    """The open mode's gust factors under speed law `tracking`: those fitted for it
+    (`fitted_gust`) unless --factors / --cross-factor replace them."""
+    gust = fitted_gust(tracking) if args.factors is None else GustCalibration(*args.factors)
     if args.cross_factor is not None:
         gust = dataclasses.replace(gust, cross_factor=args.cross_factor)
+    return gust
+
+
+def main(argv: list[str] | None = None) -> dict:
+    args = parse(argv)
     combos = [(lv, m, "schedule") for lv in args.levels for m in args.modes]
     if "moderate" in args.levels and "open" in args.modes:
         combos.append(("moderate", "open", "speed"))
-    jobs = [Job(name, lv, m, tr, seed, args.particles, gust, args.gain, args.max_correction, args.cross_track)
+    gusts = {tr: gust_factors(args, tr) for tr in ("schedule", "speed")}
+    jobs = [Job(name, lv, m, tr, seed, args.particles, gusts[tr], args.gain, args.max_correction, args.cross_track)
             for lv, m, tr in combos for name in args.scenarios for seed in args.seeds]
     print(f"{len(jobs)} flights: {', '.join(args.scenarios)}; seeds {args.seeds}; "
           f"levels {args.levels}; modes {args.modes}", file=sys.stderr)
     results = run_all(jobs, args.jobs)
+    gust = gusts["schedule"]
     out: dict = {"scenarios": args.scenarios, "seeds": args.seeds, "particles": args.particles,
                  "gust_sigma_factor": gust.sigma_factor, "gust_tau_factor": gust.tau_factor,
-                 "gust_cross_factor": gust.cross_factor, "cross_track": args.cross_track or "scenario",
-                 "results": {}}
+                 "gust_cross_factor": gust.cross_factor,
+                 "gust_speed_hold": dataclasses.asdict(gusts["speed"]),
+                 "cross_track": args.cross_track or "scenario", "results": {}}
     covs, coop = [], {}
     for lv, m, tr in combos:
         s = Samples()

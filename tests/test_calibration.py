@@ -246,3 +246,29 @@ def test_gust_factors_reach_the_filters_as_a_parameter():
                                                       cross_hold_m=params.cross_hold_m)
         assert f.noise.cross_sigma_m2ps > 0 and f.noise.gust_cross_factor == 0.0
     assert ProcessNoise.for_turbulence("light") != ProcessNoise.for_turbulence("light", gust=milspec)
+
+
+def test_a_uav_under_speed_hold_gets_the_speed_hold_gust_factors():
+    """The filters' default gust factors follow the scenario's speed law (`fitted_gust`): a
+    schedule-tracking UAV the default GustCalibration(), one that holds its speed (the draft's
+    law) SPEED_HOLD_GUST, fitted under speed hold alone; factors given explicitly win."""
+    from testbed.predict.model import SPEED_HOLD_GUST, GustCalibration, ProcessNoise, fitted_gust, load_params
+    from testbed.resources import aircraft_dir
+    from testbed.run.tracking import FleetTracker
+    from testbed.sim.fleet import Fleet
+
+    assert SPEED_HOLD_GUST != GustCalibration()
+    with pytest.raises(ValueError, match="tracking"):
+        fitted_gust("hold")
+    sc = load_scenario("crossing_two")
+    speed = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, tracking="speed"))
+    for scenario, given, expected in ((sc, None, GustCalibration()), (speed, None, SPEED_HOLD_GUST),
+                                      (speed, GustCalibration(), GustCalibration())):
+        tracker = FleetTracker(scenario, Fleet(scenario, 0), 0, 50, given)
+        assert tracker.measure()
+        for uid, f in tracker.filters.items():
+            u = scenario.uav(uid)
+            params = load_params(aircraft_dir() / u.aircraft)
+            assert f.noise == ProcessNoise.for_turbulence(scenario.environment.turbulence, u.altitude_m,
+                                                          u.nominal_speed_mps, expected,
+                                                          alt_hold_s=params.alt_hold_s)

@@ -180,6 +180,23 @@ class GustCalibration:
                              f"got {self.cross_factor!r}")
 
 
+SPEED_HOLD_GUST = GustCalibration(sigma_factor=1.3, tau_factor=0.45)
+"""The gust factors of a UAV that holds its profile's speed (`[planner] tracking = "speed"`, the
+draft's law). The default factors (GustCalibration()) were fitted under both laws at once and
+made the speed-hold quantile too wide at 10 s (held out: 0.995); these were fitted under speed
+hold alone, on the same fitting set (docs/predictor.md, Calibration)."""
+
+
+def fitted_gust(tracking: str) -> GustCalibration:
+    """The fitted gust factors of a UAV flying speed law `tracking`: "schedule" (schedule
+    tracking) GustCalibration(), "speed" (speed hold) SPEED_HOLD_GUST."""
+    if tracking == "schedule":
+        return GustCalibration()
+    if tracking == "speed":
+        return SPEED_HOLD_GUST
+    raise ValueError(f"tracking must be 'schedule' or 'speed', got {tracking!r}")
+
+
 @dataclass(frozen=True)
 class ProcessNoise:
     """Wind uncertainty and gusts of the particles.
@@ -273,7 +290,9 @@ class ProcessNoise:
         the error is the integral of that deviation, whose 30 s spread depends on sigma^2 tau
         only (sigma 1.2 x, tau 0.5 x were the first fit); under schedule tracking the law removes
         the slow part, and what is left is the fast part, which a shorter tau with the same
-        sigma^2 tau (sigma 1.6 x, tau 0.28 x) represents. Across the heading the gust's std is
+        sigma^2 tau (sigma 1.6 x, tau 0.28 x) represents; fitted under both laws at once, those
+        made the speed-hold quantile too wide at 10 s, so a UAV under speed hold has its own
+        (`fitted_gust`, SPEED_HOLD_GUST: sigma 1.3 x, tau 0.45 x). Across the heading the gust's std is
         gust.cross_factor times that (1 by default). With the airframe's cross-track hold
         (`predictor.cross_track = "hold"`: cross_factor 0) the cross-track error comes from the
         airframe instead, cross_sigma_m2ps = cross_hold_m sigma_v (sigma_v = sigma_u at low

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from testbed.predict.filter import ParticleFilter, SensorModel
-from testbed.predict.model import GustCalibration, ProcessNoise, load_params
+from testbed.predict.model import GustCalibration, ProcessNoise, fitted_gust, load_params
 from testbed.predict.propagate import PropagatorCache
 from testbed.resources import aircraft_dir
 from testbed.scenario import Scenario
@@ -28,7 +28,7 @@ CATCH_UP_TOL_S = 1e-9
 
 
 def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Generator,
-                particles: int, gust: GustCalibration = GustCalibration()) -> ParticleFilter:
+                particles: int, gust: GustCalibration | None = None) -> ParticleFilter:
     """The particle filter of UAV `uid`: its airframe's identified model (aircraft/<name>/model.toml,
     else the draft's values), process noise for the scenario's turbulence (its gust scaled by
     `gust`, by default the fitted factors; across the path the airframe's measured cross-track
@@ -42,6 +42,7 @@ def make_filter(scenario: Scenario, fleet: Fleet, uid: str, rng: np.random.Gener
     folder = aircraft_dir() / u.aircraft
     params = load_params(folder)  # the draft's values without a model.toml
     hold = scenario.predictor.cross_track == "hold"
+    gust = fitted_gust(scenario.planner.tracking) if gust is None else gust
     noise = ProcessNoise.for_turbulence(scenario.environment.turbulence, altitude_m=u.altitude_m,
                                         airspeed_mps=u.nominal_speed_mps,
                                         gust=dataclasses.replace(gust, cross_factor=0.0) if hold else gust,
@@ -93,7 +94,8 @@ class FleetTracker:
         seed: the run's seed; the GPS and the filters draw from its "sensors" and "predictor"
             streams (`testbed.seeding.seed_streams`), one Generator per UAV for the filters.
         particles: particles per UAV.
-        gust: the gust factors of the filters' process noise (default: the fitted ones).
+        gust: the gust factors of the filters' process noise (None: those fitted for the
+            scenario's speed law, `fitted_gust`).
 
     Attributes:
         filters: the filter of each UAV that has had its first fix.
@@ -104,7 +106,7 @@ class FleetTracker:
     """
 
     def __init__(self, scenario: Scenario, fleet: Fleet, seed: int, particles: int,
-                 gust: GustCalibration = GustCalibration()):
+                 gust: GustCalibration | None = None):
         streams = seed_streams(seed)
         self.scenario = scenario
         self.fleet = fleet
