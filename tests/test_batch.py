@@ -334,6 +334,40 @@ def test_ctrl_c_stops_within_a_second_and_keeps_what_finished(tmp_path, when):
         assert len(list(csv.DictReader(fh))) == len(done)
 
 
+def test_ctrl_c_stops_a_ray_batch_quietly_and_keeps_what_finished(tmp_path):
+    """`testbed batch --backend ray`, Ctrl-C to the whole process group (as a terminal sends it):
+    exit code 130, no traceback and no crash report from Ray's signal handlers, the runs that
+    finished kept and summarised, no Ray process left. The driver child's stop takes up to
+    ray_backend.STOP_S (1 s) more than the local pool's, hence the looser bound."""
+    pytest.importorskip("ray")
+    proc, out = _start_batch(tmp_path, "--backend", "ray")
+    try:
+        deadline = time.monotonic() + 120.0
+        while len(list((out / "runs").glob("*.json"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        os.killpg(proc.pid, signal.SIGINT)
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err and "SIGTERM" not in err, err
+    assert took < 3.0, took
+    done = sorted((out / "runs").glob("*.json"))
+    assert 2 <= len(done) < 60
+    with open(out / "summary.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == len(done)
+    # Ray's own processes (GCS, raylet, workers) follow their driver out within seconds
+    deadline, left = time.monotonic() + 30.0, ["?"]
+    while left and time.monotonic() < deadline:
+        time.sleep(0.5)
+        left = subprocess.run(["pgrep", "-a", "-s", str(proc.pid)], capture_output=True, text=True).stdout.splitlines()
+    assert not left, f"processes of the batch's session still running 30 s after it stopped: {left}"
+
+
 def test_ray_and_local_give_the_same_metrics(tiny, tmp_path):
     ray = pytest.importorskip("ray")
     specs_l = plan_batch([tiny], [0, 1], ["paper"], out_dir=tmp_path / "l", rrd=False)

@@ -11,7 +11,7 @@ The worker stops a run past the timeout (an alarm started when the run starts, `
 and returns it as failed; the driver cancels (force) a task that does not answer long after that
 (a run stuck in native code, a task starved of a CPU). About one task per CPU of the cluster is
 in flight, so that a task's submission time is about its start time. Ctrl-C: the child ignores
-SIGINT (a terminal sends it to the whole process group); the interrupted caller sends it SIGTERM,
+SIGINT (a terminal sends it to the whole process group); the interrupted caller sends it STOP_SIGNAL,
 on which it cancels every task in flight, disconnects (shutting down a Ray instance it started)
 and exits; answers that arrive meanwhile are still recorded, and a child still alive STOP_S
 after the interrupt is killed.
@@ -20,6 +20,7 @@ after the interrupt is killed.
 from __future__ import annotations
 
 import importlib.util
+import os
 import signal
 import sys
 import time
@@ -32,6 +33,10 @@ from testbed.batch.spec import RunSpec
 from testbed.errors import InputError
 
 Record = Callable[[RunSpec, dict], None]
+
+STOP_SIGNAL = signal.SIGUSR1
+"""What the caller sends the driver child to stop it: not SIGTERM, on which Ray's own handler in
+the driver prints a crash report before Python's handler runs."""
 
 STOP_S = 1.0
 """How long an interrupted driver child may take to cancel its tasks and disconnect (s)."""
@@ -136,7 +141,7 @@ def _raise_keyboard_interrupt(signum, frame) -> None:
 def _driver_main(conn, todo: list[RunSpec], jobs: int, timeout_s: float | None, address: str | None) -> None:
     """The driver child: fly `todo` as Ray tasks, sending ("result", index in todo, metrics) per
     run, then ("done",); ("input", message, key) or ("raised", text) when it cannot."""
-    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)  # the caller's Ctrl-C (module docstring)
+    signal.signal(STOP_SIGNAL, _raise_keyboard_interrupt)  # the caller's Ctrl-C (module docstring)
     index = {id(spec): i for i, spec in enumerate(todo)}
     started_here = False
     try:
@@ -150,7 +155,7 @@ def _driver_main(conn, todo: list[RunSpec], jobs: int, timeout_s: float | None, 
     except Exception as exc:
         conn.send(("raised", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"))
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a disconnection is not interrupted halfway
+        signal.signal(STOP_SIGNAL, signal.SIG_IGN)  # a disconnection is not interrupted halfway
         if started_here:
             import ray
 
@@ -213,11 +218,11 @@ class _Driver:
         self.stop()
 
     def stop(self) -> None:
-        """Ask the child to stop (SIGTERM), record what it still sends for STOP_S, then kill it."""
+        """Ask the child to stop (STOP_SIGNAL), record what it still sends for STOP_S, then kill it."""
         if self.proc is None or self.proc.pid is None:  # interrupted before it started
             return
         if self.proc.is_alive():
-            self.proc.terminate()
+            os.kill(self.proc.pid, STOP_SIGNAL)
         end = time.monotonic() + STOP_S
         while (left := end - time.monotonic()) > 0:
             message = self._next(timeout_s=left)
