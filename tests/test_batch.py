@@ -304,24 +304,29 @@ def _start_batch(tmp_path: Path, *extra: str):
     return proc, out
 
 
-@pytest.mark.parametrize("when", ["while the workers start", "while runs fly"])
-def test_ctrl_c_stops_within_a_second_and_keeps_what_finished(tmp_path, when):
-    proc, out = _start_batch(tmp_path)
+def _ctrl_c_to_group(proc, out: Path, after: int, wait_s: float) -> tuple[str, float]:
+    """Once `after` runs of the batch `proc` have their JSON (waiting at most wait_s), a Ctrl-C to
+    its whole process group; (its stderr, seconds from the signal to its exit)."""
     try:
-        first = proc.stderr.readline()  # printed just before the workers start
-        assert first.startswith("60 runs: 60 to run"), first
-        deadline = time.monotonic() + 60.0
-        while (when == "while runs fly" and len(list((out / "runs").glob("*.json"))) < 2
-               and time.monotonic() < deadline):
+        deadline = time.monotonic() + wait_s
+        while len(list((out / "runs").glob("*.json"))) < after and time.monotonic() < deadline:
             time.sleep(0.05)
         assert proc.poll() is None, proc.communicate()
         os.killpg(proc.pid, signal.SIGINT)
         t0 = time.monotonic()
-        _, err = proc.communicate(timeout=30)
-        took = time.monotonic() - t0
+        _, err = proc.communicate(timeout=60)
+        return err, time.monotonic() - t0
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+@pytest.mark.parametrize("when", ["while the workers start", "while runs fly"])
+def test_ctrl_c_stops_within_a_second_and_keeps_what_finished(tmp_path, when):
+    proc, out = _start_batch(tmp_path)
+    first = proc.stderr.readline()  # printed just before the workers start
+    assert first.startswith("60 runs: 60 to run"), first
+    err, took = _ctrl_c_to_group(proc, out, 2 if when == "while runs fly" else 0, 60.0)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err, err
     assert took < 1.5, took  # the driver's own exit included
@@ -341,18 +346,7 @@ def test_ctrl_c_stops_a_ray_batch_quietly_and_keeps_what_finished(tmp_path):
     ray_backend.STOP_S (1 s) more than the local pool's, hence the looser bound."""
     pytest.importorskip("ray")
     proc, out = _start_batch(tmp_path, "--backend", "ray")
-    try:
-        deadline = time.monotonic() + 120.0
-        while len(list((out / "runs").glob("*.json"))) < 2 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert proc.poll() is None, proc.communicate()
-        os.killpg(proc.pid, signal.SIGINT)
-        t0 = time.monotonic()
-        _, err = proc.communicate(timeout=60)
-        took = time.monotonic() - t0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    err, took = _ctrl_c_to_group(proc, out, 2, 120.0)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err and "SIGTERM" not in err, err
     assert took < 3.0, took
