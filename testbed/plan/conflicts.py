@@ -18,9 +18,9 @@ a cell lies in the same or one of the 26 adjacent buckets. Each vehicle's sequen
 runs (at most RUN_CAP consecutive cells inside one bucket). Run pairs of different vehicles in
 adjacent buckets are decided on their bounding boxes where the boxes suffice: apart by more than
 the largest sigma_req (no conflict) or, at their farthest, closer than the smallest (every cell
-pair conflicts: one rectangle). Only the others are expanded, as (RUN_CAP, RUN_CAP, R) blocks;
-a block whose conflicting cells are consecutive on both sides is one rectangle, any other block
-gives one rectangle per conflicting cell pair.
+pair conflicts: one rectangle). Only the others are expanded, as (R, RUN_CAP, RUN_CAP) blocks
+(compiled, `_block_hits`); a block whose conflicting cells are consecutive on both sides is one
+rectangle, any other block gives one rectangle per conflicting cell pair (`_block_rects`).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 RUN_CAP = 6
 """Longest run of consecutive cells of one vehicle in one bucket handled as one block. Shorter
@@ -204,78 +205,124 @@ def _decided_by_boxes(runs: _Runs, ra: np.ndarray, rb: np.ndarray, safety_cells:
     return maybe, full & maybe, far
 
 
-def _block_mask(boxes: tuple[np.ndarray, np.ndarray], sig: np.ndarray, safety_cells: float, runs: _Runs,
-                ra: np.ndarray, rb: np.ndarray, far: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every cell of run a against every cell of run b, as (RUN_CAP, RUN_CAP, R) blocks (cell of
-    a, cell of b, run pair; the long axis last).
+@njit(cache=True)
+def _block_hits(lo, hi, sig, safety_cells, start, length, ra, rb, cap):  # pragma: no cover (compiled)
+    """Every cell of run a against every cell of run b: (R, cap, cap) bool conflict of each
+    cell pair (cell of a, cell of b; False past a run's end) and float64 sigma_req (cells), from
+    lo, hi (3, N) float64 box corners (cells), sig (N,) sigma (cells) and the run pairs ra, rb.
 
-    Args:
-        boxes: (lo, hi) (3, N) float64 corners of the cells' boxes (cells); sig: (N,) sigma
-            (cells); safety_cells: cells.
-        runs, ra, rb: the run pairs; far: (3, R) the largest gap per axis their boxes can have.
-
-    Returns:
-        (hit, sr): (RUN_CAP, RUN_CAP, R) bool conflict of each cell pair (False in the slots
-        past a run's end) and float64 sigma_req of each cell pair (cells).
-    """
-    j = np.arange(RUN_CAP)[:, None]
-    la, lb = runs.length[ra], runs.length[rb]
-    ia = runs.start[ra] + np.minimum(j, la - 1)  # (RUN_CAP, R); past the end: the last cell
-    ib = runs.start[rb] + np.minimum(j, lb - 1)
-    shape = (RUN_CAP, RUN_CAP, ra.size)
-    gap2, d, e = np.zeros(shape), np.empty(shape), np.empty(shape)  # scratch: fewer fresh pages
-    lo, hi = boxes
-    for k in range(3):
-        if np.all(far[k] <= 0.0):  # no gap along this axis for any cell pair
-            continue
-        np.subtract(np.take(lo[k], ib)[None, :, :], np.take(hi[k], ia)[:, None, :], out=d)
-        np.subtract(np.take(lo[k], ia)[:, None, :], np.take(hi[k], ib)[None, :, :], out=e)
-        np.maximum(d, e, out=d)
-        np.maximum(d, 0.0, out=d)
-        d *= d
-        gap2 += d
-    sr = np.add(np.take(sig, ia)[:, None, :], np.take(sig, ib)[None, :, :])
-    sr += safety_cells
-    hit = gap2 < np.multiply(sr, sr, out=d)
-    hit &= (j < la)[:, None, :] & (j < lb)[None, :, :]
+    The squared gap is summed over the axes in order (grid.box_gap2), sigma_req is
+    sig[x] + sig[y] + safety_cells: the float operations of the definition, in its order."""
+    n = ra.size
+    hit = np.zeros((n, cap, cap), dtype=np.bool_)
+    sr = np.zeros((n, cap, cap))
+    for r in range(n):
+        sa, sb = start[ra[r]], start[rb[r]]
+        for x in range(length[ra[r]]):
+            i = sa + x
+            for y in range(length[rb[r]]):
+                k = sb + y
+                g = 0.0
+                for ax in range(3):
+                    d = max(max(lo[ax, k] - hi[ax, i], lo[ax, i] - hi[ax, k]), 0.0)
+                    g = g + d * d
+                q = sig[i] + sig[k]
+                q = q + safety_cells
+                sr[r, x, y] = q
+                hit[r, x, y] = g < q * q
     return hit, sr
 
 
-def _one_run(flags: np.ndarray) -> np.ndarray:
-    """(R,) whether the True entries of each column of (C, R) bool flags are consecutive (and
-    there is at least one)."""
-    starts = flags[0] + np.count_nonzero(flags[1:] & ~flags[:-1], axis=0)
-    return starts == 1
+@njit(cache=True)
+def _consecutive_span(flags):  # pragma: no cover (compiled)
+    """(first, last) True of (cap,) bool flags when its True entries are consecutive (and there is
+    one), else (-1, -1)."""
+    first, last, runs = -1, -1, 0
+    for j in range(flags.size):
+        if flags[j]:
+            if j == 0 or not flags[j - 1]:
+                runs += 1
+            if first < 0:
+                first = j
+            last = j
+    return (first, last) if runs == 1 else (-1, -1)
 
 
-def _span(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(first, last) position of the True entries of each column of (C, R) bool flags (each
-    column has one)."""
-    return np.argmax(flags, axis=0), flags.shape[0] - 1 - np.argmax(flags[::-1], axis=0)
+@njit(cache=True)
+def _block_rects(hit, sr, start, ra, rb):  # pragma: no cover (compiled)
+    """The rectangles of the expanded blocks (`_partial_rects`): (a0, a1, b0, b1, sreq), first one
+    per block whose conflicting cells are consecutive on both sides (blocks in order), then one
+    per conflicting cell pair of every other block (cell of a, then cell of b, then block)."""
+    n, cap = hit.shape[0], hit.shape[1]
+    rect = np.empty((n, 4), dtype=np.int64)
+    one = np.zeros(n, dtype=np.bool_)
+    rows = np.empty(cap, dtype=np.bool_)
+    cols = np.empty(cap, dtype=np.bool_)
+    n_pairs = 0
+    for r in range(n):
+        for j in range(cap):
+            rows[j] = False
+            cols[j] = False
+        for x in range(cap):
+            for y in range(cap):
+                if hit[r, x, y]:
+                    rows[x] = True
+                    cols[y] = True
+        x0, x1 = _consecutive_span(rows)
+        y0, y1 = _consecutive_span(cols)
+        if x0 >= 0 and y0 >= 0:
+            one[r] = True
+            rect[r, 0], rect[r, 1], rect[r, 2], rect[r, 3] = x0, x1, y0, y1
+        else:
+            for x in range(cap):
+                for y in range(cap):
+                    n_pairs += hit[r, x, y]
+    n_rect = int(one.sum())
+    m = n_rect + n_pairs
+    a0, a1 = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    b0, b1 = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    sreq = np.empty(m)
+    c = 0
+    for r in range(n):
+        if one[r]:
+            best = 0.0
+            for x in range(cap):
+                for y in range(cap):
+                    if hit[r, x, y]:
+                        best = max(best, sr[r, x, y])
+            a0[c], a1[c] = start[ra[r]] + rect[r, 0], start[ra[r]] + rect[r, 1]
+            b0[c], b1[c] = start[rb[r]] + rect[r, 2], start[rb[r]] + rect[r, 3]
+            sreq[c] = best
+            c += 1
+    for x in range(cap):
+        for y in range(cap):
+            for r in range(n):
+                if not one[r] and hit[r, x, y]:
+                    a0[c], a1[c] = start[ra[r]] + x, start[ra[r]] + x
+                    b0[c], b1[c] = start[rb[r]] + y, start[rb[r]] + y
+                    sreq[c] = sr[r, x, y]
+                    c += 1
+    return a0, a1, b0, b1, sreq
 
 
 def _partial_rects(boxes: tuple[np.ndarray, np.ndarray], sig: np.ndarray, safety_cells: float, runs: _Runs,
-                   ra: np.ndarray, rb: np.ndarray, far: np.ndarray) -> ConflictRects:
-    """The rectangles of the run pairs the boxes do not decide: a block whose conflicting cells
-    are consecutive on both sides is one rectangle, their span on each side (every cell of either
+                   ra: np.ndarray, rb: np.ndarray) -> ConflictRects:
+    """The rectangles of the run pairs the boxes do not decide: each pair expanded as a
+    (RUN_CAP x RUN_CAP) block of cell pairs (`_block_hits`); a block whose conflicting cells are
+    consecutive on both sides is one rectangle, their span on each side (every cell of either
     span conflicts with one of the other); any other block gives each conflicting cell pair
-    alone."""
-    hit, sr = _block_mask(boxes, sig, safety_cells, runs, ra, rb, far)
-    rows = hit.any(axis=1)
-    cols = hit.any(axis=0)
-    one = _one_run(rows) & _one_run(cols)
-    rect = np.flatnonzero(one)
-    x0, x1 = _span(rows[:, rect])
-    y0, y1 = _span(cols[:, rect])
-    sreq = np.where(hit[:, :, rect], sr[:, :, rect], 0.0).max(axis=(0, 1), initial=0.0)
-    base_a, base_b = runs.start[ra[rect]], runs.start[rb[rect]]
-    spans = ConflictRects(base_a + x0, base_a + x1, base_b + y0, base_b + y1, sreq)
-    rest = np.flatnonzero(~one)
-    x, y, blk = np.nonzero(hit[:, :, rest])
-    a = runs.start[ra[rest[blk]]] + x
-    b = runs.start[rb[rest[blk]]] + y
-    pairs = ConflictRects(a, a, b, b, sr[:, :, rest][x, y, blk])
-    return ConflictRects.concat([spans, pairs])
+    alone (`_block_rects`).
+
+    Args:
+        boxes: (lo, hi) (3, N) float64 corners of the cells' boxes (cells); sig: (N,) sigma
+            (cells); safety_cells: cells; runs, ra, rb: the run pairs (R,).
+    """
+    lo, hi = boxes
+    start = np.ascontiguousarray(runs.start, dtype=np.int64)
+    ra, rb = np.ascontiguousarray(ra, dtype=np.int64), np.ascontiguousarray(rb, dtype=np.int64)
+    hit, sr = _block_hits(lo, hi, np.ascontiguousarray(sig, dtype=np.float64), float(safety_cells),
+                          start, np.ascontiguousarray(runs.length, dtype=np.int64), ra, rb, RUN_CAP)
+    return ConflictRects(*_block_rects(hit, sr, start, ra, rb))
 
 
 def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
@@ -309,5 +356,4 @@ def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
                           runs.start[fb] + runs.length[fb] - 1,
                           runs.sig_max[fa] + runs.sig_max[fb] + safety_cells)
     part = np.flatnonzero(maybe & ~full)
-    return ConflictRects.concat([whole, _partial_rects((lo_t, hi_t), sig, safety_cells,
-                                                       runs, ra[part], rb[part], far[:, part])])
+    return ConflictRects.concat([whole, _partial_rects((lo_t, hi_t), sig, safety_cells, runs, ra[part], rb[part])])
