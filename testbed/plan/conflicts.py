@@ -185,16 +185,15 @@ def _axis_gaps(runs: _Runs, ra: np.ndarray, rb: np.ndarray, lo: str, hi: str) ->
 
 
 def _decided_by_boxes(runs: _Runs, ra: np.ndarray, rb: np.ndarray, safety_cells: float
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Which run pairs the bounding boxes decide.
 
     Returns:
-        (maybe, full, far): (R,) bool maybe: the hulls' gap (a lower bound of every cell gap
+        (maybe, full): (R,) bool maybe: the hulls' gap (a lower bound of every cell gap
         between the runs) is < the largest sigma_req of their cells, so they may conflict;
         (R,) bool full: the largest gap any two of their boxes can have (an upper bound of
-        every cell gap) is < the smallest sigma_req, so every cell pair conflicts; (3, R) far:
-        that upper bound per axis (cells). Both sigma_req bounds are exact: float addition is
-        monotone.
+        every cell gap) is < the smallest sigma_req, so every cell pair conflicts. Both
+        sigma_req bounds are exact: float addition is monotone.
     """
     near = _axis_gaps(runs, ra, rb, "lo_min", "hi_max")
     far = _axis_gaps(runs, ra, rb, "lo_max", "hi_min")
@@ -202,7 +201,7 @@ def _decided_by_boxes(runs: _Runs, ra: np.ndarray, rb: np.ndarray, safety_cells:
     lo_req = runs.sig_min[ra] + runs.sig_min[rb] + safety_cells
     maybe = (near * near).sum(axis=0) < hi_req * hi_req
     full = (far * far).sum(axis=0) < lo_req * lo_req
-    return maybe, full & maybe, far
+    return maybe, full & maybe
 
 
 @njit(cache=True)
@@ -350,7 +349,7 @@ def conflict_rects(cells: np.ndarray, veh: np.ndarray, sig: np.ndarray,
     lo_t, hi_t = (np.ascontiguousarray(np.asarray(x, dtype=float).T) for x in boxes)
     runs = _runs(lo_t, hi_t, veh, sig, key)
     ra, rb = _neighbour_run_pairs(runs, dims)
-    maybe, full, far = _decided_by_boxes(runs, ra, rb, safety_cells)
+    maybe, full = _decided_by_boxes(runs, ra, rb, safety_cells)
     fa, fb = ra[full], rb[full]
     whole = ConflictRects(runs.start[fa], runs.start[fa] + runs.length[fa] - 1, runs.start[fb],
                           runs.start[fb] + runs.length[fb] - 1,
