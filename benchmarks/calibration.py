@@ -35,9 +35,10 @@ t + H are not scored, nor the first WARMUP_S of each UAV's flight.
 
 Held out: the gust factors (testbed.predict.model.GustCalibration, and SPEED_HOLD_GUST for speed
 hold) were fitted on FIT_SCENARIOS with FIT_SEEDS; the tracking gains and reserve were chosen on
-the same. By default this
-benchmark scores SCORE_SEEDS, disjoint from FIT_SEEDS, on SCORE_SCENARIOS, which include two
-scenarios never used in any fit (crossing_two, overtake) and the non-cooperative intruder.
+the same. By default this benchmark scores SCORE_SEEDS, disjoint from FIT_SEEDS, on
+SCORE_SCENARIOS, which include two scenarios never used in any fit (crossing_two, overtake) and
+the non-cooperative intruder. The JSON records the factors flown (gust_*_factor under schedule
+tracking, gust_speed_hold under speed hold).
 
     python benchmarks/calibration.py [--scenarios ...] [--levels light moderate severe]
         [--modes open closed] [--seeds 100 101 ...] [--particles N] [--jobs N] [--quick]
