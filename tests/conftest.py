@@ -5,10 +5,17 @@ and the `flown_with_and_without` fixture."""
 from __future__ import annotations
 
 import dataclasses
+import signal
 
 import pytest
 
 import testbed  # noqa: F401  (first, before any test module imports numpy: testbed/numerics.py)
+
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    # A suite started in the background by a script (`pytest &`) inherits SIGINT ignored, and so
+    # would every command the Ctrl-C tests start: they would never see the Ctrl-C they are sent.
+    # A handled signal is reset to the default in a child, as a terminal's commands have it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
