@@ -342,14 +342,15 @@ def test_ctrl_c_stops_within_a_second_and_keeps_what_finished(tmp_path, when):
 def test_ctrl_c_stops_a_ray_batch_quietly_and_keeps_what_finished(tmp_path):
     """`testbed batch --backend ray`, Ctrl-C to the whole process group (as a terminal sends it):
     exit code 130, no traceback and no crash report from Ray's signal handlers, the runs that
-    finished kept and summarised, no Ray process left. The driver child's stop takes up to
-    ray_backend.STOP_S (1 s) more than the local pool's, hence the looser bound."""
+    finished kept and summarised, no Ray process left. The driver child shuts down the Ray
+    instance it started before the command exits (about 2 s here, ray_backend.LOCAL_STOP_S at
+    most), hence the looser bound than the local pool's."""
     pytest.importorskip("ray")
     proc, out = _start_batch(tmp_path, "--backend", "ray")
     err, took = _ctrl_c_to_group(proc, out, 2, 120.0)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err and "SIGTERM" not in err, err
-    assert took < 3.0, took
+    assert took < 5.0, took
     done = sorted((out / "runs").glob("*.json"))
     assert 2 <= len(done) < 60
     with open(out / "summary.csv", newline="") as fh:

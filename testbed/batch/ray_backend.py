@@ -14,7 +14,7 @@ in flight, so that a task's submission time is about its start time. Ctrl-C: the
 SIGINT (a terminal sends it to the whole process group); the interrupted caller sends it STOP_SIGNAL,
 on which it cancels every task in flight, disconnects (shutting down a Ray instance it started)
 and exits; answers that arrive meanwhile are still recorded, and a child still alive STOP_S
-after the interrupt is killed.
+(LOCAL_STOP_S for one that started its own instance) after the interrupt is killed.
 """
 
 from __future__ import annotations
@@ -39,7 +39,13 @@ STOP_SIGNAL = signal.SIGUSR1
 the driver prints a crash report before Python's handler runs."""
 
 STOP_S = 1.0
-"""How long an interrupted driver child may take to cancel its tasks and disconnect (s)."""
+"""How long an interrupted driver child connected to a cluster may take to cancel its tasks and
+disconnect (s)."""
+
+LOCAL_STOP_S = 10.0
+"""The same for a driver child that started its own Ray instance and must shut it down (about 2 s
+here): killed before it has, it left Ray's dashboard and runtime-env agents running (2 of 4
+Ctrl-Cs, seen running 30 s later)."""
 
 FINISH_S = 60.0
 """How long a driver child that has flown every run may take to disconnect (s) before it is
@@ -170,11 +176,13 @@ class _Driver:
         self.record = record
         self.conn = None
         self.proc = None
+        self.stop_s = STOP_S
 
     def start(self, jobs: int, timeout_s: float | None, address: str | None) -> None:
         import multiprocessing as mp
 
         ctx = mp.get_context("spawn")
+        self.stop_s = STOP_S if address else LOCAL_STOP_S
         self.conn, child = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(target=_driver_main, args=(child, self.todo, jobs, timeout_s, address), daemon=True)
         _start_immune_to_sigint(self.proc)
@@ -218,12 +226,13 @@ class _Driver:
         self.stop()
 
     def stop(self) -> None:
-        """Ask the child to stop (STOP_SIGNAL), record what it still sends for STOP_S, then kill it."""
+        """Ask the child to stop (STOP_SIGNAL), record what it still sends for `stop_s` (STOP_S or
+        LOCAL_STOP_S) while it disconnects, then kill it if it is still there."""
         if self.proc is None or self.proc.pid is None:  # interrupted before it started
             return
         if self.proc.is_alive():
             os.kill(self.proc.pid, STOP_SIGNAL)
-        end = time.monotonic() + STOP_S
+        end = time.monotonic() + self.stop_s
         while (left := end - time.monotonic()) > 0:
             message = self._next(timeout_s=left)
             if message is None:  # the child has gone (its pipe closed), or the time is up
