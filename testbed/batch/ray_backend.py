@@ -14,7 +14,9 @@ in flight, so that a task's submission time is about its start time. Ctrl-C: the
 SIGINT (a terminal sends it to the whole process group); the interrupted caller sends it STOP_SIGNAL,
 on which it cancels every task in flight, disconnects (shutting down a Ray instance it started)
 and exits; answers that arrive meanwhile are still recorded, and a child still alive STOP_S
-(LOCAL_STOP_S for one that started its own instance) after the interrupt is killed.
+(LOCAL_STOP_S for one that started its own instance) after the interrupt is killed. The child runs in a process group of its own, which the caller
+kills once the child is gone: Ray's shutdown sometimes left the dashboard and runtime-env agents
+of the instance it started running (1 Ctrl-C in 5, even with the time to shut down).
 """
 
 from __future__ import annotations
@@ -148,6 +150,7 @@ def _driver_main(conn, todo: list[RunSpec], jobs: int, timeout_s: float | None, 
     """The driver child: fly `todo` as Ray tasks, sending ("result", index in todo, metrics) per
     run, then ("done",); ("input", message, key) or ("raised", text) when it cannot."""
     signal.signal(STOP_SIGNAL, _raise_keyboard_interrupt)  # the caller's Ctrl-C (module docstring)
+    os.setpgid(0, 0)  # a process group of its own: every Ray process it starts, for `_Driver.stop`
     index = {id(spec): i for i, spec in enumerate(todo)}
     started_here = False
     try:
@@ -243,6 +246,10 @@ class _Driver:
             self.proc.kill()
         self.proc.join(timeout=5)
         self.conn.close()
+        try:  # what Ray's shutdown left of the instance the child started (its agents, at times)
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
 
 
 def run_ray(todo: list[RunSpec], jobs: int, timeout_s: float | None, address: str | None,
