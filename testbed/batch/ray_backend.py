@@ -14,9 +14,10 @@ in flight, so that a task's submission time is about its start time. Ctrl-C: the
 SIGINT (a terminal sends it to the whole process group); the interrupted caller sends it STOP_SIGNAL,
 on which it cancels every task in flight, disconnects (shutting down a Ray instance it started)
 and exits; answers that arrive meanwhile are still recorded, and a child still alive STOP_S
-(LOCAL_STOP_S for one that started its own instance) after the interrupt is killed. The child runs in a process group of its own, which the caller
-kills once the child is gone: Ray's shutdown sometimes left the dashboard and runtime-env agents
-of the instance it started running (1 Ctrl-C in 5, even with the time to shut down).
+(LOCAL_STOP_S for one that started its own instance) after the interrupt is killed. The child
+runs in a process group of its own, which the caller kills once the child is gone: Ray's
+shutdown sometimes left the dashboard and runtime-env agents of the instance it started running
+(1 Ctrl-C in 5, even with the time to shut down).
 """
 
 from __future__ import annotations
