@@ -4,8 +4,8 @@ A study that asks "what if the planner's margin were 0.5 s" flies the library's 
 setting changed, without editing the scenario files (they are the yardstick). Each override is
 merged into the file's TOML table before validation (`load_scenario(path, overrides=...)`), so
 it meets the same checks and the same errors as a value written in the file; VALUE is a TOML
-value (`0.5`, `false`, `"time"`, `[1.0, 0.0, 0.0]`). Only the scenario's settings tables can be overridden: not the UAVs, the
-name or the duration, which make a different scenario.
+value (`0.5`, `false`, `"time"`, `[1.0, 0.0, 0.0]`). Only the scenario's settings tables can be
+overridden: not the UAVs, the name or the duration, which make a different scenario.
 """
 
 from __future__ import annotations
